@@ -1,0 +1,30 @@
+"""sb3-meta: gradient-based meta-reinforcement learning with learned task curricula for Stable-Baselines3."""
+
+import os
+
+import gymnasium as gym
+
+from sb3_meta.common.episodes import EpisodeBatch
+from sb3_meta.common.evaluation import AdaptationResults, evaluate_adaptation, task_grid
+from sb3_meta.maml import MAML, MetaPolicy
+from sb3_meta.samplers import TaskSampler, TaskSamplerWrapper, Uniform, UniformTaskWrapper
+
+with open(os.path.join(os.path.dirname(__file__), "version.txt")) as file_handler:
+    __version__ = file_handler.read().strip()
+
+if "sb3_meta/Navigation2D-v0" not in gym.registry:
+    gym.register(id="sb3_meta/Navigation2D-v0", entry_point="sb3_meta.envs.navigation:Navigation2DEnv")
+
+__all__ = [
+    "MAML",
+    "AdaptationResults",
+    "EpisodeBatch",
+    "MetaPolicy",
+    "TaskSampler",
+    "TaskSamplerWrapper",
+    "Uniform",
+    "UniformTaskWrapper",
+    "__version__",
+    "evaluate_adaptation",
+    "task_grid",
+]

@@ -1,0 +1,145 @@
+"""Episode batches and their batched collection.
+
+Every tensor of an :class:`EpisodeBatch` is shaped ``[n_tasks, n_episodes, horizon, ...]``: the task axis
+comes first so that per-task work (baselines, inner steps) runs batched over tasks. Steps after an episode's
+end are zero-padded and have ``masks == 0``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import torch as th
+
+from sb3_meta.envs.vec_task_env import TaskVecEnv
+
+#: ``obs [n_tasks, n_episodes, *obs_shape] -> (mean, log_std)``, both broadcastable to ``[n_tasks, n_episodes, act_dim]``
+GaussianPolicyFn = Callable[[th.Tensor], tuple[th.Tensor, th.Tensor]]
+
+
+@dataclass(frozen=True)
+class EpisodeBatch:
+    """
+    Padded episodes of several tasks.
+
+    :param tasks: ``[n_tasks, *task_shape]``
+    :param observations: ``[n_tasks, n_episodes, horizon, *obs_shape]`` observation before each step
+    :param actions: ``[n_tasks, n_episodes, horizon, act_dim]`` the sampled (unclipped) actions
+    :param rewards: ``[n_tasks, n_episodes, horizon]``
+    :param next_observations: ``[n_tasks, n_episodes, horizon, *obs_shape]`` observation after each step
+    :param masks: ``[n_tasks, n_episodes, horizon]`` 1.0 on real steps, 0.0 on padding
+    """
+
+    tasks: np.ndarray
+    observations: th.Tensor
+    actions: th.Tensor
+    rewards: th.Tensor
+    next_observations: th.Tensor
+    masks: th.Tensor
+
+    @property
+    def n_tasks(self) -> int:
+        return self.rewards.shape[0]
+
+    @property
+    def n_episodes(self) -> int:
+        return self.rewards.shape[1]
+
+    @property
+    def horizon(self) -> int:
+        return self.rewards.shape[2]
+
+    @property
+    def lengths(self) -> th.Tensor:
+        """``[n_tasks, n_episodes]`` episode lengths."""
+        return self.masks.sum(dim=-1)
+
+    @property
+    def n_transitions(self) -> int:
+        return int(self.masks.sum().item())
+
+    def episode_returns(self) -> th.Tensor:
+        """:return: ``[n_tasks, n_episodes]`` undiscounted returns."""
+        return (self.rewards * self.masks).sum(dim=-1)
+
+    def transitions(self, task_index: int | None = None) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
+        """
+        :param task_index: one task's transitions, or all of them when ``None``
+        :return: ``(s, a, s')`` of the real (unpadded) steps, each flattened to ``[n, ...]``
+        """
+        select = slice(None) if task_index is None else slice(task_index, task_index + 1)
+        valid = self.masks[select].bool()
+        return self.observations[select][valid], self.actions[select][valid], self.next_observations[select][valid]
+
+
+def collect_episodes(
+    vec_env: TaskVecEnv,
+    policy_fn: GaussianPolicyFn,
+    tasks: np.ndarray,
+    n_episodes: int,
+    generator: th.Generator,
+    device: th.device | str = "cpu",
+    seed: int | None = None,
+    on_step: Callable[[int], bool] | None = None,
+) -> EpisodeBatch | None:
+    """
+    Run ``n_episodes`` episodes of every task at once with a diagonal-Gaussian policy: one batched policy call
+    and one vectorised env step per time step.
+
+    :param vec_env: the vectorised task env
+    :param policy_fn: maps observations ``[n_tasks, n_episodes, *obs_shape]`` to the Gaussian's mean and log-std
+    :param tasks: ``[n_tasks, *task_shape]``
+    :param n_episodes: episodes per task
+    :param generator: random generator of the action noise
+    :param device: device of the policy
+    :param seed: seed for the sub-envs' resets
+    :param on_step: called after each vectorised step with the number of new transitions; returning ``False``
+        stops the collection
+    :return: the episodes, or ``None`` if ``on_step`` stopped the collection
+    """
+    n_tasks = len(tasks)
+    horizon = vec_env.horizon
+    env_tasks = np.repeat(tasks, n_episodes, axis=0)
+    obs = vec_env.reset(env_tasks, seed=seed)
+    n_envs = len(env_tasks)
+    obs_shape = obs.shape[1:]
+    act_dim = int(np.prod(vec_env.action_space.shape))
+    observations = np.zeros((n_envs, horizon, *obs_shape), dtype=np.float32)
+    next_observations = np.zeros_like(observations)
+    actions = np.zeros((n_envs, horizon, act_dim), dtype=np.float32)
+    rewards = np.zeros((n_envs, horizon), dtype=np.float32)
+    masks = np.zeros((n_envs, horizon), dtype=np.float32)
+    active = np.ones(n_envs, dtype=bool)
+    for t in range(horizon):
+        obs_tensor = th.as_tensor(obs, dtype=th.float32, device=device).reshape(n_tasks, n_episodes, *obs_shape)
+        with th.no_grad():
+            mean, log_std = policy_fn(obs_tensor)
+            noise = th.randn(mean.shape, generator=generator).to(device)
+            action = (mean + log_std.exp() * noise).reshape(n_envs, act_dim)
+        action_np = action.cpu().numpy()
+        observations[:, t] = obs
+        actions[:, t] = action_np
+        masks[:, t] = active
+        obs, reward, terminated, truncated = vec_env.step(action_np.reshape(n_envs, *vec_env.action_space.shape))
+        next_observations[:, t] = obs
+        rewards[:, t] = np.where(active, reward, 0.0)
+        n_new = int(active.sum())
+        active = active & ~(terminated | truncated)
+        if on_step is not None and not on_step(n_new):
+            return None
+        if not active.any():
+            break
+
+    def to_tensor(array: np.ndarray) -> th.Tensor:
+        return th.as_tensor(array, device=device).reshape(n_tasks, n_episodes, *array.shape[1:])
+
+    return EpisodeBatch(
+        tasks=np.asarray(tasks, dtype=np.float64),
+        observations=to_tensor(observations),
+        actions=to_tensor(actions),
+        rewards=to_tensor(rewards),
+        next_observations=to_tensor(next_observations),
+        masks=to_tensor(masks),
+    )

@@ -1,0 +1,223 @@
+"""Adaptation on task grids: returns before and after the inner loop, per task."""
+
+from __future__ import annotations
+
+import csv
+import json
+import pathlib
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import gymnasium as gym
+import numpy as np
+
+from sb3_meta.common.episodes import collect_episodes
+from sb3_meta.common.random import TorchRNG
+from sb3_meta.envs.task_space import check_tasks, get_task_env
+from sb3_meta.envs.vec_task_env import make_task_vec_env
+
+if TYPE_CHECKING:
+    from sb3_meta.maml.maml import MAML
+
+
+def task_grid(
+    low: float | np.ndarray, high: float | np.ndarray, step: float | np.ndarray, dim: int = 2
+) -> np.ndarray:
+    """
+    Regular grid of tasks ``{low, low + step, ..., high}`` per dimension, endpoints included.
+
+    :param low: lower corner (scalar, or one value per dimension)
+    :param high: upper corner, likewise
+    :param step: spacing, likewise
+    :param dim: task dimension when ``low``, ``high`` and ``step`` are all scalars
+    :return: ``[n, d]`` tasks, the first dimension varying slowest; ``task_grid(-2, 2, 0.5)`` is the 81 goals of
+        the paper's navigation figures
+    """
+    arrays = [np.atleast_1d(np.asarray(v, dtype=np.float64)) for v in (low, high, step)]
+    n_dims = max(a.size for a in arrays) if any(a.size > 1 for a in arrays) else dim
+    if n_dims < 1:
+        raise ValueError(f"dim must be at least 1, got {dim}.")
+    try:
+        low_arr, high_arr, step_arr = (np.broadcast_to(a, (n_dims,)) for a in arrays)
+    except ValueError:
+        raise ValueError(f"low, high and step must be scalars or have the same length, got {low!r}, {high!r}, {step!r}.") from None
+    if not (np.all(np.isfinite(low_arr)) and np.all(np.isfinite(high_arr)) and np.all(np.isfinite(step_arr))):
+        raise ValueError("task_grid needs finite low, high and step.")
+    if np.any(step_arr <= 0) or np.any(high_arr < low_arr):
+        raise ValueError(f"task_grid needs step > 0 and high >= low, got low={low!r}, high={high!r}, step={step!r}.")
+    axes = []
+    for lo, hi, st in zip(low_arr, high_arr, step_arr):
+        count = int(np.floor((hi - lo) / st + 1e-9)) + 1
+        axes.append(np.round(lo + st * np.arange(count), 12))
+    mesh = np.meshgrid(*axes, indexing="ij")
+    return np.stack([m.reshape(-1) for m in mesh], axis=-1)
+
+
+@dataclass
+class AdaptationResults:
+    """
+    Per-task returns of a meta-policy before and after adaptation (mean and std over episodes).
+
+    :param tasks: ``[n, d]``
+    :param pre_mean: ``[n]`` mean return of the meta (pre-adaptation) policy
+    :param pre_std: ``[n]``
+    :param post_mean: ``[n]`` mean return of the adapted policy on fresh episodes
+    :param post_std: ``[n]``
+    :param in_distribution: ``[n]`` whether the task lies in the model's training box
+    :param info: how the results were made (episodes, steps, seed...)
+    """
+
+    tasks: np.ndarray
+    pre_mean: np.ndarray
+    pre_std: np.ndarray
+    post_mean: np.ndarray
+    post_std: np.ndarray
+    in_distribution: np.ndarray
+    info: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def adaptation_gain(self) -> np.ndarray:
+        """``post_mean - pre_mean``: negative where the policy adapted negatively."""
+        return self.post_mean - self.pre_mean
+
+    def __len__(self) -> int:
+        return len(self.tasks)
+
+    def summary(self) -> dict[str, float]:
+        """:return: mean pre/post returns and gain, overall and in/out of the training box."""
+        out: dict[str, float] = {}
+        for name, selection in (("all", slice(None)), ("in", self.in_distribution), ("out", ~self.in_distribution)):
+            if np.any(np.ones(len(self), dtype=bool)[selection]):
+                out[f"{name}/pre_mean"] = float(np.mean(self.pre_mean[selection]))
+                out[f"{name}/post_mean"] = float(np.mean(self.post_mean[selection]))
+                out[f"{name}/adaptation_gain"] = float(np.mean(self.adaptation_gain[selection]))
+        return out
+
+    def _columns(self) -> dict[str, np.ndarray]:
+        columns = {f"task_{i}": self.tasks[:, i] for i in range(self.tasks.shape[1])}
+        columns.update(
+            pre_mean=self.pre_mean,
+            pre_std=self.pre_std,
+            post_mean=self.post_mean,
+            post_std=self.post_std,
+            adaptation_gain=self.adaptation_gain,
+            in_distribution=self.in_distribution.astype(int),
+        )
+        return columns
+
+    def save(self, path: str | pathlib.Path) -> pathlib.Path:
+        """Write the results as CSV or JSON, chosen by the suffix of ``path``; :return: the path."""
+        path = pathlib.Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        columns = self._columns()
+        if path.suffix == ".csv":
+            with open(path, "w", newline="") as handle:
+                writer = csv.writer(handle)
+                writer.writerow(columns)
+                writer.writerows(zip(*(c.tolist() for c in columns.values())))
+        elif path.suffix == ".json":
+            payload = {name: c.tolist() for name, c in columns.items()}
+            payload["info"] = self.info
+            path.write_text(json.dumps(payload, indent=2))
+        else:
+            raise ValueError(f"Save results to a .csv or .json file, got {str(path)!r}.")
+        return path
+
+    @classmethod
+    def load(cls, path: str | pathlib.Path) -> AdaptationResults:
+        """Read results written by :meth:`save` (CSV or JSON)."""
+        path = pathlib.Path(path)
+        if not path.exists():
+            raise ValueError(f"No results file at {str(path)!r}.")
+        info: dict[str, Any] = {}
+        if path.suffix == ".csv":
+            with open(path, newline="") as handle:
+                rows = list(csv.reader(handle))
+            if not rows:
+                raise ValueError(f"{str(path)!r} is empty.")
+            header, values = rows[0], np.array(rows[1:], dtype=np.float64).reshape(-1, len(rows[0]))
+            columns = {name: values[:, i] for i, name in enumerate(header)}
+        elif path.suffix == ".json":
+            payload = json.loads(path.read_text())
+            info = payload.pop("info", {})
+            columns = {name: np.asarray(v, dtype=np.float64) for name, v in payload.items()}
+        else:
+            raise ValueError(f"Results files are .csv or .json, got {str(path)!r}.")
+        task_names = sorted((n for n in columns if n.startswith("task_")), key=lambda n: int(n.split("_")[1]))
+        required = {"pre_mean", "pre_std", "post_mean", "post_std", "in_distribution"}
+        if not task_names or not required <= set(columns):
+            raise ValueError(f"{str(path)!r} is not an AdaptationResults file (missing {sorted(required - set(columns))}).")
+        return cls(
+            tasks=np.stack([columns[n] for n in task_names], axis=-1),
+            pre_mean=columns["pre_mean"],
+            pre_std=columns["pre_std"],
+            post_mean=columns["post_mean"],
+            post_std=columns["post_std"],
+            in_distribution=columns["in_distribution"].astype(bool),
+            info=info,
+        )
+
+
+def evaluate_adaptation(
+    model: MAML,
+    env: gym.Env | str | None,
+    tasks: Any,
+    n_episodes: int = 20,
+    num_steps: int = 1,
+    seed: int | None = None,
+    max_tasks_per_batch: int = 100,
+) -> AdaptationResults:
+    """
+    Evaluate the final meta-policy on each task: pre-adaptation returns on ``n_episodes`` episodes, which are
+    also the data of the first inner step; ``num_steps`` inner steps; post-adaptation returns on ``n_episodes``
+    fresh episodes. All tasks of a batch are evaluated in one batched pass.
+
+    :param model: a trained :class:`~sb3_meta.MAML`
+    :param env: the task env (id or instance; its wrappers' samplers are ignored), ``None`` for the model's
+    :param tasks: ``[n, d]`` tasks, e.g. from :func:`task_grid`; tasks outside the training box are allowed
+    :param n_episodes: episodes per task per inner step, and for the post-adaptation estimate
+    :param num_steps: inner steps (0 evaluates the meta-policy twice)
+    :param seed: seed of the action noise and env resets (the model's own generator is left untouched)
+    :param max_tasks_per_batch: tasks evaluated together (bounds memory)
+    :return: the per-task results
+    """
+    from sb3_meta.maml.maml import MAML
+
+    if not isinstance(model, MAML):
+        raise ValueError(f"evaluate_adaptation needs a sb3_meta MAML model, got {type(model).__name__}.")
+    if n_episodes < 1 or num_steps < 0 or max_tasks_per_batch < 1:
+        raise ValueError(f"Need n_episodes >= 1, num_steps >= 0 and max_tasks_per_batch >= 1, got {n_episodes}, {num_steps}, {max_tasks_per_batch}.")
+    if isinstance(env, str):
+        env = gym.make(env)
+    vec_env = make_task_vec_env(env) if env is not None else model._require_vec_env()
+    if env is not None:
+        get_task_env(env)
+    tasks = check_tasks(tasks, vec_env.task_space)
+    rng = TorchRNG(seed)
+    stats: dict[str, list[np.ndarray]] = {"pre_mean": [], "pre_std": [], "post_mean": [], "post_std": []}
+    for start in range(0, len(tasks), max_tasks_per_batch):
+        chunk = tasks[start : start + max_tasks_per_batch]
+        if num_steps > 0:
+            result = model.adapt_to_tasks(chunk, n_episodes, num_steps, vec_env=vec_env, rng=rng)
+            assert result is not None
+            inner_data, adapted = result
+            pre = inner_data[0][0]
+            policy_fn = model._policy_fn(adapted)
+        else:
+            policy_fn = model._policy_fn(None)
+            pre = collect_episodes(vec_env, policy_fn, chunk, n_episodes, rng.generator, model.device, seed=rng.integers())
+        post = collect_episodes(vec_env, policy_fn, chunk, n_episodes, rng.generator, model.device, seed=rng.integers())
+        assert pre is not None and post is not None
+        for prefix, batch in (("pre", pre), ("post", post)):
+            returns = batch.episode_returns().cpu().numpy()
+            stats[f"{prefix}_mean"].append(returns.mean(axis=1))
+            stats[f"{prefix}_std"].append(returns.std(axis=1))
+    box = model.sampler.task_space
+    assert box is not None
+    in_distribution = np.all((tasks >= box.low) & (tasks <= box.high), axis=tuple(range(1, tasks.ndim)))
+    return AdaptationResults(
+        tasks=tasks.reshape(len(tasks), -1),
+        **{name: np.concatenate(values) for name, values in stats.items()},
+        in_distribution=in_distribution,
+        info={"n_episodes": n_episodes, "num_steps": num_steps, "seed": seed, "training_box": [box.low.tolist(), box.high.tolist()]},
+    )

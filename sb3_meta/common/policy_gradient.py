@@ -1,0 +1,53 @@
+"""Losses of MAML-TRPO on padded episode batches, per task.
+
+Averaging follows pytorch-maml-rl: a quantity is summed over an episode's steps and divided by its length,
+then averaged over episodes; MAML then averages over tasks.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch as th
+
+
+def gaussian_log_prob(mean: th.Tensor, log_std: th.Tensor, actions: th.Tensor) -> th.Tensor:
+    """:return: log-density of ``actions`` under ``N(mean, exp(log_std)**2)``, summed over the last dimension."""
+    log_std = log_std.expand_as(mean)
+    return (-0.5 * ((actions - mean) / log_std.exp()) ** 2 - log_std - 0.5 * math.log(2 * math.pi)).sum(dim=-1)
+
+
+def gaussian_kl(mean_p: th.Tensor, log_std_p: th.Tensor, mean_q: th.Tensor, log_std_q: th.Tensor) -> th.Tensor:
+    """:return: ``KL(p || q)`` of diagonal Gaussians, summed over the last dimension."""
+    log_std_p = log_std_p.expand_as(mean_p)
+    log_std_q = log_std_q.expand_as(mean_q)
+    var_ratio = th.exp(2 * (log_std_p - log_std_q))
+    return (log_std_q - log_std_p + 0.5 * (var_ratio + ((mean_p - mean_q) / log_std_q.exp()) ** 2) - 0.5).sum(dim=-1)
+
+
+def episode_mean(values: th.Tensor, masks: th.Tensor) -> th.Tensor:
+    """
+    :param values: ``[..., n_episodes, horizon]``
+    :param masks: same shape
+    :return: ``[...]``: mean over episodes of (sum over real steps / episode length)
+    """
+    lengths = masks.sum(dim=-1).clamp(min=1.0)
+    return ((values * masks).sum(dim=-1) / lengths).mean(dim=-1)
+
+
+def reinforce_loss(log_probs: th.Tensor, advantages: th.Tensor, masks: th.Tensor) -> th.Tensor:
+    """
+    Inner-loop loss, the vanilla policy gradient (Williams, 1992): ``-mean_i (1/T_i) sum_t log pi(a_t|s_t) A_t``.
+
+    :return: one loss per leading index (task)
+    """
+    return -episode_mean(log_probs * advantages, masks)
+
+
+def surrogate_loss(log_probs: th.Tensor, old_log_probs: th.Tensor, advantages: th.Tensor, masks: th.Tensor) -> th.Tensor:
+    """
+    TRPO surrogate (Schulman et al., 2015): ``-mean_i (1/T_i) sum_t exp(log pi - log pi_old) A_t``.
+
+    :return: one loss per leading index (task)
+    """
+    return -episode_mean(th.exp(log_probs - old_log_probs) * advantages, masks)

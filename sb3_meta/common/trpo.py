@@ -1,0 +1,91 @@
+"""Pieces of the TRPO outer step: parameter flattening, the Gaussian Fisher-vector product and the
+backtracking line search (Schulman et al., 2015)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import torch as th
+from torch.func import jvp, vjp
+
+Params = dict[str, th.Tensor]
+
+
+def flatten_params(tensors: Sequence[th.Tensor], n_batch_dims: int = 0) -> th.Tensor:
+    """:return: the tensors flattened (after ``n_batch_dims`` leading dims) and concatenated."""
+    return th.cat([t.reshape(*t.shape[:n_batch_dims], -1) for t in tensors], dim=-1)
+
+
+def unflatten_params(vector: th.Tensor, like: Params) -> Params:
+    """:return: ``vector`` split and reshaped like the tensors of ``like``."""
+    out, offset = {}, 0
+    for name, tensor in like.items():
+        out[name] = vector[offset : offset + tensor.numel()].view_as(tensor)
+        offset += tensor.numel()
+    return out
+
+
+def gaussian_fisher_product(
+    distribution_fn: Callable[[Params], tuple[th.Tensor, th.Tensor]], params: Params, step_weights: th.Tensor
+) -> Callable[[Params], Params]:
+    """
+    Fisher-vector product ``F u = J^T D J u`` of a diagonal-Gaussian policy, where ``J`` is the Jacobian of the
+    distribution parameters ``(mean, log_std)`` and ``D = diag(w / sigma**2, 2 w)`` with per-step weights ``w``.
+    This equals the Hessian of ``sum_steps w KL(pi_new || pi_params)`` at ``pi_new = pi_params`` exactly: there the
+    KL's gradient vanishes, so only this Gauss-Newton term remains (Martens, 2014, sec. 9).
+
+    :param distribution_fn: parameters -> mean ``[..., act_dim]`` and log-std (broadcastable to the mean)
+    :param params: the point of the product (no gradient needed)
+    :param step_weights: weights of the KL's average, shaped like the mean without its last dimension
+    :return: a function mapping a tangent (same structure as ``params``) to ``F u``
+    """
+    (mean, log_std), pullback = vjp(distribution_fn, params)
+    mean_weights = step_weights.unsqueeze(-1) * th.exp(-2 * log_std.detach())
+
+    def product(tangent: Params) -> Params:
+        _, (d_mean, d_log_std) = jvp(distribution_fn, (params,), (tangent,))
+        log_std_weights = (2 * step_weights.unsqueeze(-1)).expand_as(d_mean).sum_to_size(d_log_std.shape)
+        (out,) = pullback((mean_weights * d_mean, log_std_weights * d_log_std))
+        return out
+
+    return product
+
+
+@dataclass(frozen=True)
+class LineSearchResult:
+    """Outcome of :func:`backtracking_line_search`."""
+
+    accepted: bool
+    step_fraction: float
+    n_steps: int
+    loss: float
+    kl: float
+
+
+def backtracking_line_search(
+    evaluate: Callable[[float], tuple[float, float]],
+    old_loss: float,
+    target_kl: float,
+    shrinking_factor: float = 0.8,
+    max_iter: int = 15,
+) -> LineSearchResult:
+    """
+    Try the step fractions ``1, c, c**2, ...`` and accept the first one whose loss is finite and lower than
+    ``old_loss`` and whose KL is finite and at most ``target_kl``.
+
+    :param evaluate: step fraction -> (loss, KL) at ``theta + fraction * full_step``
+    :param old_loss: loss at ``theta``
+    :param target_kl: KL bound
+    :param shrinking_factor: ``c``
+    :param max_iter: number of fractions tried
+    :return: the accepted fraction, or ``accepted=False`` (keep ``theta``) when none qualifies
+    """
+    fraction = 1.0
+    for step in range(1, max_iter + 1):
+        loss, kl = evaluate(fraction)
+        if math.isfinite(loss) and math.isfinite(kl) and loss < old_loss and kl <= target_kl:
+            return LineSearchResult(True, fraction, step, loss, kl)
+        fraction *= shrinking_factor
+    return LineSearchResult(False, 0.0, max_iter, old_loss, 0.0)

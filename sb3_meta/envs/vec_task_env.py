@@ -1,0 +1,160 @@
+"""Vectorised task environments: many sub-envs, each holding its own task, stepped together.
+
+MAML collects every episode of a meta-iteration through this interface, so an env family only has to provide
+either a fast batched implementation (``unwrapped.make_vec_env()``, as the navigation env does) or nothing, in
+which case :class:`SequentialTaskVecEnv` steps copies of the env one by one.
+"""
+
+from __future__ import annotations
+
+import copy
+from abc import ABC, abstractmethod
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.wrappers import OrderEnforcing, PassiveEnvChecker, TimeLimit
+from stable_baselines3.common.monitor import Monitor
+
+from sb3_meta.envs.task_space import check_tasks, get_task_env
+
+
+class TaskVecEnv(ABC):
+    """
+    ``n`` sub-envs with one task each; episodes last at most ``horizon`` steps.
+
+    After ``reset(tasks)``, ``step(actions)`` takes actions for all ``n`` sub-envs. A sub-env whose episode has
+    ended keeps returning its last observation and a zero reward; the collector masks those steps out.
+    """
+
+    observation_space: spaces.Box
+    action_space: spaces.Box
+    task_space: spaces.Box
+    horizon: int
+
+    @abstractmethod
+    def reset(self, tasks: np.ndarray, seed: int | None = None) -> np.ndarray:
+        """
+        :param tasks: ``[n, *task_shape]``, one task per sub-env
+        :param seed: seed for the sub-envs' resets
+        :return: first observations ``[n, *obs_shape]``
+        """
+
+    @abstractmethod
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """
+        :param actions: ``[n, *action_shape]`` (unclipped; the env clips as its single-env version does)
+        :return: observations, rewards, terminated, truncated, each with leading dimension ``n``
+        """
+
+    def close(self) -> None:
+        """Release the sub-envs."""
+
+
+class SequentialTaskVecEnv(TaskVecEnv):
+    """
+    The generic fallback: copies of a task env stepped one after the other.
+
+    :param env: the task env to copy (its wrappers included)
+    :param horizon: maximum episode length
+    """
+
+    def __init__(self, env: gym.Env, horizon: int) -> None:
+        self._template = env
+        self.observation_space = env.observation_space  # type: ignore[assignment]
+        self.action_space = env.action_space  # type: ignore[assignment]
+        self.task_space = get_task_env(env).task_space
+        self.horizon = horizon
+        self._envs: list[gym.Env] = []
+        self._done = np.zeros(0, dtype=bool)
+        self._last_obs = np.zeros((0, *self.observation_space.shape), dtype=self.observation_space.dtype)
+
+    def _make_copy(self) -> gym.Env:
+        spec = self._template.spec
+        if spec is not None:
+            return gym.make(spec)
+        return copy.deepcopy(self._template)
+
+    def reset(self, tasks: np.ndarray, seed: int | None = None) -> np.ndarray:
+        tasks = check_tasks(tasks, self.task_space)
+        while len(self._envs) < len(tasks):
+            self._envs.append(self._make_copy())
+        observations = []
+        for index, task in enumerate(tasks):
+            env = self._envs[index]
+            get_task_env(env).set_task(task)
+            obs, _ = env.reset(seed=None if seed is None else seed + index)
+            observations.append(obs)
+        self._n = len(tasks)
+        self._done = np.zeros(self._n, dtype=bool)
+        self._last_obs = np.array(observations)
+        return self._last_obs.copy()
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        rewards = np.zeros(self._n)
+        terminated = np.zeros(self._n, dtype=bool)
+        truncated = np.zeros(self._n, dtype=bool)
+        for index in np.flatnonzero(~self._done):
+            obs, reward, term, trunc, _ = self._envs[index].step(actions[index])
+            self._last_obs[index] = obs
+            rewards[index], terminated[index], truncated[index] = reward, term, trunc
+        self._done |= terminated | truncated
+        return self._last_obs.copy(), rewards, terminated, truncated
+
+    def close(self) -> None:
+        for env in self._envs:
+            env.close()
+        self._envs = []
+
+
+# Wrappers that change nothing a batched implementation would have to reproduce.
+_TRANSPARENT_WRAPPERS: tuple[type, ...] = (OrderEnforcing, PassiveEnvChecker, Monitor)
+
+
+def find_horizon(env: gym.Env) -> int:
+    """
+    :param env: a task env, possibly wrapped
+    :return: the episode horizon: the smallest of the unwrapped env's ``max_episode_steps`` and any ``TimeLimit``
+    """
+    limits = []
+    current = env
+    while True:
+        if isinstance(current, TimeLimit):
+            limits.append(current._max_episode_steps)
+        if not isinstance(current, gym.Wrapper):
+            break
+        current = current.env
+    own = getattr(current, "max_episode_steps", None)
+    if own is not None:
+        limits.append(own)
+    if env.spec is not None and env.spec.max_episode_steps is not None:
+        limits.append(env.spec.max_episode_steps)
+    if not limits:
+        raise ValueError(
+            f"{env!r} has no episode horizon: wrap it in gymnasium.wrappers.TimeLimit or register it with "
+            "max_episode_steps."
+        )
+    return int(min(limits))
+
+
+def make_task_vec_env(env: gym.Env) -> TaskVecEnv:
+    """
+    Build the vectorised env MAML collects with: the env's own batched implementation when its wrappers
+    change nothing (see ``_TRANSPARENT_WRAPPERS``), else copies of ``env`` stepped one by one.
+
+    :param env: a task env, possibly wrapped
+    :return: the vectorised env
+    """
+    task_env = get_task_env(env)
+    horizon = find_horizon(env)
+    current = env
+    transparent = True
+    while isinstance(current, gym.Wrapper):
+        known = isinstance(current, (*_TRANSPARENT_WRAPPERS, TimeLimit))
+        transparent = transparent and (known or getattr(current, "is_task_sampler_wrapper", False))
+        current = current.env
+    make_batched = getattr(task_env, "make_vec_env", None)
+    if transparent and callable(make_batched):
+        vec_env: TaskVecEnv = make_batched(horizon=horizon)
+        return vec_env
+    return SequentialTaskVecEnv(env, horizon)

@@ -1,0 +1,100 @@
+"""Policies for MAML: a diagonal-Gaussian MLP whose parameters can be swapped functionally."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.distributions import DiagGaussianDistribution
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.torch_layers import create_mlp
+from torch import nn
+from torch.func import functional_call
+
+Params = dict[str, th.Tensor]
+
+
+class MetaPolicy(BasePolicy):
+    """
+    Gaussian MLP policy of pytorch-maml-rl: ``mean = MLP(obs)``, a state-independent log-std that is a
+    parameter (adapted in the inner loop too), Xavier-uniform weights and zero biases.
+
+    ``forward(obs)`` returns ``(mean, log_std)``; :meth:`distribution_params` evaluates it with any
+    parameter dict (``torch.func.functional_call``), batched over tasks when the parameters carry a task axis.
+
+    :param observation_space: observation space
+    :param action_space: action space (Box)
+    :param net_arch: hidden layer sizes
+    :param activation_fn: activation function
+    :param log_std_init: initial log standard deviation
+    :param normalize_images: unused (vector observations); kept for SB3's signature
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Space,
+        net_arch: list[int] | tuple[int, ...] = (64, 64),
+        activation_fn: type[nn.Module] = nn.Tanh,
+        log_std_init: float = 0.0,
+        normalize_images: bool = True,
+    ) -> None:
+        if not isinstance(action_space, spaces.Box):
+            raise ValueError(f"MetaPolicy needs a Box action space, got {action_space!r}.")
+        super().__init__(observation_space, action_space, normalize_images=normalize_images)
+        self.net_arch = list(net_arch)
+        self.activation_fn = activation_fn
+        self.log_std_init = log_std_init
+        obs_dim = int(np.prod(observation_space.shape))  # type: ignore[arg-type]
+        act_dim = int(np.prod(action_space.shape))
+        self.mean_net = nn.Sequential(*create_mlp(obs_dim, act_dim, self.net_arch, activation_fn))
+        self.log_std = nn.Parameter(th.full((act_dim,), float(log_std_init)))
+        for module in self.mean_net.modules():
+            if isinstance(module, nn.Linear):
+                nn.init.xavier_uniform_(module.weight)
+                nn.init.zeros_(module.bias)
+        self.action_dist = DiagGaussianDistribution(act_dim)
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(net_arch=self.net_arch, activation_fn=self.activation_fn, log_std_init=self.log_std_init)
+        return data
+
+    def forward(self, obs: th.Tensor) -> tuple[th.Tensor, th.Tensor]:  # type: ignore[override]
+        """:return: mean ``[..., act_dim]`` and log-std ``[act_dim]`` of the action distribution."""
+        flat = obs.float().flatten(start_dim=obs.dim() - len(self.observation_space.shape))  # type: ignore[arg-type]
+        return self.mean_net(flat), self.log_std
+
+    def meta_parameters(self) -> Params:
+        """:return: the parameters MAML adapts and meta-learns, by name."""
+        return dict(self.named_parameters())
+
+    def distribution_params(self, params: Params, obs: th.Tensor, batched: bool = False) -> tuple[th.Tensor, th.Tensor]:
+        """
+        Evaluate the policy with parameters ``params``.
+
+        :param params: parameter dict; with ``batched=True`` each tensor has a leading task axis
+        :param obs: ``[n_tasks, ...]`` when batched, else any leading shape
+        :return: mean and log-std
+        """
+        if not batched:
+            return functional_call(self, params, (obs,), tie_weights=False)
+        mean, log_std = th.func.vmap(lambda p, o: functional_call(self, p, (o,), tie_weights=False))(params, obs)
+        # [n_tasks, act_dim] -> [n_tasks, 1, ..., 1, act_dim] so that it broadcasts against the mean
+        return mean, log_std.reshape(log_std.shape[0], *([1] * (mean.dim() - 2)), log_std.shape[-1])
+
+    def get_distribution(self, obs: th.Tensor) -> DiagGaussianDistribution:
+        """:return: a new SB3 distribution object (not the shared ``self.action_dist``)."""
+        mean, log_std = self(obs)
+        return DiagGaussianDistribution(mean.shape[-1]).proba_distribution(mean, log_std)
+
+    def _predict(self, observation: th.Tensor, deterministic: bool = False) -> th.Tensor:
+        mean, log_std = self(observation)
+        if deterministic:
+            return mean
+        return mean + log_std.exp() * th.randn_like(mean)
+
+
+MlpPolicy = MetaPolicy

@@ -1,0 +1,109 @@
+"""The task-sampler protocol: how the tasks of each meta-iteration are chosen.
+
+A :class:`TaskSampler` is configuration plus the state it learns (RNG, particles, discriminator...). It is
+bound to a task box once, either its own ``low``/``high`` or the env's ``task_space``. MAML talks to it through a
+:class:`~sb3_meta.samplers.wrappers.TaskSamplerWrapper` around the task env:
+
+``tasks = sample_tasks(n)`` -> MAML collects pre/post-adaptation episodes -> ``update(tasks, pre, post)``.
+
+A new sampler subclasses :class:`TaskSampler`, implements ``_setup``, ``sample_tasks`` and maybe ``update``,
+and lists in ``torch_state_names`` the attributes whose ``state_dict`` MAML must save.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from gymnasium import spaces
+
+from sb3_meta.envs.task_space import make_task_space
+
+if TYPE_CHECKING:
+    from sb3_meta.common.episodes import EpisodeBatch
+
+
+class TaskSampler(ABC):
+    """
+    Base class of task samplers.
+
+    :param low: lower bound of the box tasks are drawn from (scalar or array); ``None`` uses the env's
+        ``task_space``
+    :param high: upper bound, likewise
+    """
+
+    def __init__(self, low: float | np.ndarray | None = None, high: float | np.ndarray | None = None) -> None:
+        if (low is None) != (high is None):
+            raise ValueError("Pass both `low` and `high` to a task sampler, or neither (to use the env's task_space).")
+        self.low = low
+        self.high = high
+        self.task_space: spaces.Box | None = None
+        self.rng: np.random.Generator | None = None
+
+    @property
+    def is_bound(self) -> bool:
+        """Whether the sampler knows its task box."""
+        return self.task_space is not None
+
+    def bind(self, env_task_space: spaces.Box) -> None:
+        """
+        Fix the task box: ``[low, high]`` if given, else the env's ``task_space``; builds the learned state.
+
+        :param env_task_space: the env's task space
+        """
+        if not isinstance(env_task_space, spaces.Box):
+            raise ValueError(f"Task samplers need a Box task space, got {env_task_space!r}.")
+        if self.is_bound:
+            assert self.task_space is not None
+            if self.task_space.shape != env_task_space.shape:
+                raise ValueError(
+                    f"This {type(self).__name__} samples tasks of shape {self.task_space.shape}, but the env's tasks "
+                    f"have shape {env_task_space.shape}."
+                )
+            return
+        if self.low is None:
+            self.task_space = make_task_space(env_task_space.low, env_task_space.high, env_task_space.shape)
+        else:
+            self.task_space = make_task_space(self.low, self.high, env_task_space.shape)  # type: ignore[arg-type]
+        self._setup()
+
+    def seed(self, seed: int | None = None) -> None:
+        """Reset the sampler's random generator."""
+        self.rng = np.random.default_rng(seed)
+
+    def _setup(self) -> None:
+        """Build the state that depends on the task box (networks, particles); nothing for uniform sampling."""
+
+    def _check_ready(self) -> spaces.Box:
+        if self.task_space is None:
+            raise RuntimeError(f"{type(self).__name__} is not bound to a task space; wrap an env with it first.")
+        if self.rng is None:
+            self.seed()
+        return self.task_space
+
+    @abstractmethod
+    def sample_tasks(self, n: int) -> np.ndarray:
+        """
+        :param n: number of tasks
+        :return: ``[n, *task_shape]`` float64 tasks
+        """
+
+    def update(self, tasks: np.ndarray, pre_episodes: EpisodeBatch, post_episodes: EpisodeBatch) -> dict[str, Any]:
+        """
+        Feedback after a meta-iteration (curriculum learning).
+
+        :param tasks: the tasks returned by the last ``sample_tasks``
+        :param pre_episodes: pre-adaptation episodes of those tasks
+        :param post_episodes: post-adaptation episodes of those tasks
+        :return: statistics to log (key -> number)
+        """
+        return {}
+
+    def torch_state_names(self) -> list[str]:
+        """:return: attributes of this sampler with a ``state_dict`` that must be saved with the model."""
+        return []
+
+    def __repr__(self) -> str:
+        box = "env task_space" if self.low is None else f"[{self.low}, {self.high}]"
+        return f"{type(self).__name__}({box})"
