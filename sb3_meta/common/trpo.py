@@ -8,7 +8,6 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import torch as th
-from torch.func import jvp, vjp
 
 Params = dict[str, th.Tensor]
 
@@ -36,19 +35,27 @@ def gaussian_fisher_product(
     This equals the Hessian of ``sum_steps w KL(pi_new || pi_params)`` at ``pi_new = pi_params`` exactly: there the
     KL's gradient vanishes, so only this Gauss-Newton term remains (Martens, 2014, sec. 9).
 
+    The graph of ``J^T z`` is built once; each product then runs ``J u = d<J^T z, u>/dz`` and ``J^T (D J u)``
+    through the cached graphs, without recomputing the forward pass.
+
     :param distribution_fn: parameters -> mean ``[..., act_dim]`` and log-std (broadcastable to the mean)
-    :param params: the point of the product (no gradient needed)
+    :param params: the point of the product
     :param step_weights: weights of the KL's average, shaped like the mean without its last dimension
     :return: a function mapping a tangent (same structure as ``params``) to ``F u``
     """
-    (mean, log_std), pullback = vjp(distribution_fn, params)
+    leaves = [p.detach().requires_grad_(True) for p in params.values()]
+    mean, log_std = distribution_fn(dict(zip(params, leaves)))
+    dummies = (th.zeros_like(mean, requires_grad=True), th.zeros_like(log_std, requires_grad=True))
+    transposed = th.autograd.grad((mean, log_std), leaves, grad_outputs=dummies, create_graph=True)
     mean_weights = step_weights.unsqueeze(-1) * th.exp(-2 * log_std.detach())
+    log_std_weights = (2 * step_weights.unsqueeze(-1)).expand_as(mean).sum_to_size(log_std.shape)
 
     def product(tangent: Params) -> Params:
-        _, (d_mean, d_log_std) = jvp(distribution_fn, (params,), (tangent,))
-        log_std_weights = (2 * step_weights.unsqueeze(-1)).expand_as(d_mean).sum_to_size(d_log_std.shape)
-        (out,) = pullback((mean_weights * d_mean, log_std_weights * d_log_std))
-        return out
+        d_mean, d_log_std = th.autograd.grad(transposed, dummies, grad_outputs=list(tangent.values()), retain_graph=True)
+        out = th.autograd.grad(
+            (mean, log_std), leaves, grad_outputs=(mean_weights * d_mean, log_std_weights * d_log_std), retain_graph=True
+        )
+        return dict(zip(params, out))
 
     return product
 

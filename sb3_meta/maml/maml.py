@@ -542,7 +542,7 @@ class MAML(BaseAlgorithm):
             direction = conjugate_gradient_solver(hessian_vector_product, -gradient, max_iter=self.cg_max_steps)
         # CG's iterate satisfies d^T H d = d^T b (Galerkin condition), saving one Hessian-vector product.
         curvature = float(th.dot(direction, -gradient))
-        old_loss = float(loss)
+        old_loss = float(loss.detach())
         if not (np.isfinite(curvature) and curvature > 0):
             return {"train/surrogate_loss": old_loss, "train/kl": 0.0, "train/surrogate_improvement": 0.0,
                     "train/line_search_steps": 0, "train/is_line_search_success": 0.0}

@@ -64,7 +64,7 @@ class MetaPolicy(BasePolicy):
 
     def forward(self, obs: th.Tensor) -> tuple[th.Tensor, th.Tensor]:  # type: ignore[override]
         """:return: mean ``[..., act_dim]`` and log-std ``[act_dim]`` of the action distribution."""
-        flat = obs.float().flatten(start_dim=obs.dim() - len(self.observation_space.shape))  # type: ignore[arg-type]
+        flat = obs.to(self.log_std.dtype).flatten(start_dim=obs.dim() - len(self.observation_space.shape))  # type: ignore[arg-type]
         return self.mean_net(flat), self.log_std
 
     def meta_parameters(self) -> Params:
@@ -81,9 +81,42 @@ class MetaPolicy(BasePolicy):
         """
         if not batched:
             return functional_call(self, params, (obs,), tie_weights=False)
-        mean, log_std = th.func.vmap(lambda p, o: functional_call(self, p, (o,), tie_weights=False))(params, obs)
+        n_tasks = obs.shape[0]
+        flat = obs.to(params["log_std"].dtype).reshape(n_tasks, -1, *self.observation_space.shape)  # type: ignore[misc]
+        flat = flat.flatten(start_dim=2)
+        if self._is_plain_mlp:
+            mean = self._batched_mlp(params, flat)
+        else:
+            mean = th.func.vmap(lambda p, o: functional_call(self.mean_net, p, (o,), tie_weights=False))(
+                {k.removeprefix("mean_net."): v for k, v in params.items() if k.startswith("mean_net.")}, flat
+            )
+        mean = mean.reshape(*obs.shape[: obs.dim() - len(self.observation_space.shape)], mean.shape[-1])  # type: ignore[arg-type]
+        log_std = params["log_std"]
         # [n_tasks, act_dim] -> [n_tasks, 1, ..., 1, act_dim] so that it broadcasts against the mean
-        return mean, log_std.reshape(log_std.shape[0], *([1] * (mean.dim() - 2)), log_std.shape[-1])
+        return mean, log_std.reshape(n_tasks, *([1] * (mean.dim() - 2)), log_std.shape[-1])
+
+    @property
+    def _is_plain_mlp(self) -> bool:
+        """Whether ``mean_net`` is Linear layers and parameter-free activations only."""
+        return all(isinstance(m, nn.Linear) or not any(True for _ in m.parameters()) for m in self.mean_net)
+
+    def _batched_mlp(self, params: Params, obs: th.Tensor) -> th.Tensor:
+        """
+        ``mean_net`` with one weight set per task, as batched matrix products: the same maths as ``vmap`` over
+        ``functional_call``, but its double-backward (the TRPO step's hot path) is about 10% faster.
+
+        :param params: task-batched parameters
+        :param obs: ``[n_tasks, n, obs_dim]``
+        :return: ``[n_tasks, n, act_dim]``
+        """
+        hidden = obs
+        for index, module in enumerate(self.mean_net):
+            if isinstance(module, nn.Linear):
+                weight, bias = params[f"mean_net.{index}.weight"], params[f"mean_net.{index}.bias"]
+                hidden = th.baddbmm(bias.unsqueeze(1), hidden, weight.transpose(1, 2))
+            else:
+                hidden = module(hidden)
+        return hidden
 
     def get_distribution(self, obs: th.Tensor) -> DiagGaussianDistribution:
         """:return: a new SB3 distribution object (not the shared ``self.action_dist``)."""

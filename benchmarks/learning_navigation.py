@@ -1,0 +1,69 @@
+"""Learning benchmark: MAML-TRPO on Navigation2D with the reference hyperparameters.
+
+Trains one model per seed for ``--iterations`` meta-iterations (20 tasks x 20 episodes x 100 steps), then
+evaluates the final policy on fresh tasks from the training distribution (one inner step on 20 episodes, then
+20 fresh episodes) and prints pre/post-adaptation returns per seed and their mean and spread.
+
+    python benchmarks/learning_navigation.py --seeds 0 1 2 --iterations 100
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import statistics
+import time
+
+import numpy as np
+import torch as th
+
+import sb3_meta
+from benchmarks.common import command_line, machine_line, print_table
+
+
+def train_for_iterations(model: sb3_meta.MAML, iterations: int) -> None:
+    """Run exactly ``iterations`` meta-iterations (timesteps per iteration vary with early goal reaching)."""
+    for _ in range(iterations):
+        model.learn(total_timesteps=1, reset_num_timesteps=False)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--iterations", type=int, default=100)
+    parser.add_argument("--sampler", choices=["uniform"], default="uniform")
+    parser.add_argument("--eval-tasks", type=int, default=40)
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--output", type=pathlib.Path, default=pathlib.Path("benchmarks/results/learning_navigation.json"))
+    args = parser.parse_args()
+    th.set_num_threads(args.threads)
+
+    eval_tasks = np.random.default_rng(12345).uniform(-0.5, 0.5, size=(args.eval_tasks, 2))
+    rows, records = [], []
+    for seed in args.seeds:
+        model = sb3_meta.MAML("MlpPolicy", "sb3_meta/Navigation2D-v0", seed=seed, device="cpu")
+        start = time.perf_counter()
+        train_for_iterations(model, args.iterations)
+        seconds = time.perf_counter() - start
+        results = sb3_meta.evaluate_adaptation(model, "sb3_meta/Navigation2D-v0", eval_tasks, n_episodes=20, num_steps=1, seed=1000 + seed)
+        pre, post = float(results.pre_mean.mean()), float(results.post_mean.mean())
+        records.append({"seed": seed, "pre": pre, "post": post, "gain": post - pre, "seconds_per_iteration": seconds / args.iterations})
+        rows.append([str(seed), f"{pre:.2f}", f"{post:.2f}", f"{post - pre:.2f}", f"{seconds / args.iterations:.2f}"])
+        print(f"seed {seed}: pre {pre:.2f} post {post:.2f} ({seconds:.0f} s)", flush=True)
+
+    for key in ("pre", "post", "gain"):
+        values = [r[key] for r in records]
+        spread = statistics.stdev(values) if len(values) > 1 else 0.0
+        rows.append([f"mean +- std ({key})", "", "", "", f"{statistics.mean(values):.2f} +- {spread:.2f}"])
+    print()
+    print(f"MAML-TRPO on sb3_meta/Navigation2D-v0, {args.iterations} meta-iterations, {args.eval_tasks} fresh tasks U[-0.5, 0.5]^2")
+    print(machine_line())
+    print(command_line())
+    print_table(["seed", "pre-adaptation", "post-adaptation", "gain", "s / iteration"], rows)
+    args.output.parent.mkdir(parents=True, exist_ok=True)
+    args.output.write_text(json.dumps({"iterations": args.iterations, "records": records}, indent=2))
+
+
+if __name__ == "__main__":
+    main()

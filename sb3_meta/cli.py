@@ -1,0 +1,157 @@
+"""Command line: ``sb3-meta train`` and ``sb3-meta evaluate``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import sys
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch as th
+from stable_baselines3.common.logger import configure
+
+import sb3_meta
+from sb3_meta.common.callbacks import StopTrainingOnMaxIterations
+from sb3_meta.common.evaluation import evaluate_adaptation, task_grid
+from sb3_meta.envs.task_space import get_task_env
+from sb3_meta.samplers.base import TaskSampler
+from sb3_meta.samplers.uniform import Uniform
+
+DEFAULT_ENV = "sb3_meta/Navigation2D-v0"
+SAMPLERS: dict[str, type[TaskSampler]] = {"uniform": Uniform}
+
+
+def _parse_grid(text: str) -> tuple[float, float, float]:
+    try:
+        low, high, step = (float(x) for x in text.split(":"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--grid must be LOW:HIGH:STEP (e.g. -2:2:0.5), got {text!r}") from None
+    return low, high, step
+
+
+def _parse_json_dict(text: str) -> dict[str, Any]:
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as error:
+        raise argparse.ArgumentTypeError(f"expected a JSON object such as '{{\"max_episode_steps\": 50}}': {error}") from None
+    if not isinstance(value, dict):
+        raise argparse.ArgumentTypeError(f"expected a JSON object, got {text!r}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="sb3-meta", description="Meta-RL with learned task curricula for SB3.")
+    parser.add_argument("--version", action="version", version=f"sb3-meta {sb3_meta.__version__}")
+    commands = parser.add_subparsers(dest="command", required=True)
+
+    train = commands.add_parser("train", help="meta-train MAML-TRPO; writes a run folder")
+    train.add_argument("--env", default=DEFAULT_ENV, help=f"task env id (default {DEFAULT_ENV})")
+    train.add_argument("--env-kwargs", type=_parse_json_dict, default={}, help="JSON object of env constructor kwargs")
+    train.add_argument("--sampler", choices=sorted(SAMPLERS), default="uniform", help="training-task sampler")
+    train.add_argument("--iterations", type=int, default=100, help="meta-iterations (the reference trains 500)")
+    train.add_argument("--seed", type=int, default=0)
+    train.add_argument("--run-dir", type=pathlib.Path, default=None, help="output folder (default runs/<env>-<sampler>-seed<seed>-<time>)")
+    train.add_argument("--meta-batch-size", type=int, default=20)
+    train.add_argument("--fast-batch-size", type=int, default=20)
+    train.add_argument("--fast-lr", type=float, default=0.1)
+    train.add_argument("--num-inner-steps", type=int, default=1)
+    train.add_argument("--first-order", action="store_true", help="first-order MAML")
+    train.add_argument("--target-kl", type=float, default=0.01)
+    train.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's choice)")
+    train.add_argument("--device", default="cpu")
+    train.add_argument("--tensorboard", action="store_true", help="also write tensorboard logs to the run folder")
+    train.add_argument("--no-progress-bar", action="store_true")
+    train.add_argument("--verbose", type=int, default=1)
+
+    evaluate = commands.add_parser("evaluate", help="adapt a trained model on a task grid, before and after the inner loop")
+    evaluate.add_argument("run", type=pathlib.Path, help="run folder (with model.zip) or a model .zip")
+    evaluate.add_argument("--grid", type=_parse_grid, default=(-2.0, 2.0, 0.5), help="LOW:HIGH:STEP per task dimension")
+    evaluate.add_argument("--episodes", type=int, default=20)
+    evaluate.add_argument("--steps", type=int, default=1, help="inner steps")
+    evaluate.add_argument("--seed", type=int, default=0)
+    evaluate.add_argument("--env", default=None, help="task env id (default: the run's)")
+    evaluate.add_argument("--env-kwargs", type=_parse_json_dict, default=None)
+    evaluate.add_argument("--output", type=pathlib.Path, default=None, help="results path stem (default RUN/evaluation)")
+    return parser
+
+
+def train(args: argparse.Namespace) -> pathlib.Path:
+    """Meta-train and save ``model.zip``, ``progress.csv`` and ``config.json`` in the run folder."""
+    if args.threads:
+        th.set_num_threads(args.threads)
+    run_dir = args.run_dir or pathlib.Path("runs") / f"{args.env.split('/')[-1]}-{args.sampler}-seed{args.seed}-{time.strftime('%Y%m%d-%H%M%S')}"
+    run_dir.mkdir(parents=True, exist_ok=True)
+    maml_kwargs = {
+        "meta_batch_size": args.meta_batch_size,
+        "fast_batch_size": args.fast_batch_size,
+        "fast_lr": args.fast_lr,
+        "num_inner_steps": args.num_inner_steps,
+        "first_order": args.first_order,
+        "target_kl": args.target_kl,
+    }
+    config = {"env": args.env, "env_kwargs": args.env_kwargs, "sampler": args.sampler, "sampler_kwargs": {},
+              "maml_kwargs": maml_kwargs, "seed": args.seed, "iterations": args.iterations, "version": sb3_meta.__version__}
+    (run_dir / "config.json").write_text(json.dumps(config, indent=2))
+    env = gym.make(args.env, **args.env_kwargs)
+    model = sb3_meta.MAML("MlpPolicy", env, sampler=SAMPLERS[args.sampler](), seed=args.seed, device=args.device,
+                          verbose=args.verbose, **maml_kwargs)
+    formats = ["stdout", "csv"] if args.verbose else ["csv"]
+    if args.tensorboard:
+        formats.append("tensorboard")
+    model.set_logger(configure(str(run_dir), formats))
+    horizon = model._require_vec_env().horizon
+    budget = args.iterations * args.meta_batch_size * args.fast_batch_size * horizon * (args.num_inner_steps + 1)
+    model.learn(budget, callback=StopTrainingOnMaxIterations(args.iterations), progress_bar=not args.no_progress_bar)
+    model.save(run_dir / "model.zip")
+    print(f"Saved the model and its progress.csv to {run_dir}")
+    return run_dir
+
+
+def evaluate(args: argparse.Namespace) -> pathlib.Path:
+    """Adapt on a task grid and write ``evaluation.csv`` / ``evaluation.json``."""
+    model_path = args.run / "model.zip" if args.run.is_dir() else args.run
+    config_path = model_path.parent / "config.json"
+    config = json.loads(config_path.read_text()) if config_path.exists() else {}
+    env_id = args.env or config.get("env", DEFAULT_ENV)
+    env_kwargs = args.env_kwargs if args.env_kwargs is not None else config.get("env_kwargs", {})
+    env = gym.make(env_id, **env_kwargs)
+    model = sb3_meta.MAML.load(model_path, env=env, device="cpu")
+    low, high, step = args.grid
+    tasks = task_grid(low, high, step, dim=int(np.prod(get_task_env(env).task_space.shape)))
+    results = evaluate_adaptation(model, env, tasks, n_episodes=args.episodes, num_steps=args.steps, seed=args.seed)
+    stem = args.output or model_path.parent / "evaluation"
+    results.save(pathlib.Path(f"{stem}.csv"))
+    results.save(pathlib.Path(f"{stem}.json"))
+    print(f"{len(results)} tasks, {args.episodes} episodes, {args.steps} inner step(s)")
+    for key, value in results.summary().items():
+        print(f"  {key:24s} {value:9.2f}")
+    print(f"Wrote {stem}.csv and {stem}.json")
+    return pathlib.Path(f"{stem}.csv")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    # argparse reads "--grid -2:2:0.5" as two options; glue the value to its flag.
+    for index, token in enumerate(argv[:-1]):
+        if token == "--grid":
+            argv[index : index + 2] = [f"--grid={argv[index + 1]}"]
+            break
+    args = build_parser().parse_args(argv)
+    try:
+        if args.command == "train":
+            train(args)
+        else:
+            evaluate(args)
+    except ValueError as error:
+        print(f"sb3-meta {args.command}: error: {error}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

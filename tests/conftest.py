@@ -1,0 +1,25 @@
+from __future__ import annotations
+
+import gymnasium as gym
+import pytest
+import torch as th
+
+import sb3_meta
+
+th.set_num_threads(1)
+
+SMALL = {"meta_batch_size": 3, "fast_batch_size": 4}
+
+
+def small_env(horizon: int = 10) -> gym.Env:
+    return sb3_meta.envs.Navigation2DEnv(max_episode_steps=horizon)
+
+
+@pytest.fixture
+def env() -> gym.Env:
+    return small_env()
+
+
+@pytest.fixture
+def model(env: gym.Env) -> sb3_meta.MAML:
+    return sb3_meta.MAML("MlpPolicy", env, seed=0, device="cpu", **SMALL)

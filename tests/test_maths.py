@@ -1,0 +1,206 @@
+"""The maths against hand-computed values and independent references."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+import torch as th
+from torch.distributions import Normal, kl_divergence
+
+from sb3_meta.common.baselines import baseline_features, fit_linear_baseline, linear_baseline_values
+from sb3_meta.common.episodes import collect_episodes
+from sb3_meta.common.policy_gradient import episode_mean, gaussian_kl, gaussian_log_prob, reinforce_loss, surrogate_loss
+from sb3_meta.common.returns import discounted_returns, generalized_advantages, normalize_advantages
+from sb3_meta.common.trpo import backtracking_line_search, flatten_params, unflatten_params
+from sb3_meta.maml.maml import _repeat_over_tasks
+
+
+def test_discounted_returns_by_hand():
+    rewards = th.tensor([[1.0, 2.0, 3.0], [1.0, 2.0, 3.0]])
+    masks = th.tensor([[1.0, 1.0, 1.0], [1.0, 1.0, 0.0]])
+    returns = discounted_returns(rewards, masks, gamma=0.5)
+    th.testing.assert_close(returns, th.tensor([[2.75, 3.5, 3.0], [2.0, 2.0, 0.0]]))
+
+
+def test_gae_by_hand_and_lambda_one_is_returns_minus_values():
+    rewards = th.tensor([[1.0, 1.0]])
+    values = th.tensor([[0.5, 0.2]])
+    masks = th.ones(1, 2)
+    th.testing.assert_close(generalized_advantages(rewards, values, masks, 0.9, 0.5), th.tensor([[1.04, 0.8]]))
+    th.testing.assert_close(
+        generalized_advantages(rewards, values, masks, 0.9, 1.0), discounted_returns(rewards, masks, 0.9) - values
+    )
+
+
+def test_normalize_advantages_per_task_ignores_padding():
+    advantages = th.tensor([[[1.0, 2.0, 3.0, 50.0]], [[0.0, 0.0, 4.0, 4.0]]])
+    masks = th.tensor([[[1.0, 1.0, 1.0, 0.0]], [[1.0, 1.0, 1.0, 1.0]]])
+    out = normalize_advantages(advantages, masks, eps=0.0)
+    th.testing.assert_close(out[0, 0], th.tensor([-1.0, 0.0, 1.0, 0.0]) / math.sqrt(2 / 3))
+    th.testing.assert_close(out[1, 0], th.tensor([-1.0, -1.0, 1.0, 1.0]))
+
+
+def test_baseline_features_by_hand():
+    observations = th.tensor([[[[1.0, 2.0], [3.0, 4.0]]]])
+    masks = th.tensor([[[1.0, 0.0]]])
+    features = baseline_features(observations, masks)
+    th.testing.assert_close(features[0, 0, 0], th.tensor([1.0, 2.0, 1.0, 4.0, 0.0, 0.0, 0.0, 1.0]))
+    th.testing.assert_close(features[0, 0, 1], th.zeros(8))
+    features = baseline_features(observations, th.ones(1, 1, 2))
+    th.testing.assert_close(features[0, 0, 1], th.tensor([3.0, 4.0, 9.0, 16.0, 0.01, 1e-4, 1e-6, 1.0]))
+
+
+def test_linear_baseline_fit_recovers_linear_targets_per_batch():
+    generator = th.Generator().manual_seed(0)
+    features = th.randn(2, 5, 10, 4, generator=generator)
+    weights = th.tensor([[1.0, -2.0, 0.5, 3.0], [0.0, 1.0, 1.0, -1.0]])
+    targets = th.einsum("bneh,bh->bne", features, weights)
+    masks = th.ones(2, 5, 10)
+    masks[:, :, 8:] = 0
+    targets_with_garbage = targets + 100.0 * (1 - masks)  # padded targets must not matter
+    th.testing.assert_close(fit_linear_baseline(features, targets_with_garbage, masks), weights, atol=1e-4, rtol=1e-4)
+
+
+def test_linear_baseline_uses_lstsq_in_the_right_order():
+    # A constant return per step is fitted exactly by the constant feature.
+    observations = th.zeros(1, 3, 4, 2)
+    rewards = th.zeros(1, 3, 4)
+    rewards[..., -1] = 1.0
+    masks = th.ones(1, 3, 4)
+    values = linear_baseline_values(observations, rewards, masks, gamma=1.0)
+    th.testing.assert_close(values, th.ones(1, 3, 4), atol=1e-4, rtol=0)
+
+
+def test_gaussian_log_prob_and_kl_match_torch():
+    generator = th.Generator().manual_seed(1)
+    mean, other_mean, actions = (th.randn(4, 3, generator=generator) for _ in range(3))
+    log_std, other_log_std = th.tensor([0.1, -0.3, 0.5]), th.tensor([0.0, 0.2, -0.1])
+    th.testing.assert_close(gaussian_log_prob(mean, log_std, actions), Normal(mean, log_std.exp()).log_prob(actions).sum(-1))
+    reference = kl_divergence(Normal(mean, log_std.exp().expand(4, 3)), Normal(other_mean, other_log_std.exp().expand(4, 3)))
+    th.testing.assert_close(gaussian_kl(mean, log_std, other_mean, other_log_std), reference.sum(-1))
+
+
+def test_reinforce_and_surrogate_losses_by_hand():
+    log_probs = th.tensor([[[1.0, 2.0], [3.0, 4.0]]])
+    advantages = th.tensor([[[1.0, 1.0], [1.0, -1.0]]])
+    masks = th.tensor([[[1.0, 1.0], [1.0, 0.0]]])
+    th.testing.assert_close(episode_mean(log_probs, masks), th.tensor([(1.5 + 3.0) / 2]))
+    th.testing.assert_close(reinforce_loss(log_probs, advantages, masks), th.tensor([-2.25]))
+    th.testing.assert_close(surrogate_loss(log_probs, log_probs, advantages, masks), th.tensor([-1.0]))
+    ratio_loss = surrogate_loss(log_probs + math.log(2.0), log_probs, advantages, masks)
+    th.testing.assert_close(ratio_loss, th.tensor([-2.0]))
+
+
+def test_flatten_round_trip():
+    params = {"a": th.arange(6.0).view(2, 3), "b": th.tensor([7.0])}
+    vector = flatten_params(list(params.values()))
+    th.testing.assert_close(vector, th.tensor([0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 7.0]))
+    back = unflatten_params(vector, params)
+    for name in params:
+        th.testing.assert_close(back[name], params[name])
+
+
+def test_line_search_accepts_first_improving_step_within_kl():
+    calls = []
+
+    def evaluate(fraction):
+        calls.append(fraction)
+        return (1.0 - fraction, 0.05) if fraction > 0.7 else (1.0 - fraction, 0.005)
+
+    result = backtracking_line_search(evaluate, old_loss=1.0, target_kl=0.01, shrinking_factor=0.8, max_iter=5)
+    assert result.accepted and result.n_steps == 3
+    assert result.step_fraction == pytest.approx(0.64)
+    assert calls == pytest.approx([1.0, 0.8, 0.64])
+
+
+@pytest.mark.parametrize("bad", [(2.0, 0.0), (float("nan"), 0.0), (0.0, float("inf")), (0.5, 0.5)])
+def test_line_search_rejects_worse_nonfinite_or_too_far_steps(bad):
+    result = backtracking_line_search(lambda f: bad, old_loss=1.0, target_kl=0.01, max_iter=4)
+    assert not result.accepted and result.n_steps == 4 and result.step_fraction == 0.0 and result.loss == 1.0
+
+
+def test_inner_update_matches_a_hand_written_sgd_step(model):
+    result = model.adapt_to_tasks(model._task_wrapper.sample_tasks(3), n_episodes=4, num_steps=1)
+    (batch, advantages), = result[0]
+    adapted = result[1]
+    for task in range(3):
+        policy = model.policy
+        mean, log_std = policy(batch.observations[task])
+        log_probs = Normal(mean, log_std.exp()).log_prob(batch.actions[task]).sum(-1)
+        per_episode = (log_probs * advantages[task] * batch.masks[task]).sum(-1) / batch.masks[task].sum(-1)
+        loss = -per_episode.mean()
+        grads = th.autograd.grad(loss, list(policy.parameters()))
+        for (name, param), grad in zip(policy.named_parameters(), grads):
+            th.testing.assert_close(adapted[name][task], param.detach() - model.fast_lr * grad, atol=1e-6, rtol=1e-5)
+
+
+def _double_problem(model):
+    """A small float64 MAML problem: inner data, post data and their advantages."""
+    model.policy.double()
+    tasks = model._task_wrapper.sample_tasks(2)
+    (inner_data, adapted) = model.adapt_to_tasks(tasks, 3, 1)
+    post = collect_episodes(model._vec_env, model._policy_fn(adapted), tasks, 3, model.rng.generator)
+
+    def to_double(batch):
+        return dataclasses.replace(batch, **{f: getattr(batch, f).double() for f in ("observations", "actions", "rewards", "next_observations", "masks")})
+
+    inner_data = [(to_double(b), a.double()) for b, a in inner_data]
+    return inner_data, to_double(post)
+
+
+def _mean_kl_gradient(model, inner_data, post, theta, old, create_graph):
+    """Gradient of the mean KL(pi_{theta'(theta)} || pi_old) with respect to theta (third-order reference)."""
+    theta_tasks = {k: v.unsqueeze(0).expand(post.n_tasks, *v.shape) for k, v in theta.items()}
+    adapted = model._adapt_on(theta_tasks, inner_data, create_graph=True)
+    mean, log_std = model.policy.distribution_params(adapted, post.observations, batched=True)
+    kl = episode_mean(gaussian_kl(mean, log_std, *old), post.masks).mean()
+    return th.autograd.grad(kl, list(theta.values()), create_graph=create_graph)
+
+
+@pytest.mark.parametrize("first_order", [False, True])
+def test_hessian_vector_product_matches_third_order_reference_and_finite_differences(model, first_order):
+    model.first_order = first_order
+    model.cg_damping = 0.0
+    inner_data, post = _double_problem(model)
+    theta = {k: v.detach().clone().requires_grad_(True) for k, v in model.policy.meta_parameters().items()}
+    theta_tasks = _repeat_over_tasks(theta, post.n_tasks)
+    adapted = model._adapt_on(theta_tasks, inner_data, create_graph=not first_order)
+    with th.no_grad():
+        old = model.policy.distribution_params(adapted, post.observations, batched=True)
+    product = model._make_hessian_vector_product(theta_tasks, adapted, post)
+    vector = th.randn(sum(p.numel() for p in theta.values()), generator=th.Generator().manual_seed(3), dtype=th.float64)
+    ours = product(vector)
+
+    # Third order: differentiate the KL's gradient again, through the inner step.
+    grads = _mean_kl_gradient(model, inner_data, post, theta, old, create_graph=True)
+    dot = sum((g * v).sum() for g, v in zip(grads, unflatten_params(vector, theta).values()))
+    reference = flatten_params(th.autograd.grad(dot, list(theta.values())))
+    if first_order:
+        # FOMAML ignores the inner step's Jacobian: its product is the Fisher matrix at the adapted parameters.
+        assert not th.allclose(ours, reference, rtol=1e-3)
+        model.first_order = False
+        exact = model._make_hessian_vector_product(theta_tasks, model._adapt_on(theta_tasks, inner_data, True), post)(vector)
+        assert th.allclose(exact, reference, rtol=1e-6, atol=1e-10)
+        return
+    th.testing.assert_close(ours, reference, rtol=1e-7, atol=1e-10)
+
+    epsilon = 1e-5
+    shifted = []
+    for sign in (1.0, -1.0):
+        point = {k: (v + sign * epsilon * d).detach().requires_grad_(True) for (k, v), d in zip(theta.items(), unflatten_params(vector, theta).values())}
+        shifted.append(flatten_params(_mean_kl_gradient(model, inner_data, post, point, old, create_graph=False)))
+    finite_difference = (shifted[0] - shifted[1]) / (2 * epsilon)
+    th.testing.assert_close(ours, finite_difference, rtol=1e-4, atol=1e-8)
+
+
+def test_batched_mlp_matches_vmap_functional_call(model):
+    params = _repeat_over_tasks(model.policy.meta_parameters(), 3)
+    params = {k: v + 0.01 * th.randn_like(v) for k, v in params.items()}
+    obs = th.randn(3, 5, 7, 2)
+    mean, log_std = model.policy.distribution_params(params, obs, batched=True)
+    for task in range(3):
+        ref_mean, ref_log_std = model.policy.distribution_params({k: v[task] for k, v in params.items()}, obs[task])
+        th.testing.assert_close(mean[task], ref_mean)
+        th.testing.assert_close(log_std[task].expand_as(mean[task]), ref_log_std.expand_as(mean[task]))
+    assert np.prod(log_std.shape) == 3 * 2
