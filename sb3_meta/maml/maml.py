@@ -151,7 +151,8 @@ class MAML(BaseAlgorithm):
             seed=seed,
             supported_action_spaces=(spaces.Box,),
         )
-        self.sampler: TaskSampler = wrapper.sampler if wrapper is not None else (sampler or Uniform())
+        task_wrapper = find_task_sampler_wrapper(wrapper)
+        self.sampler: TaskSampler = task_wrapper.sampler if task_wrapper is not None else (sampler or Uniform())
         self.meta_batch_size = meta_batch_size
         self.fast_batch_size = fast_batch_size
         self.fast_lr = fast_lr
@@ -203,8 +204,8 @@ class MAML(BaseAlgorithm):
             )
 
     @staticmethod
-    def _wrap_task_env(env: GymEnv | str, sampler: TaskSampler | None) -> TaskSamplerWrapper:
-        """Turn ``env`` into a :class:`TaskSamplerWrapper` around a task env, validating it."""
+    def _wrap_task_env(env: GymEnv | str, sampler: TaskSampler | None) -> gym.Env:
+        """:return: ``env`` as a gymnasium env with a :class:`TaskSamplerWrapper` in its chain, validated."""
         if isinstance(env, str):
             try:
                 env = gym.make(env)
@@ -224,7 +225,7 @@ class MAML(BaseAlgorithm):
             raise ValueError(
                 "env is already a task-sampler wrapper with its own sampler; pass either the wrapper or `sampler=`, not both."
             )
-        return env  # type: ignore[return-value]
+        return env
 
     def _setup_model(self) -> None:
         if not hasattr(self, "sampler"):

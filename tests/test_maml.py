@@ -1,0 +1,103 @@
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+from stable_baselines3.common.evaluation import evaluate_policy
+from stable_baselines3.common.logger import Logger
+
+import sb3_meta
+from sb3_meta import MAML, Uniform, UniformTaskWrapper
+from tests.conftest import SMALL, small_env
+
+
+class CaptureLogger(Logger):
+    """Keeps what each dump wrote."""
+
+    def __init__(self):
+        super().__init__(folder=None, output_formats=[])
+        self.dumped = []
+
+    def dump(self, step=0):
+        self.dumped.append(dict(self.name_to_value))
+        super().dump(step)
+
+
+def test_learn_logs_the_documented_keys(model):
+    capture = CaptureLogger()
+    model.set_logger(capture)
+    model.learn(1)
+    logged = capture.dumped[-1]
+    for key in ("rollout/pre_adaptation_return", "rollout/post_adaptation_return", "train/kl", "train/surrogate_improvement",
+                "train/line_search_steps", "time/fps", "time/iterations"):
+        assert key in logged, key
+    assert logged["train/kl"] <= model.target_kl
+    assert logged["time/iterations"] == 1
+
+
+def test_a_small_run_improves():
+    env = gym.make("sb3_meta/Navigation2D-v0", max_episode_steps=20)
+    model = MAML("MlpPolicy", env, meta_batch_size=10, fast_batch_size=10, seed=0, device="cpu")
+    tasks = np.random.default_rng(7).uniform(-0.5, 0.5, size=(10, 2))
+    before = sb3_meta.evaluate_adaptation(model, env, tasks, n_episodes=10, seed=0)
+    model.learn(10 * 10 * 20 * 2 * 15)
+    after = sb3_meta.evaluate_adaptation(model, env, tasks, n_episodes=10, seed=0)
+    assert after.post_mean.mean() > before.post_mean.mean() + 3.0
+    assert after.pre_mean.mean() > before.pre_mean.mean()
+
+
+@pytest.mark.parametrize("kwargs", [{"first_order": True}, {"num_inner_steps": 2}, {"gae_lambda": 0.95, "normalize_advantage": False}])
+def test_variants_train(kwargs):
+    model = MAML("MlpPolicy", small_env(), seed=0, device="cpu", **SMALL, **kwargs)
+    before = {k: v.clone() for k, v in model.policy.state_dict().items()}
+    model.learn(1)
+    assert any(not th.equal(before[k], v) for k, v in model.policy.state_dict().items())
+
+
+def test_determinism_with_a_seed():
+    def run():
+        model = MAML("MlpPolicy", small_env(), seed=3, device="cpu", **SMALL)
+        model.learn(1000)
+        return model
+
+    first, second = run(), run()
+    for (name, a), b in zip(first.policy.state_dict().items(), second.policy.state_dict().values()):
+        assert th.equal(a, b), name
+    assert first.num_timesteps == second.num_timesteps
+    obs = np.array([[0.1, -0.2]], dtype=np.float32)
+    np.testing.assert_array_equal(first.predict(obs, deterministic=True)[0], second.predict(obs, deterministic=True)[0])
+    third = MAML("MlpPolicy", small_env(), seed=4, device="cpu", **SMALL).learn(1000)
+    assert not th.equal(third.policy.log_std, first.policy.log_std)
+
+
+def test_predict_shapes(model):
+    action, state = model.predict(np.zeros(2, dtype=np.float32))
+    assert action.shape == (2,) and state is None
+    actions, _ = model.predict(np.zeros((5, 2), dtype=np.float32), deterministic=True)
+    assert actions.shape == (5, 2)
+    assert np.all(np.abs(actions) <= 0.1)  # SB3 clips to the action space
+
+
+def test_adapt_returns_a_policy_for_evaluate_policy(model):
+    model.learn(1)
+    task = np.array([0.3, -0.3])
+    adapted = model.adapt(task)
+    assert not th.equal(adapted.log_std, model.policy.log_std)
+    env = small_env()
+    env.set_task(task)
+    mean_reward, _ = evaluate_policy(adapted, env, n_eval_episodes=2)
+    assert np.isfinite(mean_reward)
+    same = model.adapt(task, num_steps=0)
+    for a, b in zip(same.parameters(), model.policy.parameters()):
+        assert th.equal(a, b)
+
+
+def test_env_forms_and_sampler_wiring():
+    wrapped = UniformTaskWrapper(small_env(), low=-0.1, high=0.1)
+    model = MAML("MlpPolicy", wrapped, seed=0, **SMALL)
+    assert model.sampler is wrapped.sampler
+    assert np.all(np.abs(model._task_wrapper.sample_tasks(50)) <= 0.1)
+    custom = Uniform(low=0.2, high=0.3)
+    model = MAML("MlpPolicy", "sb3_meta/Navigation2D-v0", sampler=custom, seed=0)
+    tasks = model._task_wrapper.sample_tasks(20)
+    assert model.sampler is custom and np.all((tasks >= 0.2) & (tasks <= 0.3))
+    assert MAML("MlpPolicy", "sb3_meta/Navigation2D-v0").sampler.task_space.high.tolist() == [0.5, 0.5]
