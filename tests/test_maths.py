@@ -13,7 +13,7 @@ from sb3_meta.common.episodes import collect_episodes
 from sb3_meta.common.policy_gradient import episode_mean, gaussian_kl, gaussian_log_prob, reinforce_loss, surrogate_loss
 from sb3_meta.common.returns import discounted_returns, generalized_advantages, normalize_advantages
 from sb3_meta.common.trpo import backtracking_line_search, flatten_params, unflatten_params
-from sb3_meta.maml.maml import _repeat_over_tasks
+from sb3_meta.maml.maml import InnerStep, _repeat_over_tasks
 
 
 def test_discounted_returns_by_hand():
@@ -122,8 +122,8 @@ def test_line_search_rejects_worse_nonfinite_or_too_far_steps(bad):
 
 def test_inner_update_matches_a_hand_written_sgd_step(model):
     result = model.adapt_to_tasks(model._task_wrapper.sample_tasks(3), n_episodes=4, num_steps=1)
-    (batch, advantages), = result[0]
-    adapted = result[1]
+    (step,) = result[0]
+    batch, advantages, adapted = step.batch, step.advantages, result[1]
     for task in range(3):
         policy = model.policy
         mean, log_std = policy(batch.observations[task])
@@ -136,17 +136,18 @@ def test_inner_update_matches_a_hand_written_sgd_step(model):
 
 
 def _double_problem(model):
-    """A small float64 MAML problem: inner data, post data and their advantages."""
+    """A small float64 MAML problem: inner steps, adapted parameters and post-adaptation episodes."""
     model.policy.double()
     tasks = model._task_wrapper.sample_tasks(2)
-    (inner_data, adapted) = model.adapt_to_tasks(tasks, 3, 1)
+    inner_data, adapted = model.adapt_to_tasks(tasks, 3, model.num_inner_steps)
     post = collect_episodes(model._vec_env, model._policy_fn(adapted), tasks, 3, model.rng.generator)
 
     def to_double(batch):
-        return dataclasses.replace(batch, **{f: getattr(batch, f).double() for f in ("observations", "actions", "rewards", "next_observations", "masks")})
+        fields = ("observations", "actions", "rewards", "next_observations", "masks")
+        return dataclasses.replace(batch, **{f: getattr(batch, f).double() for f in fields})
 
-    inner_data = [(to_double(b), a.double()) for b, a in inner_data]
-    return inner_data, to_double(post)
+    inner_data = [InnerStep(to_double(s.batch), s.advantages.double(), s.params) for s in inner_data]
+    return inner_data, adapted, to_double(post)
 
 
 def _mean_kl_gradient(model, inner_data, post, theta, old, create_graph):
@@ -158,31 +159,33 @@ def _mean_kl_gradient(model, inner_data, post, theta, old, create_graph):
     return th.autograd.grad(kl, list(theta.values()), create_graph=create_graph)
 
 
-@pytest.mark.parametrize("first_order", [False, True])
-def test_hessian_vector_product_matches_third_order_reference_and_finite_differences(model, first_order):
-    model.first_order = first_order
+CURVATURE = ["analytic-mlp", "autograd"]
+
+
+def _use_curvature(model, kind):
+    if kind == "autograd":
+        model.policy.curvature_plan = lambda: None
+    else:
+        assert model.policy.curvature_plan() is not None
+
+
+@pytest.mark.parametrize("kind", CURVATURE)
+@pytest.mark.parametrize("num_inner_steps", [1, 2])
+def test_hessian_vector_product_matches_third_order_reference_and_finite_differences(model, kind, num_inner_steps):
+    _use_curvature(model, kind)
+    model.num_inner_steps = num_inner_steps
     model.cg_damping = 0.0
-    inner_data, post = _double_problem(model)
+    inner_data, adapted, post = _double_problem(model)
     theta = {k: v.detach().clone().requires_grad_(True) for k, v in model.policy.meta_parameters().items()}
-    theta_tasks = _repeat_over_tasks(theta, post.n_tasks)
-    adapted = model._adapt_on(theta_tasks, inner_data, create_graph=not first_order)
     with th.no_grad():
         old = model.policy.distribution_params(adapted, post.observations, batched=True)
-    product = model._make_hessian_vector_product(theta_tasks, adapted, post)
     vector = th.randn(sum(p.numel() for p in theta.values()), generator=th.Generator().manual_seed(3), dtype=th.float64)
-    ours = product(vector)
+    ours = model._make_hessian_vector_product(inner_data, adapted, post)(vector)
 
-    # Third order: differentiate the KL's gradient again, through the inner step.
+    # Third order: differentiate the KL's gradient again, through the inner steps.
     grads = _mean_kl_gradient(model, inner_data, post, theta, old, create_graph=True)
     dot = sum((g * v).sum() for g, v in zip(grads, unflatten_params(vector, theta).values()))
     reference = flatten_params(th.autograd.grad(dot, list(theta.values())))
-    if first_order:
-        # FOMAML ignores the inner step's Jacobian: its product is the Fisher matrix at the adapted parameters.
-        assert not th.allclose(ours, reference, rtol=1e-3)
-        model.first_order = False
-        exact = model._make_hessian_vector_product(theta_tasks, model._adapt_on(theta_tasks, inner_data, True), post)(vector)
-        assert th.allclose(exact, reference, rtol=1e-6, atol=1e-10)
-        return
     th.testing.assert_close(ours, reference, rtol=1e-7, atol=1e-10)
 
     epsilon = 1e-5
@@ -190,8 +193,49 @@ def test_hessian_vector_product_matches_third_order_reference_and_finite_differe
     for sign in (1.0, -1.0):
         point = {k: (v + sign * epsilon * d).detach().requires_grad_(True) for (k, v), d in zip(theta.items(), unflatten_params(vector, theta).values())}
         shifted.append(flatten_params(_mean_kl_gradient(model, inner_data, post, point, old, create_graph=False)))
-    finite_difference = (shifted[0] - shifted[1]) / (2 * epsilon)
-    th.testing.assert_close(ours, finite_difference, rtol=1e-4, atol=1e-8)
+    th.testing.assert_close(ours, (shifted[0] - shifted[1]) / (2 * epsilon), rtol=1e-4, atol=1e-8)
+
+    model.first_order = True
+    first_order = model._make_hessian_vector_product(inner_data, adapted, post)(vector)
+    assert not th.allclose(first_order, reference, rtol=1e-3)  # FOMAML: the Fisher matrix alone
+
+
+@pytest.mark.parametrize("kind", CURVATURE)
+@pytest.mark.parametrize("num_inner_steps", [1, 2])
+def test_meta_gradient_chain_rule_matches_autograd_through_the_inner_steps(model, kind, num_inner_steps):
+    _use_curvature(model, kind)
+    model.num_inner_steps = num_inner_steps
+    inner_data, adapted, post = _double_problem(model)
+    theta_tasks = _repeat_over_tasks(model.policy.meta_parameters(), post.n_tasks)
+    graph = model._adapt_on(theta_tasks, inner_data, create_graph=True)
+    cotangent = {k: th.randn_like(v) for k, v in graph.items()}
+    reference = th.autograd.grad(list(graph.values()), list(theta_tasks.values()), grad_outputs=list(cotangent.values()))
+    _, jacobian_transpose = model._inner_jacobian_products(inner_data)
+    for (name, ours), expected in zip(jacobian_transpose(cotangent).items(), reference):
+        th.testing.assert_close(ours, expected, rtol=1e-7, atol=1e-10, msg=name)
+
+
+def test_analytic_curvature_supports_relu_and_rejects_other_networks():
+    from torch import nn
+
+    from sb3_meta.common.mlp_curvature import mlp_plan
+
+    assert mlp_plan(nn.Sequential(nn.Linear(2, 3), nn.ReLU(), nn.Linear(3, 1)), "m") is not None
+    assert mlp_plan(nn.Sequential(nn.Linear(2, 3), nn.ELU(), nn.Linear(3, 1)), "m") is None
+    assert mlp_plan(nn.Sequential(nn.Linear(2, 3), nn.Tanh()), "m") is None
+
+
+def test_relu_policy_curvature_matches_autograd(env):
+    from torch import nn
+
+    from sb3_meta import MAML
+
+    model = MAML("MlpPolicy", env, meta_batch_size=2, fast_batch_size=3, seed=0, policy_kwargs={"activation_fn": nn.ReLU})
+    inner_data, adapted, post = _double_problem(model)
+    vector = th.randn(sum(p.numel() for p in model.policy.parameters()), dtype=th.float64)
+    analytic = model._make_hessian_vector_product(inner_data, adapted, post)(vector)
+    model.policy.curvature_plan = lambda: None
+    th.testing.assert_close(analytic, model._make_hessian_vector_product(inner_data, adapted, post)(vector), rtol=1e-7, atol=1e-10)
 
 
 def test_batched_mlp_matches_vmap_functional_call(model):

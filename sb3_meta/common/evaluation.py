@@ -201,7 +201,7 @@ def evaluate_adaptation(
             result = model.adapt_to_tasks(chunk, n_episodes, num_steps, vec_env=vec_env, rng=rng)
             assert result is not None
             inner_data, adapted = result
-            pre = inner_data[0][0]
+            pre = inner_data[0].batch
             policy_fn = model._policy_fn(adapted)
         else:
             policy_fn = model._policy_fn(None)

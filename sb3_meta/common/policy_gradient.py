@@ -51,3 +51,11 @@ def surrogate_loss(log_probs: th.Tensor, old_log_probs: th.Tensor, advantages: t
     :return: one loss per leading index (task)
     """
     return -episode_mean(th.exp(log_probs - old_log_probs) * advantages, masks)
+
+
+def reinforce_weights(advantages: th.Tensor, masks: th.Tensor) -> th.Tensor:
+    """
+    :return: ``w`` with :func:`reinforce_loss` ``= -sum(w * log_probs)`` per task: ``A * mask / (T_i * n_episodes)``
+    """
+    lengths = masks.sum(dim=-1, keepdim=True).clamp(min=1.0)
+    return advantages * masks / (lengths * masks.shape[-2])

@@ -60,6 +60,24 @@ def gaussian_fisher_product(
     return product
 
 
+def hessian_vector_product(loss_fn: Callable[[Params], th.Tensor], params: Params) -> Callable[[Params], Params]:
+    """
+    ``v -> (d^2 loss / d params^2) v`` by double backward through a cached gradient graph (the generic
+    counterpart of :func:`sb3_meta.common.mlp_curvature.mlp_inner_loss_hessian_product`).
+
+    :param loss_fn: parameters -> losses (summed before differentiating; task-batched losses stay separate)
+    :param params: the point of the product
+    """
+    leaves = [p.detach().requires_grad_(True) for p in params.values()]
+    grads = th.autograd.grad(loss_fn(dict(zip(params, leaves))).sum(), leaves, create_graph=True)
+
+    def product(tangent: Params) -> Params:
+        out = th.autograd.grad(grads, leaves, grad_outputs=list(tangent.values()), retain_graph=True, allow_unused=True)
+        return {name: th.zeros_like(leaf) if o is None else o for name, leaf, o in zip(params, leaves, out)}
+
+    return product
+
+
 @dataclass(frozen=True)
 class LineSearchResult:
     """Outcome of :func:`backtracking_line_search`."""

@@ -8,7 +8,8 @@ import os
 import pathlib
 import sys
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
 from typing import Any, ClassVar, TypeVar
 
 import gymnasium as gym
@@ -25,13 +26,22 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 from sb3_meta.common.baselines import linear_baseline_values
 from sb3_meta.common.callbacks import MetaProgressBarCallback
 from sb3_meta.common.episodes import EpisodeBatch, collect_episodes
-from sb3_meta.common.policy_gradient import episode_mean, gaussian_kl, gaussian_log_prob, reinforce_loss, surrogate_loss
+from sb3_meta.common.mlp_curvature import mlp_fisher_product, mlp_inner_loss_hessian_product
+from sb3_meta.common.policy_gradient import (
+    episode_mean,
+    gaussian_kl,
+    gaussian_log_prob,
+    reinforce_loss,
+    reinforce_weights,
+    surrogate_loss,
+)
 from sb3_meta.common.random import TorchRNG
 from sb3_meta.common.returns import generalized_advantages, normalize_advantages
 from sb3_meta.common.trpo import (
     backtracking_line_search,
     flatten_params,
     gaussian_fisher_product,
+    hessian_vector_product,
     unflatten_params,
 )
 from sb3_meta.envs.task_space import check_task, get_task_env
@@ -43,8 +53,21 @@ from sb3_meta.samplers.wrappers import TaskSamplerWrapper, find_task_sampler_wra
 
 SelfMAML = TypeVar("SelfMAML", bound="MAML")
 
-#: One inner step's data: the episodes it adapts on and their advantages ``[n_tasks, n_episodes, horizon]``.
-InnerData = tuple[EpisodeBatch, th.Tensor]
+
+
+@dataclass(frozen=True)
+class InnerStep:
+    """
+    One inner step of every task.
+
+    :param batch: the episodes it adapts on
+    :param advantages: their advantages ``[n_tasks, n_episodes, horizon]``
+    :param params: the task-batched parameters the step starts from (detached)
+    """
+
+    batch: EpisodeBatch
+    advantages: th.Tensor
+    params: Params
 
 
 def _repeat_over_tasks(params: Params, n_tasks: int) -> Params:
@@ -167,8 +190,9 @@ class MAML(BaseAlgorithm):
         self.line_search_shrinking_factor = line_search_shrinking_factor
         self.line_search_max_iter = line_search_max_iter
         self._n_updates = 0
-        #: wall-clock seconds of the last meta-iteration's phases (sampling, adaptation, trpo_step)
+        #: wall-clock seconds of the last meta-iteration's phases (sampling, adaptation, curriculum, trpo_step)
         self.last_timings: dict[str, float] = {}
+        self._adaptation_time = 0.0
         if _init_setup_model:
             self._setup_model()
 
@@ -355,10 +379,10 @@ class MAML(BaseAlgorithm):
         grads = th.autograd.grad(losses.sum(), list(params.values()), create_graph=create_graph)
         return {name: p - self.fast_lr * g for (name, p), g in zip(params.items(), grads)}
 
-    def _adapt_on(self, params: Params, inner_data: list[InnerData], create_graph: bool) -> Params:
-        """Chain the inner steps of ``inner_data`` from task-batched ``params``."""
-        for batch, advantages in inner_data:
-            params = self.inner_update(params, batch, advantages, create_graph=create_graph)
+    def _adapt_on(self, params: Params, inner_data: list[InnerStep], create_graph: bool) -> Params:
+        """Chain the inner steps of ``inner_data`` from task-batched ``params`` (the line search's candidates)."""
+        for step in inner_data:
+            params = self.inner_update(params, step.batch, step.advantages, create_graph=create_graph)
         return params
 
     def _policy_fn(self, params: Params | None):
@@ -374,7 +398,7 @@ class MAML(BaseAlgorithm):
         vec_env: TaskVecEnv | None = None,
         rng: TorchRNG | None = None,
         on_step: Any = None,
-    ) -> tuple[list[InnerData], Params] | None:
+    ) -> tuple[list[InnerStep], Params] | None:
         """
         Collect episodes and take ``num_steps`` inner steps for each task, in one batched pass over tasks.
 
@@ -390,7 +414,7 @@ class MAML(BaseAlgorithm):
         vec_env = vec_env or self._require_vec_env()
         rng = rng or self.rng
         params = _repeat_over_tasks(self.policy.meta_parameters(), len(tasks))
-        inner_data: list[InnerData] = []
+        inner_data: list[InnerStep] = []
         for step in range(num_steps):
             batch = collect_episodes(
                 vec_env,
@@ -404,10 +428,12 @@ class MAML(BaseAlgorithm):
             )
             if batch is None:
                 return None
+            start = time.perf_counter()
             advantages = self.compute_advantages(batch)
-            inner_data.append((batch, advantages))
+            inner_data.append(InnerStep(batch, advantages, {k: v.detach() for k, v in params.items()}))
             adapted = self.inner_update(params, batch, advantages, create_graph=False)
             params = {k: v.detach().requires_grad_(True) for k, v in adapted.items()}
+            self._adaptation_time += time.perf_counter() - start
         return inner_data, {k: v.detach() for k, v in params.items()}
 
     def _require_vec_env(self) -> TaskVecEnv:
@@ -488,6 +514,7 @@ class MAML(BaseAlgorithm):
 
         tasks = self._task_wrapper.sample_tasks(self.meta_batch_size)
         callback.on_rollout_start()
+        self._adaptation_time = 0.0
         start = time.perf_counter()
         result = self.adapt_to_tasks(tasks, self.fast_batch_size, self.num_inner_steps, on_step=on_step)
         if result is None:
@@ -508,34 +535,45 @@ class MAML(BaseAlgorithm):
         post_advantages = self.compute_advantages(post)
         callback.update_locals(locals())
         callback.on_rollout_end()
-        sampling_time = time.perf_counter() - start
-        curriculum_stats = self._task_wrapper.update(tasks, inner_data[0][0], post)
+        sampling_and_adaptation = time.perf_counter() - start
         start = time.perf_counter()
-        train_stats = self._trpo_step(inner_data, post, post_advantages)
-        self.last_timings = {"sampling_and_adaptation": sampling_time, "trpo_step": time.perf_counter() - start}
+        curriculum_stats = self._task_wrapper.update(tasks, inner_data[0].batch, post)
+        curriculum_time = time.perf_counter() - start
+        start = time.perf_counter()
+        train_stats = self._trpo_step(inner_data, adapted, post, post_advantages)
+        self.last_timings = {
+            "sampling": sampling_and_adaptation - self._adaptation_time,
+            "adaptation": self._adaptation_time,
+            "curriculum": curriculum_time,
+            "trpo_step": time.perf_counter() - start,
+        }
         self._n_updates += 1
-        self.logger.record("rollout/pre_adaptation_return", inner_data[0][0].episode_returns().mean().item())
+        self.logger.record("rollout/pre_adaptation_return", inner_data[0].batch.episode_returns().mean().item())
         self.logger.record("rollout/post_adaptation_return", post.episode_returns().mean().item())
         for key, value in {**train_stats, **curriculum_stats}.items():
             self.logger.record(key, value)
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-        self.logger.record("time/sampling_and_adaptation_s", sampling_time)
-        self.logger.record("time/trpo_step_s", self.last_timings["trpo_step"])
+        for phase, seconds in self.last_timings.items():
+            self.logger.record(f"time/{phase}_s", seconds)
         return True
 
-    def _trpo_step(self, inner_data: list[InnerData], post: EpisodeBatch, post_advantages: th.Tensor) -> dict[str, float]:
+    def _trpo_step(
+        self, inner_data: list[InnerStep], adapted: Params, post: EpisodeBatch, post_advantages: th.Tensor
+    ) -> dict[str, float]:
         """The outer TRPO step on the post-adaptation surrogate; updates the meta-parameters in place."""
         theta = self.policy.meta_parameters()
-        theta_tasks = _repeat_over_tasks(theta, post.n_tasks)
-        adapted = self._adapt_on(theta_tasks, inner_data, create_graph=not self.first_order)
         with th.no_grad():
             old_mean, old_log_std = self.policy.distribution_params(adapted, post.observations, batched=True)
             old_log_probs = gaussian_log_prob(old_mean, old_log_std, post.actions)
-        mean, log_std = self.policy.distribution_params(adapted, post.observations, batched=True)
+        leaves = {k: v.detach().requires_grad_(True) for k, v in adapted.items()}
+        mean, log_std = self.policy.distribution_params(leaves, post.observations, batched=True)
         loss = surrogate_loss(gaussian_log_prob(mean, log_std, post.actions), old_log_probs, post_advantages, post.masks).mean()
-        task_grads = th.autograd.grad(loss, list(theta_tasks.values()), retain_graph=True)
-        gradient = flatten_params([g.sum(dim=0) for g in task_grads])
-        hessian_vector_product = self._make_hessian_vector_product(theta_tasks, adapted, post)
+        # Meta-gradient by the chain rule through the inner steps: J^T times the gradient at the adapted parameters.
+        adapted_grads = dict(zip(leaves, th.autograd.grad(loss, list(leaves.values()))))
+        jacobian, jacobian_transpose = self._inner_jacobian_products(inner_data)
+        meta_grads = jacobian_transpose(adapted_grads)
+        gradient = flatten_params([meta_grads[name].sum(dim=0) for name in theta])
+        hessian_vector_product = self._make_hessian_vector_product(inner_data, adapted, post)
 
         # sb3-contrib's CG starts from noise drawn from torch's global generator: draw it from ours instead.
         with th.random.fork_rng(devices=[]):
@@ -576,46 +614,66 @@ class MAML(BaseAlgorithm):
             "train/step_size": float(result.step_fraction * full_step.norm()),
         }
 
-    def _make_hessian_vector_product(self, theta_tasks: Params, adapted: Params, post: EpisodeBatch):
-        """
-        ``v -> H v + cg_damping v`` with ``H = mean_i J_i^T F_i J_i``: ``F_i`` the Fisher matrix of task ``i``'s
-        adapted policy on its post-adaptation episodes, ``J_i`` the Jacobian of its inner update (identity when
-        ``first_order``).
-        """
+    def _inner_hessian_product(self, step: InnerStep) -> Callable[[Params], Params]:
+        """``v -> S v``, the Hessian of each task's inner loss at the step's starting parameters."""
+        batch = step.batch
+        plan = self.policy.curvature_plan()
+        if plan is not None:
+            return mlp_inner_loss_hessian_product(
+                plan,
+                "log_std",
+                step.params,
+                batch.observations.flatten(1, 2).flatten(2).to(step.params["log_std"].dtype),
+                batch.actions.flatten(1, 2),
+                reinforce_weights(step.advantages, batch.masks).flatten(1),
+            )
+        return hessian_vector_product(lambda p: self.inner_losses(p, batch, step.advantages), step.params)
+
+    def _fisher_product(self, adapted: Params, post: EpisodeBatch) -> Callable[[Params], Params]:
+        """``u -> F u``, the Fisher matrix of the mean KL of the adapted policies on the post-adaptation episodes."""
         weights = post.masks / (post.lengths.clamp(min=1.0).unsqueeze(-1) * post.n_episodes * post.n_tasks)
-        adapted_point = {k: v.detach() for k, v in adapted.items()}
-        fisher = gaussian_fisher_product(
-            lambda p: self.policy.distribution_params(p, post.observations, batched=True), adapted_point, weights
+        plan = self.policy.curvature_plan()
+        if plan is not None:
+            observations = post.observations.flatten(1, 2).flatten(2).to(adapted["log_std"].dtype)
+            return mlp_fisher_product(plan, "log_std", adapted, observations, weights.flatten(1))
+        return gaussian_fisher_product(
+            lambda p: self.policy.distribution_params(p, post.observations, batched=True), adapted, weights
         )
-        leaves = list(theta_tasks.values())
-        outputs = list(adapted.values())
 
-        def jacobian_transpose(cotangents: list[th.Tensor]) -> list[th.Tensor]:
-            return list(th.autograd.grad(outputs, leaves, grad_outputs=cotangents, retain_graph=True))
+    def _inner_jacobian_products(self, inner_data: list[InnerStep]) -> tuple[Callable[[Params], Params], Callable[[Params], Params]]:
+        """
+        :return: ``v -> J v`` and ``w -> J^T w`` for the Jacobian of the inner updates,
+            ``J = J_K ... J_1`` with the symmetric ``J_k = I - fast_lr * S_k`` (identity when ``first_order``)
+        """
+        if self.first_order:
+            return (lambda v: v), (lambda w: w)
+        hessians = [self._inner_hessian_product(step) for step in inner_data]
 
-        dummies = None
-        if not self.first_order and self.num_inner_steps > 1:
-            # J v through the double-vjp trick: d/dz <J^T z, v> = J v.
-            dummies = [th.zeros_like(o, requires_grad=True) for o in outputs]
-            transposed = th.autograd.grad(outputs, leaves, grad_outputs=dummies, create_graph=True)
+        def apply(vector: Params, order: list[Callable[[Params], Params]]) -> Params:
+            for hessian in order:
+                curvature = hessian(vector)
+                vector = {k: v - self.fast_lr * curvature[k] for k, v in vector.items()}
+            return vector
 
-        def jacobian(tangents: list[th.Tensor]) -> list[th.Tensor]:
-            if dummies is None:
-                return jacobian_transpose(tangents)  # one inner step: J is symmetric
-            return list(th.autograd.grad(transposed, dummies, grad_outputs=tangents, retain_graph=True))
+        return (lambda v: apply(v, hessians)), (lambda w: apply(w, hessians[::-1]))
 
-        names = list(theta_tasks)
+    def _make_hessian_vector_product(
+        self, inner_data: list[InnerStep], adapted: Params, post: EpisodeBatch
+    ) -> Callable[[th.Tensor], th.Tensor]:
+        """
+        ``v -> H v + cg_damping v`` with ``H = mean_i J_i^T F_i J_i``, the exact Hessian of the mean KL between old
+        and new adapted policies at the current parameters: ``F_i`` is the Fisher matrix of task ``i``'s adapted
+        policy on its post-adaptation episodes and ``J_i`` the Jacobian of its inner updates.
+        """
+        fisher = self._fisher_product(adapted, post)
+        jacobian, jacobian_transpose = self._inner_jacobian_products(inner_data)
+        shapes = {k: v[0] for k, v in adapted.items()}
 
         def product(vector: th.Tensor) -> th.Tensor:
-            tangent = [t.expand_as(leaf) for t, leaf in zip(unflatten_params(vector, theta_tasks_shapes).values(), leaves)]
-            if not self.first_order:
-                tangent = jacobian(tangent)
-            fisher_out = list(fisher(dict(zip(names, tangent))).values())
-            if not self.first_order:
-                fisher_out = jacobian_transpose(fisher_out)
-            return flatten_params([f.sum(dim=0) for f in fisher_out]) + self.cg_damping * vector
+            tangent = {k: t.expand_as(adapted[k]).contiguous() for k, t in unflatten_params(vector, shapes).items()}
+            out = jacobian_transpose(fisher(jacobian(tangent)))
+            return flatten_params([out[name].sum(dim=0) for name in shapes]) + self.cg_damping * vector
 
-        theta_tasks_shapes = {k: v[0] for k, v in theta_tasks.items()}
         return product
 
     def _dump_logs(self, iteration: int) -> None:

@@ -13,6 +13,8 @@ from stable_baselines3.common.torch_layers import create_mlp
 from torch import nn
 from torch.func import functional_call
 
+from sb3_meta.common.mlp_curvature import MLPPlan, mlp_plan
+
 Params = dict[str, th.Tensor]
 
 
@@ -94,6 +96,10 @@ class MetaPolicy(BasePolicy):
         log_std = params["log_std"]
         # [n_tasks, act_dim] -> [n_tasks, 1, ..., 1, act_dim] so that it broadcasts against the mean
         return mean, log_std.reshape(n_tasks, *([1] * (mean.dim() - 2)), log_std.shape[-1])
+
+    def curvature_plan(self) -> MLPPlan | None:
+        """:return: the mean network's plan for the exact cached curvature products, ``None`` if unsupported."""
+        return mlp_plan(self.mean_net, "mean_net")
 
     @property
     def _is_plain_mlp(self) -> bool:

@@ -1,0 +1,62 @@
+"""Speed benchmark: seconds per MAML-TRPO meta-iteration on Navigation2D, default configuration
+(20 tasks x 20 episodes x 100 steps, 10 CG iterations + line search), with a phase breakdown.
+
+    python benchmarks/speed_iteration.py --iterations 20 --threads 2
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import time
+
+import torch as th
+
+import sb3_meta
+from benchmarks.common import command_line, machine_line, median_range, print_table
+
+
+def measure(first_order: bool, iterations: int, warmup: int, seed: int) -> dict[str, list[float]]:
+    model = sb3_meta.MAML("MlpPolicy", "sb3_meta/Navigation2D-v0", first_order=first_order, seed=seed, device="cpu")
+    phases: dict[str, list[float]] = {"sampling": [], "adaptation": [], "sampling+adaptation": [], "trpo_step": [], "total": []}
+    for index in range(warmup + iterations):
+        start = time.perf_counter()
+        model.learn(total_timesteps=1, reset_num_timesteps=False)
+        total = time.perf_counter() - start
+        if index < warmup:
+            continue
+        timings = model.last_timings
+        phases["sampling"].append(timings["sampling"])
+        phases["adaptation"].append(timings["adaptation"])
+        phases["sampling+adaptation"].append(timings["sampling"] + timings["adaptation"])
+        phases["trpo_step"].append(timings["trpo_step"])
+        phases["total"].append(total)
+    return phases
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--iterations", type=int, default=20)
+    parser.add_argument("--warmup", type=int, default=2)
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--output", type=pathlib.Path, default=pathlib.Path("benchmarks/results/speed_iteration.json"))
+    args = parser.parse_args()
+    th.set_num_threads(args.threads)
+    results = {}
+    rows = []
+    for name, first_order in (("second order (exact)", False), ("first order", True)):
+        phases = measure(first_order, args.iterations, args.warmup, args.seed)
+        results[name] = phases
+        rows.append([name, *(median_range(phases[k]) for k in ("sampling", "adaptation", "sampling+adaptation", "trpo_step", "total"))])
+    print(f"MAML-TRPO meta-iteration on sb3_meta/Navigation2D-v0, seconds: median (min-max) of {args.iterations} iterations")
+    print(machine_line())
+    print(command_line())
+    print_table(["config", "sampling", "inner adaptation", "sampling+adaptation", "TRPO step", "whole iteration"], rows)
+    args.output.parent.mkdir(parents=True, exist_ok=True)
+    args.output.write_text(json.dumps(results, indent=2))
+
+
+if __name__ == "__main__":
+    main()

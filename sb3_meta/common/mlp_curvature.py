@@ -1,0 +1,249 @@
+"""Exact curvature products of a diagonal-Gaussian MLP policy, batched over tasks, from cached activations.
+
+MAML-TRPO's outer step spends nearly all its time in two products, applied ~11 times per iteration:
+
+- ``S v``: the Hessian of the REINFORCE inner loss (pre-adaptation data) times a vector, which gives the inner
+  update's Jacobian ``J = I - fast_lr * S``;
+- ``F u``: the Fisher matrix (post-adaptation data) times a vector.
+
+Autograd recomputes or re-traverses generic graphs for each product. Here the forward pass and the gradient's
+backward pass are run once and cached; each product then only propagates tangents: forward-mode through the
+layers (``R{z}``), then the R-operator of the backward pass (Pearlmutter, 1994, "Fast exact multiplication by
+the Hessian"). The results are exact, equal to autograd's to float precision (see the tests).
+
+A network qualifies when it is ``Linear`` layers with one activation from ``ACTIVATIONS`` between consecutive
+ones, as SB3's ``create_mlp`` builds them; other networks use the autograd products.
+
+Shapes: ``n`` tasks, ``N`` samples per task; weights ``[n, out, in]``, biases ``[n, out]``, data ``[n, N, ...]``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import torch as th
+from torch import nn
+
+Params = dict[str, th.Tensor]
+
+
+def _tanh(z: th.Tensor) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
+    h = th.tanh(z)
+    d1 = 1 - h * h
+    return h, d1, -2 * h * d1
+
+
+def _relu(z: th.Tensor) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
+    d1 = (z > 0).to(z.dtype)
+    return z * d1, d1, th.zeros_like(z)
+
+
+#: activation -> (value, first derivative, second derivative) at the pre-activation
+ACTIVATIONS: dict[type[nn.Module], Callable[[th.Tensor], tuple[th.Tensor, th.Tensor, th.Tensor]]] = {
+    nn.Tanh: _tanh,
+    nn.ReLU: _relu,
+}
+
+
+@dataclass(frozen=True)
+class MLPPlan:
+    """The layers of a supported MLP: parameter-name prefixes of its Linear layers and the activations between."""
+
+    prefixes: list[str]
+    activations: list[Callable[[th.Tensor], tuple[th.Tensor, th.Tensor, th.Tensor]]]
+
+
+def mlp_plan(network: nn.Module, prefix: str) -> MLPPlan | None:
+    """
+    :param network: the mean network (an ``nn.Sequential``)
+    :param prefix: name of ``network`` inside the policy (e.g. ``"mean_net"``)
+    :return: its plan, or ``None`` when it is not Linear/activation layers alternating and ending with Linear
+    """
+    if not isinstance(network, nn.Sequential) or len(network) == 0:
+        return None
+    prefixes, activations = [], []
+    expect_linear = True
+    for index, module in enumerate(network):
+        if expect_linear and isinstance(module, nn.Linear) and module.bias is not None:
+            prefixes.append(f"{prefix}.{index}")
+        elif not expect_linear and type(module) in ACTIVATIONS:
+            activations.append(ACTIVATIONS[type(module)])
+        else:
+            return None
+        expect_linear = not expect_linear
+    return MLPPlan(prefixes, activations) if not expect_linear else None
+
+
+class _MLPCache:
+    """Forward pass of the mean network at task-batched parameters, with what the tangent passes reuse."""
+
+    def __init__(self, plan: MLPPlan, params: Params, inputs: th.Tensor) -> None:
+        self.plan = plan
+        self.weights = [params[f"{p}.weight"] for p in plan.prefixes]
+        self.layer_inputs = [inputs]  # input of each Linear layer
+        self.d1: list[th.Tensor] = []  # activation derivatives at each hidden pre-activation
+        self.d2: list[th.Tensor] = []
+        hidden = inputs
+        for k, prefix in enumerate(plan.prefixes):
+            hidden = th.baddbmm(params[f"{prefix}.bias"].unsqueeze(1), hidden, self.weights[k].transpose(1, 2))
+            if k < len(plan.activations):
+                hidden, d1, d2 = plan.activations[k](hidden)
+                self.layer_inputs.append(hidden)
+                self.d1.append(d1)
+                self.d2.append(d2)
+        self.output = hidden
+
+    def forward_tangent(self, tangent: Params) -> tuple[list[th.Tensor], list[th.Tensor]]:
+        """
+        :return: ``R{z_k}``, the directional derivatives of every Linear layer's output along ``tangent``, and
+            ``R{h_k}``, those of every Linear layer's input
+        """
+        r_z: list[th.Tensor] = []
+        r_inputs: list[th.Tensor] = []
+        for k, prefix in enumerate(self.plan.prefixes):
+            r = th.baddbmm(tangent[f"{prefix}.bias"].unsqueeze(1), self.layer_inputs[k], tangent[f"{prefix}.weight"].transpose(1, 2))
+            if k > 0:
+                r = th.baddbmm(r, r_inputs[-1], self.weights[k].transpose(1, 2))
+            r_z.append(r)
+            if k < len(self.d1):
+                r_inputs.append(self.d1[k] * r)
+        return r_z, r_inputs
+
+    def backward(self, output_grad: th.Tensor, keep: bool = False) -> Params:
+        """
+        Backpropagate ``output_grad`` (gradient w.r.t. the network output) to the parameters.
+
+        :param keep: store ``g_k`` (gradient w.r.t. each Linear output) and ``q_k * d2_k`` for
+            :meth:`backward_tangent`
+        :return: parameter gradients
+        """
+        grads: Params = {}
+        g = output_grad
+        self.g: list[th.Tensor] = []
+        self.q_d2: list[th.Tensor] = []
+        for k in reversed(range(len(self.plan.prefixes))):
+            prefix = self.plan.prefixes[k]
+            grads[f"{prefix}.weight"] = th.bmm(g.transpose(1, 2), self.layer_inputs[k])
+            grads[f"{prefix}.bias"] = g.sum(dim=1)
+            if keep:
+                self.g.insert(0, g)
+            if k > 0:
+                q = th.bmm(g, self.weights[k])
+                if keep:
+                    self.q_d2.insert(0, q * self.d2[k - 1])
+                g = q * self.d1[k - 1]
+        return grads
+
+    def backward_tangent(self, tangent: Params, r_z: list[th.Tensor], r_inputs: list[th.Tensor], r_output_grad: th.Tensor) -> Params:
+        """
+        R-operator of :meth:`backward` (after ``backward(..., keep=True)``): the directional derivative of the
+        parameter gradients along ``tangent``, given the forward tangents and the derivative ``r_output_grad`` of
+        the output gradient.
+        """
+        out: Params = {}
+        r_g = r_output_grad
+        for k in reversed(range(len(self.plan.prefixes))):
+            prefix = self.plan.prefixes[k]
+            r_weight = th.bmm(r_g.transpose(1, 2), self.layer_inputs[k])
+            if k > 0:
+                r_weight = th.baddbmm(r_weight, self.g[k].transpose(1, 2), r_inputs[k - 1])
+            out[f"{prefix}.weight"] = r_weight
+            out[f"{prefix}.bias"] = r_g.sum(dim=1)
+            if k > 0:
+                r_q = th.baddbmm(th.bmm(self.g[k], tangent[f"{prefix}.weight"]), r_g, self.weights[k])
+                r_g = th.addcmul(r_q * self.d1[k - 1], self.q_d2[k - 1], r_z[k - 1])
+        return out
+
+
+#: Samples per task in one block of a product. The tangent passes are memory-bound; blocks small enough to
+#: stay in cache make them about twice as fast as whole-batch tensors (2-core benchmark, 20 tasks x 64 units).
+BLOCK_SIZE = 256
+
+
+def _blockwise(make_product: Callable[..., Callable[[Params], Params]], *tensors: th.Tensor) -> Callable[[Params], Params]:
+    """Split the per-sample ``tensors`` (dim 1) into blocks, build one product per block, and sum them."""
+    products = [make_product(*block) for block in zip(*(t.split(BLOCK_SIZE, dim=1) for t in tensors))]
+
+    def product(tangent: Params) -> Params:
+        total = products[0](tangent)
+        for block_product in products[1:]:
+            for name, value in block_product(tangent).items():
+                total[name] += value
+        return total
+
+    return product
+
+
+def mlp_inner_loss_hessian_product(
+    plan: MLPPlan,
+    log_std_name: str,
+    params: Params,
+    observations: th.Tensor,
+    actions: th.Tensor,
+    weights: th.Tensor,
+) -> Callable[[Params], Params]:
+    """
+    ``v -> S v`` for the weighted negative log-likelihood ``L = sum_n w_n (-log N(a_n; mu(s_n), exp(log_std)))``
+    of each task (the REINFORCE loss with ``w = advantage * mask / (episode length * n_episodes)``).
+
+    :param plan: the mean network's plan
+    :param log_std_name: name of the log-std parameter
+    :param params: task-batched parameters
+    :param observations: ``[n, N, obs_dim]``
+    :param actions: ``[n, N, act_dim]``
+    :param weights: ``[n, N]``
+    :return: the task-batched Hessian-vector product
+    """
+    return _blockwise(lambda o, a, w: _inner_loss_hessian_block(plan, log_std_name, params, o, a, w), observations, actions, weights)
+
+
+def _inner_loss_hessian_block(
+    plan: MLPPlan, log_std_name: str, params: Params, observations: th.Tensor, actions: th.Tensor, weights: th.Tensor
+) -> Callable[[Params], Params]:
+    cache = _MLPCache(plan, params, observations)
+    inv_var = th.exp(-2 * params[log_std_name]).unsqueeze(1)  # [n, 1, act_dim]
+    diff = cache.output - actions  # mu - a
+    w = weights.unsqueeze(-1)
+    w_inv_var = w * inv_var
+    cache.backward(w_inv_var * diff, keep=True)
+
+    def product(tangent: Params) -> Params:
+        r_z, r_inputs = cache.forward_tangent(tangent)
+        r_mean = r_z[-1]
+        sigma = tangent[log_std_name].unsqueeze(1)
+        r_output_grad = w_inv_var * (r_mean - 2 * diff * sigma)
+        out = cache.backward_tangent(tangent, r_z, r_inputs, r_output_grad)
+        out[log_std_name] = (2 * w_inv_var * diff * (diff * sigma - r_mean)).sum(dim=1)
+        return {name: out[name] for name in params}
+
+    return product
+
+
+def mlp_fisher_product(
+    plan: MLPPlan, log_std_name: str, params: Params, observations: th.Tensor, step_weights: th.Tensor
+) -> Callable[[Params], Params]:
+    """
+    ``u -> F u`` with ``F = J^T diag(w / sigma**2, 2 w) J``: the Hessian of ``sum_n w_n KL(pi_new || pi_params)``
+    at ``pi_new = pi_params`` (see :func:`sb3_meta.common.trpo.gaussian_fisher_product`, its autograd twin).
+
+    :param observations: ``[n, N, obs_dim]``
+    :param step_weights: ``[n, N]``
+    """
+    return _blockwise(lambda o, w: _fisher_block(plan, log_std_name, params, o, w), observations, step_weights)
+
+
+def _fisher_block(
+    plan: MLPPlan, log_std_name: str, params: Params, observations: th.Tensor, step_weights: th.Tensor
+) -> Callable[[Params], Params]:
+    cache = _MLPCache(plan, params, observations)
+    mean_weights = step_weights.unsqueeze(-1) * th.exp(-2 * params[log_std_name]).unsqueeze(1)
+    log_std_weights = 2 * step_weights.sum(dim=1, keepdim=True)  # [n, 1]
+
+    def product(tangent: Params) -> Params:
+        r_mean = cache.forward_tangent(tangent)[0][-1]
+        out = cache.backward(mean_weights * r_mean)
+        out[log_std_name] = log_std_weights * tangent[log_std_name]
+        return {name: out[name] for name in params}
+
+    return product

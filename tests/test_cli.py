@@ -1,0 +1,22 @@
+import json
+
+from sb3_meta.cli import main
+
+
+def test_train_then_evaluate(tmp_path, capsys):
+    run = tmp_path / "run"
+    code = main(["train", "--iterations", "2", "--meta-batch-size", "2", "--fast-batch-size", "2", "--env-kwargs",
+                 '{"max_episode_steps": 5}', "--run-dir", str(run), "--no-progress-bar", "--verbose", "0"])
+    assert code == 0
+    assert {"model.zip", "progress.csv", "config.json"} <= {p.name for p in run.iterdir()}
+    assert len((run / "progress.csv").read_text().strip().splitlines()) == 1 + 2
+    assert json.loads((run / "config.json").read_text())["maml_kwargs"]["meta_batch_size"] == 2
+
+    assert main(["evaluate", str(run), "--grid", "-1:1:1", "--episodes", "2"]) == 0
+    assert len((run / "evaluation.csv").read_text().strip().splitlines()) == 1 + 9
+    assert "in/post_mean" in capsys.readouterr().out
+
+
+def test_evaluate_missing_run(tmp_path, capsys):
+    assert main(["evaluate", str(tmp_path / "nope")]) == 2
+    assert "No saved model" in capsys.readouterr().err
