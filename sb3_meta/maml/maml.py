@@ -570,10 +570,10 @@ class MAML(BaseAlgorithm):
         loss = surrogate_loss(gaussian_log_prob(mean, log_std, post.actions), old_log_probs, post_advantages, post.masks).mean()
         # Meta-gradient by the chain rule through the inner steps: J^T times the gradient at the adapted parameters.
         adapted_grads = dict(zip(leaves, th.autograd.grad(loss, list(leaves.values()))))
-        jacobian, jacobian_transpose = self._inner_jacobian_products(inner_data)
-        meta_grads = jacobian_transpose(adapted_grads)
+        jacobians = self._inner_jacobian_products(inner_data)
+        meta_grads = jacobians[1](adapted_grads)
         gradient = flatten_params([meta_grads[name].sum(dim=0) for name in theta])
-        hessian_vector_product = self._make_hessian_vector_product(inner_data, adapted, post)
+        hessian_vector_product = self._make_hessian_vector_product(inner_data, adapted, post, jacobians)
 
         # sb3-contrib's CG starts from noise drawn from torch's global generator: draw it from ours instead.
         with th.random.fork_rng(devices=[]):
@@ -658,15 +658,21 @@ class MAML(BaseAlgorithm):
         return (lambda v: apply(v, hessians)), (lambda w: apply(w, hessians[::-1]))
 
     def _make_hessian_vector_product(
-        self, inner_data: list[InnerStep], adapted: Params, post: EpisodeBatch
+        self,
+        inner_data: list[InnerStep],
+        adapted: Params,
+        post: EpisodeBatch,
+        jacobians: tuple[Callable[[Params], Params], Callable[[Params], Params]] | None = None,
     ) -> Callable[[th.Tensor], th.Tensor]:
         """
         ``v -> H v + cg_damping v`` with ``H = mean_i J_i^T F_i J_i``, the exact Hessian of the mean KL between old
         and new adapted policies at the current parameters: ``F_i`` is the Fisher matrix of task ``i``'s adapted
         policy on its post-adaptation episodes and ``J_i`` the Jacobian of its inner updates.
+
+        :param jacobians: the products of :meth:`_inner_jacobian_products`, if already built
         """
         fisher = self._fisher_product(adapted, post)
-        jacobian, jacobian_transpose = self._inner_jacobian_products(inner_data)
+        jacobian, jacobian_transpose = jacobians or self._inner_jacobian_products(inner_data)
         shapes = {k: v[0] for k, v in adapted.items()}
 
         def product(vector: th.Tensor) -> th.Tensor:
