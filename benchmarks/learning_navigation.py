@@ -46,9 +46,13 @@ def main() -> None:
         start = time.perf_counter()
         train_for_iterations(model, args.iterations)
         seconds = time.perf_counter() - start
-        results = sb3_meta.evaluate_adaptation(model, "sb3_meta/Navigation2D-v0", eval_tasks, n_episodes=20, num_steps=1, seed=1000 + seed)
+        results = sb3_meta.evaluate_adaptation(
+            model, "sb3_meta/Navigation2D-v0", eval_tasks, n_episodes=20, num_steps=1, seed=1000 + seed
+        )
         pre, post = float(results.pre_mean.mean()), float(results.post_mean.mean())
-        records.append({"seed": seed, "pre": pre, "post": post, "gain": post - pre, "seconds_per_iteration": seconds / args.iterations})
+        records.append(
+            {"seed": seed, "pre": pre, "post": post, "gain": post - pre, "seconds_per_iteration": seconds / args.iterations}
+        )
         rows.append([str(seed), f"{pre:.2f}", f"{post:.2f}", f"{post - pre:.2f}", f"{seconds / args.iterations:.2f}"])
         print(f"seed {seed}: pre {pre:.2f} post {post:.2f} ({seconds:.0f} s)", flush=True)
 
@@ -57,7 +61,10 @@ def main() -> None:
         spread = statistics.stdev(values) if len(values) > 1 else 0.0
         rows.append([f"mean +- std ({key})", "", "", "", f"{statistics.mean(values):.2f} +- {spread:.2f}"])
     print()
-    print(f"MAML-TRPO on sb3_meta/Navigation2D-v0, {args.iterations} meta-iterations, {args.eval_tasks} fresh tasks U[-0.5, 0.5]^2")
+    print(
+        f"MAML-TRPO on sb3_meta/Navigation2D-v0, {args.iterations} meta-iterations, "
+        f"{args.eval_tasks} fresh tasks U[-0.5, 0.5]^2"
+    )
     print(machine_line())
     print(command_line())
     print_table(["seed", "pre-adaptation", "post-adaptation", "gain", "s / iteration"], rows)

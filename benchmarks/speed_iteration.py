@@ -19,7 +19,13 @@ from benchmarks.common import command_line, machine_line, median_range, print_ta
 
 def measure(first_order: bool, iterations: int, warmup: int, seed: int) -> dict[str, list[float]]:
     model = sb3_meta.MAML("MlpPolicy", "sb3_meta/Navigation2D-v0", first_order=first_order, seed=seed, device="cpu")
-    phases: dict[str, list[float]] = {"sampling": [], "adaptation": [], "sampling+adaptation": [], "trpo_step": [], "total": []}
+    phases: dict[str, list[float]] = {
+        "sampling": [],
+        "adaptation": [],
+        "sampling+adaptation": [],
+        "trpo_step": [],
+        "total": [],
+    }
     for index in range(warmup + iterations):
         start = time.perf_counter()
         model.learn(total_timesteps=1, reset_num_timesteps=False)
@@ -49,7 +55,9 @@ def main() -> None:
     for name, first_order in (("second order (exact)", False), ("first order", True)):
         phases = measure(first_order, args.iterations, args.warmup, args.seed)
         results[name] = phases
-        rows.append([name, *(median_range(phases[k]) for k in ("sampling", "adaptation", "sampling+adaptation", "trpo_step", "total"))])
+        rows.append(
+            [name, *(median_range(phases[k]) for k in ("sampling", "adaptation", "sampling+adaptation", "trpo_step", "total"))]
+        )
     print(f"MAML-TRPO meta-iteration on sb3_meta/Navigation2D-v0, seconds: median (min-max) of {args.iterations} iterations")
     print(machine_line())
     print(command_line())

@@ -55,7 +55,9 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--sampler", choices=sorted(SAMPLERS), default="uniform", help="training-task sampler")
     train.add_argument("--iterations", type=int, default=100, help="meta-iterations (the reference trains 500)")
     train.add_argument("--seed", type=int, default=0)
-    train.add_argument("--run-dir", type=pathlib.Path, default=None, help="output folder (default runs/<env>-<sampler>-seed<seed>-<time>)")
+    train.add_argument(
+        "--run-dir", type=pathlib.Path, default=None, help="output folder (default runs/<env>-<sampler>-seed<seed>-<time>)"
+    )
     train.add_argument("--meta-batch-size", type=int, default=20)
     train.add_argument("--fast-batch-size", type=int, default=20)
     train.add_argument("--fast-lr", type=float, default=0.1)
@@ -84,7 +86,10 @@ def train(args: argparse.Namespace) -> pathlib.Path:
     """Meta-train and save ``model.zip``, ``progress.csv`` and ``config.json`` in the run folder."""
     if args.threads:
         th.set_num_threads(args.threads)
-    run_dir = args.run_dir or pathlib.Path("runs") / f"{args.env.split('/')[-1]}-{args.sampler}-seed{args.seed}-{time.strftime('%Y%m%d-%H%M%S')}"
+    run_dir = (
+        args.run_dir
+        or pathlib.Path("runs") / f"{args.env.split('/')[-1]}-{args.sampler}-seed{args.seed}-{time.strftime('%Y%m%d-%H%M%S')}"
+    )
     run_dir.mkdir(parents=True, exist_ok=True)
     maml_kwargs = {
         "meta_batch_size": args.meta_batch_size,
@@ -94,12 +99,27 @@ def train(args: argparse.Namespace) -> pathlib.Path:
         "first_order": args.first_order,
         "target_kl": args.target_kl,
     }
-    config = {"env": args.env, "env_kwargs": args.env_kwargs, "sampler": args.sampler, "sampler_kwargs": {},
-              "maml_kwargs": maml_kwargs, "seed": args.seed, "iterations": args.iterations, "version": sb3_meta.__version__}
+    config = {
+        "env": args.env,
+        "env_kwargs": args.env_kwargs,
+        "sampler": args.sampler,
+        "sampler_kwargs": {},
+        "maml_kwargs": maml_kwargs,
+        "seed": args.seed,
+        "iterations": args.iterations,
+        "version": sb3_meta.__version__,
+    }
     (run_dir / "config.json").write_text(json.dumps(config, indent=2))
     env = gym.make(args.env, **args.env_kwargs)
-    model = sb3_meta.MAML("MlpPolicy", env, sampler=SAMPLERS[args.sampler](), seed=args.seed, device=args.device,
-                          verbose=args.verbose, **maml_kwargs)
+    model = sb3_meta.MAML(
+        "MlpPolicy",
+        env,
+        sampler=SAMPLERS[args.sampler](),
+        seed=args.seed,
+        device=args.device,
+        verbose=args.verbose,
+        **maml_kwargs,
+    )
     formats = ["stdout", "csv"] if args.verbose else ["csv"]
     if args.tensorboard:
         formats.append("tensorboard")

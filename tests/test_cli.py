@@ -5,8 +5,24 @@ from sb3_meta.cli import main
 
 def test_train_then_evaluate(tmp_path, capsys):
     run = tmp_path / "run"
-    code = main(["train", "--iterations", "2", "--meta-batch-size", "2", "--fast-batch-size", "2", "--env-kwargs",
-                 '{"max_episode_steps": 5}', "--run-dir", str(run), "--no-progress-bar", "--verbose", "0"])
+    code = main(
+        [
+            "train",
+            "--iterations",
+            "2",
+            "--meta-batch-size",
+            "2",
+            "--fast-batch-size",
+            "2",
+            "--env-kwargs",
+            '{"max_episode_steps": 5}',
+            "--run-dir",
+            str(run),
+            "--no-progress-bar",
+            "--verbose",
+            "0",
+        ]
+    )
     assert code == 0
     assert {"model.zip", "progress.csv", "config.json"} <= {p.name for p in run.iterdir()}
     assert len((run / "progress.csv").read_text().strip().splitlines()) == 1 + 2

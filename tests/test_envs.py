@@ -59,7 +59,13 @@ def test_set_task_accepts_out_of_distribution_tasks():
 
 @pytest.mark.parametrize(
     "task, message",
-    [([0.1], "shape"), ([[0.1, 0.2]], "shape"), ([np.nan, 0.0], "NaN"), ([np.inf, 0.0], "NaN or inf"), (["a", "b"], "numeric")],
+    [
+        ([0.1], "shape"),
+        ([[0.1, 0.2]], "shape"),
+        ([np.nan, 0.0], "NaN"),
+        ([np.inf, 0.0], "NaN or inf"),
+        (["a", "b"], "numeric"),
+    ],
 )
 def test_set_task_rejects_bad_tasks(task, message):
     env = Navigation2DEnv()

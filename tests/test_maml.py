@@ -27,8 +27,15 @@ def test_learn_logs_the_documented_keys(model):
     model.set_logger(capture)
     model.learn(1)
     logged = capture.dumped[-1]
-    for key in ("rollout/pre_adaptation_return", "rollout/post_adaptation_return", "train/kl", "train/surrogate_improvement",
-                "train/line_search_steps", "time/fps", "time/iterations"):
+    for key in (
+        "rollout/pre_adaptation_return",
+        "rollout/post_adaptation_return",
+        "train/kl",
+        "train/surrogate_improvement",
+        "train/line_search_steps",
+        "time/fps",
+        "time/iterations",
+    ):
         assert key in logged, key
     assert logged["train/kl"] <= model.target_kl
     assert logged["time/iterations"] == 1
@@ -45,7 +52,9 @@ def test_a_small_run_improves():
     assert after.pre_mean.mean() > before.pre_mean.mean()
 
 
-@pytest.mark.parametrize("kwargs", [{"first_order": True}, {"num_inner_steps": 2}, {"gae_lambda": 0.95, "normalize_advantage": False}])
+@pytest.mark.parametrize(
+    "kwargs", [{"first_order": True}, {"num_inner_steps": 2}, {"gae_lambda": 0.95, "normalize_advantage": False}]
+)
 def test_variants_train(kwargs):
     model = MAML("MlpPolicy", small_env(), seed=0, device="cpu", **SMALL, **kwargs)
     before = {k: v.clone() for k, v in model.policy.state_dict().items()}

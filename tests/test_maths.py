@@ -191,7 +191,10 @@ def test_hessian_vector_product_matches_third_order_reference_and_finite_differe
     epsilon = 1e-5
     shifted = []
     for sign in (1.0, -1.0):
-        point = {k: (v + sign * epsilon * d).detach().requires_grad_(True) for (k, v), d in zip(theta.items(), unflatten_params(vector, theta).values())}
+        point = {
+            k: (v + sign * epsilon * d).detach().requires_grad_(True)
+            for (k, v), d in zip(theta.items(), unflatten_params(vector, theta).values())
+        }
         shifted.append(flatten_params(_mean_kl_gradient(model, inner_data, post, point, old, create_graph=False)))
     th.testing.assert_close(ours, (shifted[0] - shifted[1]) / (2 * epsilon), rtol=1e-4, atol=1e-8)
 
@@ -235,7 +238,9 @@ def test_relu_policy_curvature_matches_autograd(env):
     vector = th.randn(sum(p.numel() for p in model.policy.parameters()), dtype=th.float64)
     analytic = model._make_hessian_vector_product(inner_data, adapted, post)(vector)
     model.policy.curvature_plan = lambda: None
-    th.testing.assert_close(analytic, model._make_hessian_vector_product(inner_data, adapted, post)(vector), rtol=1e-7, atol=1e-10)
+    th.testing.assert_close(
+        analytic, model._make_hessian_vector_product(inner_data, adapted, post)(vector), rtol=1e-7, atol=1e-10
+    )
 
 
 def test_batched_mlp_matches_vmap_functional_call(model):

@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING, Any
 import gymnasium as gym
 import numpy as np
 
-from sb3_meta.common.episodes import collect_episodes
+from sb3_meta.common.episodes import EpisodeBatch, collect_episodes
 from sb3_meta.common.random import TorchRNG
 from sb3_meta.envs.task_space import check_tasks, get_task_env
 from sb3_meta.envs.vec_task_env import make_task_vec_env
@@ -20,9 +20,7 @@ if TYPE_CHECKING:
     from sb3_meta.maml.maml import MAML
 
 
-def task_grid(
-    low: float | np.ndarray, high: float | np.ndarray, step: float | np.ndarray, dim: int = 2
-) -> np.ndarray:
+def task_grid(low: float | np.ndarray, high: float | np.ndarray, step: float | np.ndarray, dim: int = 2) -> np.ndarray:
     """
     Regular grid of tasks ``{low, low + step, ..., high}`` per dimension, endpoints included.
 
@@ -40,7 +38,9 @@ def task_grid(
     try:
         low_arr, high_arr, step_arr = (np.broadcast_to(a, (n_dims,)) for a in arrays)
     except ValueError:
-        raise ValueError(f"low, high and step must be scalars or have the same length, got {low!r}, {high!r}, {step!r}.") from None
+        raise ValueError(
+            f"low, high and step must be scalars or have the same length, got {low!r}, {high!r}, {step!r}."
+        ) from None
     if not (np.all(np.isfinite(low_arr)) and np.all(np.isfinite(high_arr)) and np.all(np.isfinite(step_arr))):
         raise ValueError("task_grid needs finite low, high and step.")
     if np.any(step_arr <= 0) or np.any(high_arr < low_arr):
@@ -186,7 +186,10 @@ def evaluate_adaptation(
     if not isinstance(model, MAML):
         raise ValueError(f"evaluate_adaptation needs a sb3_meta MAML model, got {type(model).__name__}.")
     if n_episodes < 1 or num_steps < 0 or max_tasks_per_batch < 1:
-        raise ValueError(f"Need n_episodes >= 1, num_steps >= 0 and max_tasks_per_batch >= 1, got {n_episodes}, {num_steps}, {max_tasks_per_batch}.")
+        raise ValueError(
+            "Need n_episodes >= 1, num_steps >= 0 and max_tasks_per_batch >= 1, "
+            f"got {n_episodes}, {num_steps}, {max_tasks_per_batch}."
+        )
     if isinstance(env, str):
         env = gym.make(env)
     vec_env = make_task_vec_env(env) if env is not None else model._require_vec_env()
@@ -197,6 +200,7 @@ def evaluate_adaptation(
     stats: dict[str, list[np.ndarray]] = {"pre_mean": [], "pre_std": [], "post_mean": [], "post_std": []}
     for start in range(0, len(tasks), max_tasks_per_batch):
         chunk = tasks[start : start + max_tasks_per_batch]
+        pre: EpisodeBatch | None
         if num_steps > 0:
             result = model.adapt_to_tasks(chunk, n_episodes, num_steps, vec_env=vec_env, rng=rng)
             assert result is not None
@@ -219,5 +223,10 @@ def evaluate_adaptation(
         tasks=tasks.reshape(len(tasks), -1),
         **{name: np.concatenate(values) for name, values in stats.items()},
         in_distribution=in_distribution,
-        info={"n_episodes": n_episodes, "num_steps": num_steps, "seed": seed, "training_box": [box.low.tolist(), box.high.tolist()]},
+        info={
+            "n_episodes": n_episodes,
+            "num_steps": num_steps,
+            "seed": seed,
+            "training_box": [box.low.tolist(), box.high.tolist()],
+        },
     )

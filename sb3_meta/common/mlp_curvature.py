@@ -102,7 +102,9 @@ class _MLPCache:
         r_z: list[th.Tensor] = []
         r_inputs: list[th.Tensor] = []
         for k, prefix in enumerate(self.plan.prefixes):
-            r = th.baddbmm(tangent[f"{prefix}.bias"].unsqueeze(1), self.layer_inputs[k], tangent[f"{prefix}.weight"].transpose(1, 2))
+            r = th.baddbmm(
+                tangent[f"{prefix}.bias"].unsqueeze(1), self.layer_inputs[k], tangent[f"{prefix}.weight"].transpose(1, 2)
+            )
             if k > 0:
                 r = th.baddbmm(r, r_inputs[-1], self.weights[k].transpose(1, 2))
             r_z.append(r)
@@ -135,7 +137,9 @@ class _MLPCache:
                 g = q * self.d1[k - 1]
         return grads
 
-    def backward_tangent(self, tangent: Params, r_z: list[th.Tensor], r_inputs: list[th.Tensor], r_output_grad: th.Tensor) -> Params:
+    def backward_tangent(
+        self, tangent: Params, r_z: list[th.Tensor], r_inputs: list[th.Tensor], r_output_grad: th.Tensor
+    ) -> Params:
         """
         R-operator of :meth:`backward` (after ``backward(..., keep=True)``): the directional derivative of the
         parameter gradients along ``tangent``, given the forward tangents and the derivative ``r_output_grad`` of
@@ -195,7 +199,9 @@ def mlp_inner_loss_hessian_product(
     :param weights: ``[n, N]``
     :return: the task-batched Hessian-vector product
     """
-    return _blockwise(lambda o, a, w: _inner_loss_hessian_block(plan, log_std_name, params, o, a, w), observations, actions, weights)
+    return _blockwise(
+        lambda o, a, w: _inner_loss_hessian_block(plan, log_std_name, params, o, a, w), observations, actions, weights
+    )
 
 
 def _inner_loss_hessian_block(

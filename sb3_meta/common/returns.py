@@ -12,7 +12,7 @@ def discount_matrix(horizon: int, discount: float, dtype: th.dtype = th.float32,
     """
     steps = th.arange(horizon, device=device)
     exponents = (steps[:, None] - steps[None, :]).to(th.float64)
-    matrix = th.where(exponents >= 0, discount**exponents.clamp(min=0), th.zeros((), dtype=th.float64, device=device))
+    matrix = th.where(exponents >= 0, discount ** exponents.clamp(min=0), th.zeros((), dtype=th.float64, device=device))
     return matrix.to(dtype)
 
 

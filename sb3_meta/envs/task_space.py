@@ -93,7 +93,7 @@ def is_task_env(env: gym.Env) -> bool:
     )
 
 
-def get_task_env(env: gym.Env) -> gym.Env:
+def get_task_env(env: gym.Env) -> Any:
     """
     :param env: a task env, possibly wrapped
     :return: the unwrapped task env

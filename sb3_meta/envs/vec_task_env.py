@@ -47,7 +47,7 @@ class TaskVecEnv(ABC):
         :return: observations, rewards, terminated, truncated, each with leading dimension ``n``
         """
 
-    def close(self) -> None:
+    def close(self) -> None:  # noqa: B027 (optional hook: most batched envs hold nothing to release)
         """Release the sub-envs."""
 
 
@@ -131,8 +131,7 @@ def find_horizon(env: gym.Env) -> int:
         limits.append(env.spec.max_episode_steps)
     if not limits:
         raise ValueError(
-            f"{env!r} has no episode horizon: wrap it in gymnasium.wrappers.TimeLimit or register it with "
-            "max_episode_steps."
+            f"{env!r} has no episode horizon: wrap it in gymnasium.wrappers.TimeLimit or register it with max_episode_steps."
         )
     return int(min(limits))
 

@@ -54,7 +54,6 @@ from sb3_meta.samplers.wrappers import TaskSamplerWrapper, find_task_sampler_wra
 SelfMAML = TypeVar("SelfMAML", bound="MAML")
 
 
-
 @dataclass(frozen=True)
 class InnerStep:
     """
@@ -220,7 +219,9 @@ class MAML(BaseAlgorithm):
     def _check_policy(self, policy: Any) -> None:
         if isinstance(policy, str):
             if policy not in self.policy_aliases:
-                raise ValueError(f"Unknown policy {policy!r}: MAML supports {sorted(self.policy_aliases)} or a MetaPolicy subclass.")
+                raise ValueError(
+                    f"Unknown policy {policy!r}: MAML supports {sorted(self.policy_aliases)} or a MetaPolicy subclass."
+                )
         elif not (isinstance(policy, type) and issubclass(policy, MetaPolicy)):
             raise ValueError(
                 f"MAML needs 'MlpPolicy' or a sb3_meta MetaPolicy subclass, got {policy!r}; "
@@ -326,7 +327,11 @@ class MAML(BaseAlgorithm):
 
         :raises ValueError: if the file is missing, corrupted, or not a MAML model
         """
-        if isinstance(path, (str, pathlib.Path)) and not pathlib.Path(path).exists() and not pathlib.Path(f"{path}.zip").exists():
+        if (
+            isinstance(path, (str, pathlib.Path))
+            and not pathlib.Path(path).exists()
+            and not pathlib.Path(f"{path}.zip").exists()
+        ):
             raise ValueError(f"No saved model at {str(path)!r}.")
         if env is not None:
             env = cls._wrap_task_env(env, None)
@@ -335,7 +340,9 @@ class MAML(BaseAlgorithm):
         except ValueError:
             raise
         except Exception as error:
-            raise ValueError(f"Could not load a MAML model from {str(path)!r}: the file is corrupted or foreign ({error!r}).") from None
+            raise ValueError(
+                f"Could not load a MAML model from {str(path)!r}: the file is corrupted or foreign ({error!r})."
+            ) from None
 
     def _init_callback(self, callback: MaybeCallback, progress_bar: bool = False) -> BaseCallback:
         # SB3's ProgressBarCallback advances by `training_env.num_envs` (1 here) per call; ours by timesteps.
@@ -491,7 +498,9 @@ class MAML(BaseAlgorithm):
         """
         self._require_vec_env()
         iteration = 0
-        total_timesteps, callback = self._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
+        total_timesteps, callback = self._setup_learn(
+            total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar
+        )
         callback.on_training_start(locals(), globals())
         while self.num_timesteps < total_timesteps:
             if not self._meta_iteration(callback):
@@ -567,7 +576,9 @@ class MAML(BaseAlgorithm):
             old_log_probs = gaussian_log_prob(old_mean, old_log_std, post.actions)
         leaves = {k: v.detach().requires_grad_(True) for k, v in adapted.items()}
         mean, log_std = self.policy.distribution_params(leaves, post.observations, batched=True)
-        loss = surrogate_loss(gaussian_log_prob(mean, log_std, post.actions), old_log_probs, post_advantages, post.masks).mean()
+        loss = surrogate_loss(
+            gaussian_log_prob(mean, log_std, post.actions), old_log_probs, post_advantages, post.masks
+        ).mean()
         # Meta-gradient by the chain rule through the inner steps: J^T times the gradient at the adapted parameters.
         adapted_grads = dict(zip(leaves, th.autograd.grad(loss, list(leaves.values()))))
         jacobians = self._inner_jacobian_products(inner_data)
@@ -583,8 +594,13 @@ class MAML(BaseAlgorithm):
         curvature = float(th.dot(direction, -gradient))
         old_loss = float(loss.detach())
         if not (np.isfinite(curvature) and curvature > 0):
-            return {"train/surrogate_loss": old_loss, "train/kl": 0.0, "train/surrogate_improvement": 0.0,
-                    "train/line_search_steps": 0, "train/is_line_search_success": 0.0}
+            return {
+                "train/surrogate_loss": old_loss,
+                "train/kl": 0.0,
+                "train/surrogate_improvement": 0.0,
+                "train/line_search_steps": 0,
+                "train/is_line_search_success": 0.0,
+            }
         full_step = np.sqrt(2 * self.target_kl / curvature) * direction
         theta_flat = flatten_params([p.detach() for p in theta.values()])
 
@@ -603,7 +619,9 @@ class MAML(BaseAlgorithm):
         )
         if result.accepted:
             with th.no_grad():
-                for param, value in zip(theta.values(), unflatten_params(theta_flat + result.step_fraction * full_step, theta).values()):
+                for param, value in zip(
+                    theta.values(), unflatten_params(theta_flat + result.step_fraction * full_step, theta).values()
+                ):
                     param.copy_(value)
         return {
             "train/surrogate_loss": old_loss,
@@ -640,7 +658,9 @@ class MAML(BaseAlgorithm):
             lambda p: self.policy.distribution_params(p, post.observations, batched=True), adapted, weights
         )
 
-    def _inner_jacobian_products(self, inner_data: list[InnerStep]) -> tuple[Callable[[Params], Params], Callable[[Params], Params]]:
+    def _inner_jacobian_products(
+        self, inner_data: list[InnerStep]
+    ) -> tuple[Callable[[Params], Params], Callable[[Params], Params]]:
         """
         :return: ``v -> J v`` and ``w -> J^T w`` for the Jacobian of the inner updates,
             ``J = J_K ... J_1`` with the symmetric ``J_k = I - fast_lr * S_k`` (identity when ``first_order``)

@@ -129,7 +129,7 @@ class MetaPolicy(BasePolicy):
         mean, log_std = self(obs)
         return DiagGaussianDistribution(mean.shape[-1]).proba_distribution(mean, log_std)
 
-    def _predict(self, observation: th.Tensor, deterministic: bool = False) -> th.Tensor:
+    def _predict(self, observation: th.Tensor, deterministic: bool = False) -> th.Tensor:  # type: ignore[override]
         mean, log_std = self(observation)
         if deterministic:
             return mean

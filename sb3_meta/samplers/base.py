@@ -72,7 +72,7 @@ class TaskSampler(ABC):
         """Reset the sampler's random generator."""
         self.rng = np.random.default_rng(seed)
 
-    def _setup(self) -> None:
+    def _setup(self) -> None:  # noqa: B027 (optional hook)
         """Build the state that depends on the task box (networks, particles); nothing for uniform sampling."""
 
     def _check_ready(self) -> spaces.Box:
