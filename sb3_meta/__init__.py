@@ -7,7 +7,7 @@ import gymnasium as gym
 from sb3_meta.common.episodes import EpisodeBatch
 from sb3_meta.common.evaluation import AdaptationResults, evaluate_adaptation, task_grid
 from sb3_meta.maml import MAML, MetaPolicy
-from sb3_meta.samplers import TaskSampler, TaskSamplerWrapper, Uniform, UniformTaskWrapper
+from sb3_meta.samplers import MetaADR, MetaADRTaskWrapper, TaskSampler, TaskSamplerWrapper, Uniform, UniformTaskWrapper
 
 with open(os.path.join(os.path.dirname(__file__), "version.txt")) as file_handler:
     __version__ = file_handler.read().strip()
@@ -19,6 +19,8 @@ __all__ = [
     "MAML",
     "AdaptationResults",
     "EpisodeBatch",
+    "MetaADR",
+    "MetaADRTaskWrapper",
     "MetaPolicy",
     "TaskSampler",
     "TaskSamplerWrapper",

@@ -286,8 +286,15 @@ class MAML(BaseAlgorithm):
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "rng", "_task_wrapper", "_vec_env"]
 
+    @property
+    def sampler_torch_state(self) -> TaskSampler:
+        """The sampler, under another name: SB3 drops from the pickled data the top-level attribute of every name
+        in ``_get_torch_save_params``, so the sampler's networks are listed under this alias while the sampler
+        itself (configuration, RNG, history) is pickled as ``sampler``."""
+        return self.sampler
+
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
-        sampler_states = [f"sampler.{name}" for name in self.sampler.torch_state_names()]
+        sampler_states = [f"sampler_torch_state.{name}" for name in self.sampler.torch_state_names()]
         return ["policy", "rng", *sampler_states], []
 
     def save(

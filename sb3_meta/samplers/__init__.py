@@ -1,5 +1,23 @@
 from sb3_meta.samplers.base import TaskSampler
+from sb3_meta.samplers.discriminator import TransitionDiscriminator
+from sb3_meta.samplers.meta_adr import MetaADR
+from sb3_meta.samplers.svpg import SVPG
 from sb3_meta.samplers.uniform import Uniform
-from sb3_meta.samplers.wrappers import TaskSamplerWrapper, UniformTaskWrapper, find_task_sampler_wrapper
+from sb3_meta.samplers.wrappers import (
+    MetaADRTaskWrapper,
+    TaskSamplerWrapper,
+    UniformTaskWrapper,
+    find_task_sampler_wrapper,
+)
 
-__all__ = ["TaskSampler", "TaskSamplerWrapper", "Uniform", "UniformTaskWrapper", "find_task_sampler_wrapper"]
+__all__ = [
+    "SVPG",
+    "MetaADR",
+    "MetaADRTaskWrapper",
+    "TaskSampler",
+    "TaskSamplerWrapper",
+    "TransitionDiscriminator",
+    "Uniform",
+    "UniformTaskWrapper",
+    "find_task_sampler_wrapper",
+]

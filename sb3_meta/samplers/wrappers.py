@@ -74,3 +74,17 @@ def find_task_sampler_wrapper(env: Any) -> TaskSamplerWrapper | None:
             return current
         current = getattr(current, "env", None) if isinstance(current, gym.Wrapper) else None
     return None
+
+
+class MetaADRTaskWrapper(TaskSamplerWrapper):
+    """
+    A task env whose training tasks come from a Meta-ADR curriculum.
+
+    :param env: a task env
+    :param kwargs: arguments of :class:`~sb3_meta.samplers.meta_adr.MetaADR`
+    """
+
+    def __init__(self, env: gym.Env, **kwargs: Any) -> None:
+        from sb3_meta.samplers.meta_adr import MetaADR
+
+        super().__init__(env, MetaADR(**kwargs))

@@ -1,0 +1,112 @@
+"""The Meta-ADR discriminator: tells pre-adaptation transitions (label 0) from post-adaptation ones (label 1)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import torch as th
+from torch import nn
+
+Transitions = tuple[th.Tensor, th.Tensor, th.Tensor]
+
+
+class TransitionDiscriminator:
+    """
+    ``D(s, a, s') = P(post-adaptation | s, a, s')``: an MLP with tanh hidden layers and one logit, trained with
+    binary cross-entropy on minibatches drawn over *transitions* (the ADR code drew indices over the feature
+    dimension, a bug).
+
+    :param input_dim: ``2 * obs_dim + act_dim``
+    :param hidden_sizes: hidden layers
+    :param lr: Adam learning rate
+    :param batch_size: transitions drawn per class for each update
+    :param seed: seed of initialisation and minibatch draws
+    """
+
+    def __init__(
+        self, input_dim: int, hidden_sizes: Sequence[int] = (128, 128), lr: float = 3e-3, batch_size: int = 320, seed: int | None = None
+    ) -> None:
+        if batch_size < 1:
+            raise ValueError(f"discriminator_batch_size must be at least 1, got {batch_size}.")
+        if not (np.isfinite(lr) and lr > 0):
+            raise ValueError(f"discriminator_lr must be a finite number > 0, got {lr!r}.")
+        self.input_dim = input_dim
+        self.hidden_sizes = tuple(hidden_sizes)
+        self.lr = lr
+        self.batch_size = batch_size
+        self.rng = np.random.default_rng(seed)
+        self._build(int(self.rng.integers(2**31 - 1)))
+
+    def _build(self, torch_seed: int) -> None:
+        layers: list[nn.Module] = []
+        in_dim = self.input_dim
+        with th.random.fork_rng(devices=[]):
+            th.manual_seed(torch_seed)
+            for size in self.hidden_sizes:
+                layers += [nn.Linear(in_dim, size), nn.Tanh()]
+                in_dim = size
+            layers.append(nn.Linear(in_dim, 1))
+            self.network = nn.Sequential(*layers)
+        self.optimizer = th.optim.Adam(self.network.parameters(), lr=self.lr)
+
+    @staticmethod
+    def features(transitions: Transitions) -> th.Tensor:
+        """:return: ``[n, input_dim]`` concatenation of ``(s, a, s')``, flattened."""
+        return th.cat([t.reshape(t.shape[0], -1).float() for t in transitions], dim=-1)
+
+    def logits(self, transitions: Transitions) -> th.Tensor:
+        return self.network(self.features(transitions)).squeeze(-1)
+
+    def probabilities(self, transitions: Transitions) -> th.Tensor:
+        """:return: ``D(s, a, s')`` per transition."""
+        with th.no_grad():
+            return th.sigmoid(self.logits(transitions))
+
+    def reward(self, transitions: Transitions) -> float:
+        """
+        The particle reward of a task, ``log(mean D(s, a, s')) - log(0.5)`` over its post-adaptation transitions:
+        positive when they look post-adaptation, i.e. when adaptation changes behaviour noticeably.
+        """
+        mean = float(self.probabilities(transitions).mean())
+        return math.log(max(mean, 1e-8)) - math.log(0.5)
+
+    def train(self, pre: Transitions, post: Transitions, n_updates: int) -> dict[str, float]:
+        """
+        ``n_updates`` Adam steps of BCE on ``batch_size`` pre (label 0) and post (label 1) transitions each.
+
+        :return: loss and accuracy of the last minibatch
+        """
+        pre_x, post_x = self.features(pre), self.features(post)
+        loss = th.zeros(())
+        accuracy = 0.0
+        for _ in range(n_updates):
+            pre_batch = pre_x[self.rng.integers(len(pre_x), size=self.batch_size)]
+            post_batch = post_x[self.rng.integers(len(post_x), size=self.batch_size)]
+            inputs = th.cat([pre_batch, post_batch])
+            labels = th.cat([th.zeros(self.batch_size), th.ones(self.batch_size)])
+            logits = self.network(inputs).squeeze(-1)
+            loss = nn.functional.binary_cross_entropy_with_logits(logits, labels)
+            self.optimizer.zero_grad()
+            loss.backward()
+            self.optimizer.step()
+            accuracy = float(((logits > 0).float() == labels).float().mean())
+        return {"loss": float(loss.detach()), "accuracy": accuracy}
+
+    def accuracy(self, pre: Transitions, post: Transitions) -> float:
+        """:return: classification accuracy on all of ``pre`` (label 0) and ``post`` (label 1)."""
+        with th.no_grad():
+            correct = (self.logits(pre) <= 0).float().sum() + (self.logits(post) > 0).float().sum()
+        return float(correct) / (len(pre[0]) + len(post[0]))
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state.pop("network")
+        state.pop("optimizer")
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._build(0)

@@ -1,0 +1,199 @@
+"""Meta-ADR: a learned task curriculum for gradient-based meta-RL (Mehta et al., 2020, Algorithm 1)."""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from sb3_meta.samplers.base import TaskSampler
+from sb3_meta.samplers.discriminator import TransitionDiscriminator
+from sb3_meta.samplers.svpg import SVPG, check_svpg_arguments
+
+if TYPE_CHECKING:
+    from sb3_meta.common.episodes import EpisodeBatch
+
+
+class MetaADR(TaskSampler):
+    """
+    Meta Active Domain Randomization: SVPG particles propose the training tasks; a discriminator that tells
+    pre-adaptation from post-adaptation transitions rewards each proposal with
+    ``r_i = log(mean D(s, a, s') over task i's post-adaptation transitions) - log(0.5)``, computed before the
+    discriminator trains on this iteration's data. No extra rollouts: only MAML's own episodes are used.
+
+    Proposals and tasks: per meta-iteration MAML asks for ``n`` tasks and the particles propose exactly what it
+    needs. If ``n <= n_particles * rollout_length``, the ``n`` rollout steps are spread over the particles
+    (``n // n_particles`` or one more each); otherwise each particle takes ``rollout_length`` steps and every
+    proposal is evaluated on ``n // P`` or one more tasks (several episode batches per proposal), its reward being
+    their mean. Nothing is dropped.
+
+    Paper: https://arxiv.org/abs/2002.07956
+    Code: SVPG and discriminator after https://github.com/montrealrobotics/active-domainrand (with its Stein-update
+    and minibatch bugs fixed, see :mod:`sb3_meta.samplers.svpg` and :mod:`sb3_meta.samplers.discriminator`)
+
+    :param n_particles: SVPG particles
+    :param rollout_length: rollout steps per particle per meta-iteration (see above)
+    :param horizon: task-MDP episode length of a particle
+    :param max_step_length: particle step in normalised task units
+    :param temperature: SVPG temperature
+    :param svpg_lr: Adam learning rate of the particles
+    :param svpg_gamma: discount factor of the task MDP
+    :param hidden_sizes: hidden layers of the particles' actors and critics
+    :param discriminator_hidden_sizes: hidden layers of the discriminator
+    :param discriminator_lr: Adam learning rate of the discriminator
+    :param discriminator_batch_size: transitions per class in a discriminator minibatch
+    :param discriminator_updates: discriminator minibatch updates per meta-iteration
+    :param warmup_iterations: meta-iterations of uniform sampling (discriminator training only) before SVPG starts
+    :param low: lower bound of the task box (``None``: the env's ``task_space``)
+    :param high: upper bound, likewise
+    """
+
+    def __init__(
+        self,
+        n_particles: int = 10,
+        rollout_length: int = 5,
+        horizon: int = 25,
+        max_step_length: float = 0.05,
+        temperature: float = 10.0,
+        svpg_lr: float = 3e-4,
+        svpg_gamma: float = 0.99,
+        hidden_sizes: Sequence[int] = (100, 100),
+        discriminator_hidden_sizes: Sequence[int] = (128, 128),
+        discriminator_lr: float = 3e-3,
+        discriminator_batch_size: int = 320,
+        discriminator_updates: int = 10,
+        warmup_iterations: int = 0,
+        low: float | np.ndarray | None = None,
+        high: float | np.ndarray | None = None,
+    ) -> None:
+        super().__init__(low, high)
+        check_svpg_arguments(n_particles, rollout_length, horizon, max_step_length, temperature, svpg_lr, svpg_gamma)
+        if not (np.isfinite(discriminator_lr) and discriminator_lr > 0):
+            raise ValueError(f"discriminator_lr must be a finite number > 0, got {discriminator_lr!r}.")
+        if discriminator_batch_size < 1 or discriminator_updates < 1:
+            raise ValueError(
+                f"discriminator_batch_size and discriminator_updates must be >= 1, got {discriminator_batch_size} "
+                f"and {discriminator_updates}."
+            )
+        if warmup_iterations < 0:
+            raise ValueError(f"warmup_iterations must be >= 0, got {warmup_iterations}.")
+        self.n_particles = n_particles
+        self.rollout_length = rollout_length
+        self.horizon = horizon
+        self.max_step_length = max_step_length
+        self.temperature = temperature
+        self.svpg_lr = svpg_lr
+        self.svpg_gamma = svpg_gamma
+        self.hidden_sizes = tuple(hidden_sizes)
+        self.discriminator_hidden_sizes = tuple(discriminator_hidden_sizes)
+        self.discriminator_lr = discriminator_lr
+        self.discriminator_batch_size = discriminator_batch_size
+        self.discriminator_updates = discriminator_updates
+        self.warmup_iterations = warmup_iterations
+        self.svpg: SVPG | None = None
+        self.discriminator: TransitionDiscriminator | None = None
+        self.iteration = 0
+        #: proposed tasks of every meta-iteration (task units), for plots of the curriculum
+        self.history: list[np.ndarray] = []
+        self._assignment: np.ndarray | None = None
+        self._n_proposals = 0
+
+    def _setup(self) -> None:
+        assert self.task_space is not None
+        if len(self.task_space.shape) != 1:
+            raise ValueError(f"MetaADR needs a flat (1-D) Box task space, got shape {self.task_space.shape}.")
+
+    def seed(self, seed: int | None = None) -> None:
+        super().seed(seed)
+        assert self.rng is not None and self.task_space is not None
+        self.svpg = SVPG(
+            self.n_particles,
+            self.task_space.shape[0],
+            rollout_length=self.rollout_length,
+            horizon=self.horizon,
+            max_step_length=self.max_step_length,
+            temperature=self.temperature,
+            lr=self.svpg_lr,
+            gamma=self.svpg_gamma,
+            hidden_sizes=self.hidden_sizes,
+            seed=int(self.rng.integers(2**31 - 1)),
+        )
+        self.discriminator = None
+
+    def _check_ready(self):  # type: ignore[override]
+        task_space = super()._check_ready()
+        if self.svpg is None:
+            self.seed(None)
+        return task_space
+
+    def steps_per_particle(self, n: int) -> list[int]:
+        """:return: the rollout steps of each particle for ``n`` tasks (see the class docstring)."""
+        if n >= self.n_particles * self.rollout_length:
+            return [self.rollout_length] * self.n_particles
+        base, extra = divmod(n, self.n_particles)
+        return [base + (1 if i < extra else 0) for i in range(self.n_particles)]
+
+    def sample_tasks(self, n: int) -> np.ndarray:
+        task_space = self._check_ready()
+        if n < 1:
+            raise ValueError(f"Cannot sample {n} tasks; n must be at least 1.")
+        assert self.rng is not None and self.svpg is not None
+        if self.iteration < self.warmup_iterations:
+            self._assignment = None
+            tasks = self.rng.uniform(task_space.low, task_space.high, size=(n, *task_space.shape))
+        else:
+            if n < self.n_particles:
+                warnings.warn(
+                    f"MetaADR proposes {n} tasks with {self.n_particles} particles: {self.n_particles - n} particles "
+                    "take no step this iteration. Use meta_batch_size >= n_particles.",
+                    stacklevel=2,
+                )
+            proposals = self.svpg.propose(self.steps_per_particle(n))
+            self._n_proposals = len(proposals)
+            self._assignment = np.arange(n) % self._n_proposals
+            tasks = task_space.low + (task_space.high - task_space.low) * proposals[self._assignment]
+        self.history.append(tasks.copy())
+        return tasks
+
+    def update(self, tasks: np.ndarray, pre_episodes: EpisodeBatch, post_episodes: EpisodeBatch) -> dict[str, Any]:
+        """Reward the proposals with the discriminator, then train it, then take the SVPG step."""
+        assert self.svpg is not None and self.task_space is not None
+        if self.discriminator is None:
+            obs, action, _ = post_episodes.transitions(0)
+            input_dim = 2 * int(np.prod(obs.shape[1:])) + int(np.prod(action.shape[1:]))
+            self.discriminator = TransitionDiscriminator(
+                input_dim,
+                self.discriminator_hidden_sizes,
+                self.discriminator_lr,
+                self.discriminator_batch_size,
+                seed=int(self.rng.integers(2**31 - 1)) if self.rng is not None else None,
+            )
+        task_rewards = np.array([self.discriminator.reward(post_episodes.transitions(i)) for i in range(len(tasks))])
+        pre_all, post_all = pre_episodes.transitions(), post_episodes.transitions()
+        accuracy = self.discriminator.accuracy(pre_all, post_all)
+        training = self.discriminator.train(pre_all, post_all, self.discriminator_updates)
+        stats: dict[str, Any] = {
+            "curriculum/discriminator_loss": training["loss"],
+            "curriculum/discriminator_accuracy": accuracy,
+            "curriculum/reward_mean": float(task_rewards.mean()),
+        }
+        if self._assignment is not None:
+            counts = np.bincount(self._assignment, minlength=self._n_proposals)
+            proposal_rewards = np.bincount(self._assignment, weights=task_rewards, minlength=self._n_proposals) / counts
+            svpg_stats = self.svpg.update(proposal_rewards)
+            stats["curriculum/particle_spread"] = svpg_stats["parameter_spread"]
+            self._assignment = None
+        normalised = (np.asarray(tasks) - self.task_space.low) / (self.task_space.high - self.task_space.low)
+        for dim, value in enumerate(np.asarray(tasks).mean(axis=0)):
+            stats[f"curriculum/task_mean_{dim}"] = float(value)
+        stats["curriculum/task_spread"] = float(normalised.std(axis=0).mean())
+        self.iteration += 1
+        return stats
+
+    def torch_state_names(self) -> list[str]:
+        names = ["svpg.actors", "svpg.critics", "svpg.actor_optimizer", "svpg.critic_optimizer"] if self.svpg else []
+        if self.discriminator is not None:
+            names += ["discriminator.network", "discriminator.optimizer"]
+        return names
