@@ -3,6 +3,7 @@ from __future__ import annotations
 import gymnasium as gym
 import pytest
 import torch as th
+from stable_baselines3.common.logger import Logger
 
 import sb3_meta
 
@@ -23,3 +24,15 @@ def env() -> gym.Env:
 @pytest.fixture
 def model(env: gym.Env) -> sb3_meta.MAML:
     return sb3_meta.MAML("MlpPolicy", env, seed=0, device="cpu", **SMALL)
+
+
+class CaptureLogger(Logger):
+    """Keeps what each dump wrote."""
+
+    def __init__(self):
+        super().__init__(folder=None, output_formats=[])
+        self.dumped = []
+
+    def dump(self, step=0):
+        self.dumped.append(dict(self.name_to_value))
+        super().dump(step)

@@ -3,23 +3,10 @@ import numpy as np
 import pytest
 import torch as th
 from stable_baselines3.common.evaluation import evaluate_policy
-from stable_baselines3.common.logger import Logger
 
 import sb3_meta
 from sb3_meta import MAML, Uniform, UniformTaskWrapper
-from tests.conftest import SMALL, small_env
-
-
-class CaptureLogger(Logger):
-    """Keeps what each dump wrote."""
-
-    def __init__(self):
-        super().__init__(folder=None, output_formats=[])
-        self.dumped = []
-
-    def dump(self, step=0):
-        self.dumped.append(dict(self.name_to_value))
-        super().dump(step)
+from tests.conftest import SMALL, CaptureLogger, small_env
 
 
 def test_learn_logs_the_documented_keys(model):

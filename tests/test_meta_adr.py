@@ -1,0 +1,188 @@
+"""Meta-ADR: SVPG maths, the task MDP, the discriminator, and the wiring into MAML."""
+
+import io
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+from gymnasium import spaces
+
+from sb3_meta import MAML, MetaADR, MetaADRTaskWrapper
+from sb3_meta.samplers import SVPG, TransitionDiscriminator
+from sb3_meta.samplers.svpg import median_bandwidth, pairwise_squared_distances, rbf_kernel, stein_direction
+from tests.conftest import CaptureLogger, small_env
+
+POINTS = th.tensor([[0.0, 0.0], [1.0, 0.0], [0.0, 2.0]])
+
+
+def test_rbf_kernel_and_median_bandwidth_on_three_points():
+    squared = pairwise_squared_distances(POINTS)
+    th.testing.assert_close(squared, th.tensor([[0.0, 1.0, 4.0], [1.0, 0.0, 5.0], [4.0, 5.0, 0.0]]))
+    h = 4.0 / math.log(4.0)  # median of {1, 4, 5} over log(n + 1)
+    assert median_bandwidth(squared) == pytest.approx(h)
+    kernel, bandwidth = rbf_kernel(POINTS)
+    assert bandwidth == pytest.approx(h)
+    expected = th.exp(-th.tensor([[0.0, 1.0, 4.0], [1.0, 0.0, 5.0], [4.0, 5.0, 0.0]]) / h)
+    th.testing.assert_close(kernel, expected)
+
+
+def test_stein_update_repels_nearby_particles_without_gradient():
+    points = th.tensor([[0.0, 0.0], [0.1, 0.0]])
+    direction = stein_direction(points, th.zeros(2, 2), temperature=10.0)
+    assert direction[0, 0] < 0 < direction[1, 0]
+    th.testing.assert_close(direction[:, 1], th.zeros(2))
+    # By hand: h = 0.01 / log 3, K_01 = exp(-log 3) = 1/3, phi_1 = (1/2) (2/h) (1/3) (0.1, 0).
+    h = 0.01 / math.log(3.0)
+    th.testing.assert_close(direction[1], th.tensor([0.5 * (2 / h) * (1 / 3) * 0.1, 0.0]))
+
+
+def test_stein_update_moves_particles_along_a_shared_gradient():
+    points = th.tensor([[0.0, 0.0], [0.1, 0.0]])
+    gradient = th.tensor([[0.0, 1.0], [0.0, 1.0]])
+    direction = stein_direction(points, gradient, temperature=1.0)
+    assert (direction[:, 1] > 0).all()
+    # Coincident particles: no repulsion, the mean-field gradient (1/n) sum_j K_ij g_j / alpha = g / alpha.
+    same = stein_direction(th.zeros(2, 2), gradient, temperature=2.0)
+    th.testing.assert_close(same, gradient / 2.0)
+
+
+def _deterministic(svpg, direction):
+    """Make every particle's action ``direction`` (no noise)."""
+    with th.no_grad():
+        for actor in svpg.actors:
+            for param in actor.mean.parameters():
+                param.zero_()
+            actor.mean[-1].bias.copy_(th.as_tensor(direction, dtype=th.float32))
+            actor.log_std.fill_(-30.0)
+
+
+def test_task_mdp_normalises_steps_clips_and_resets_at_the_horizon():
+    svpg = SVPG(2, 2, rollout_length=3, horizon=4, max_step_length=0.05, seed=0)
+    _deterministic(svpg, [3.0, 4.0])
+    svpg.states[:] = [[0.5, 0.5], [0.99, 0.5]]
+    proposals = svpg.propose()
+    assert proposals.shape == (6, 2)
+    np.testing.assert_allclose(proposals[0], [0.53, 0.54])  # unit direction (0.6, 0.8) times 0.05
+    np.testing.assert_allclose(proposals[1] - proposals[0], [0.03, 0.04], atol=1e-12)
+    np.testing.assert_allclose(proposals[3], [1.0, 0.54])  # clipped to the box
+    assert np.all((proposals >= 0) & (proposals <= 1))
+    svpg.update(np.zeros(6))
+    before_reset = svpg.states[0].copy()
+    second = svpg.propose([2, 0])  # the 4th step of particle 0 ends its episode
+    np.testing.assert_allclose(second[0], before_reset + [0.03, 0.04])
+    assert svpg.episode_steps[0] == 1 and not np.allclose(second[1], second[0] + [0.03, 0.04])
+
+
+def test_particle_stuck_on_a_bound_is_reset():
+    svpg = SVPG(2, 2, rollout_length=1, seed=0)
+    _deterministic(svpg, [1.0, 1.0])
+    svpg.states[:] = [[1.0, 1.0], [0.2, 0.2]]
+    proposals = svpg.propose()
+    np.testing.assert_allclose(proposals[0], [1.0, 1.0])
+    assert not np.allclose(svpg.states[0], [1.0, 1.0]) and svpg.episode_steps[0] == 0
+
+
+def test_toy_curriculum_finds_the_best_task_and_keeps_particles_distinct():
+    target = np.array([0.8, 0.3])
+    svpg = SVPG(4, 2, rollout_length=5, horizon=10**6, lr=1e-2, temperature=0.1, gamma=0.0, hidden_sizes=(32, 32), seed=0)
+    for _ in range(300):
+        proposals = svpg.propose()
+        stats = svpg.update(-np.linalg.norm(proposals - target, axis=1))
+    proposals = svpg.propose()
+    assert np.linalg.norm(proposals.mean(axis=0) - target) < 0.1
+    assert stats["parameter_spread"] > 0.1
+    points = th.stack([th.nn.utils.parameters_to_vector(a.parameters()) for a in svpg.actors])
+    assert pairwise_squared_distances(points)[~th.eye(4, dtype=th.bool)].min() > 1e-3
+
+
+def test_discriminator_separates_different_transitions_and_not_identical_ones():
+    rng = th.Generator().manual_seed(0)
+
+    def transitions(shift, n=2000):
+        return tuple(th.randn(n, 2, generator=rng) + shift for _ in range(3))
+
+    pre, post = transitions(0.0), transitions(1.5)
+    discriminator = TransitionDiscriminator(6, seed=0)
+    discriminator.train(pre, post, n_updates=200)
+    assert discriminator.accuracy(transitions(0.0), transitions(1.5)) > 0.9
+    assert discriminator.reward(transitions(1.5)) > 0 > discriminator.reward(transitions(0.0))
+
+    same = TransitionDiscriminator(6, seed=0)
+    same.train(transitions(0.0), transitions(0.0), n_updates=200)
+    assert 0.4 < same.accuracy(transitions(0.0), transitions(0.0)) < 0.6
+
+
+def test_proposals_cover_exactly_the_requested_tasks():
+    sampler = MetaADR(n_particles=10, rollout_length=5)
+    sampler.bind(small_env().task_space)
+    sampler.seed(0)
+    assert sampler.steps_per_particle(20) == [2] * 10
+    assert sampler.steps_per_particle(23) == [3, 3, 3] + [2] * 7
+    assert sampler.steps_per_particle(120) == [5] * 10
+    tasks = sampler.sample_tasks(120)  # 50 proposals, each on 2 or 3 tasks
+    assert tasks.shape == (120, 2) and len(np.unique(tasks, axis=0)) == 50
+    assert np.all((tasks >= -0.5) & (tasks <= 0.5))
+    with pytest.warns(UserWarning, match="take no step"):
+        assert sampler.sample_tasks(7).shape == (7, 2)
+
+
+def test_maml_with_meta_adr_trains_logs_and_resumes_identically():
+    model = MAML("MlpPolicy", small_env(), sampler=MetaADR(n_particles=2, rollout_length=2, hidden_sizes=(8,)),
+                 meta_batch_size=4, fast_batch_size=3, seed=0)
+    capture = CaptureLogger()
+    model.set_logger(capture)
+    model.learn(300)
+    for key in ("curriculum/discriminator_loss", "curriculum/discriminator_accuracy", "curriculum/reward_mean",
+                "curriculum/particle_spread", "curriculum/task_mean_0", "curriculum/task_mean_1"):
+        assert key in capture.dumped[-1], key
+    assert len(model.sampler.history) == model._n_updates and model.sampler.history[0].shape == (4, 2)
+
+    buffer = io.BytesIO()
+    model.save(buffer)
+    buffer.seek(0)
+    loaded = MAML.load(buffer, env=small_env())
+    assert isinstance(loaded.sampler, MetaADR) and len(loaded.sampler.history) == len(model.sampler.history)
+    for a, b in zip(model.sampler.svpg.actors.parameters(), loaded.sampler.svpg.actors.parameters()):
+        assert th.equal(a, b)
+    model.learn(200, reset_num_timesteps=False)
+    loaded.learn(200, reset_num_timesteps=False)
+    for (name, a), b in zip(model.policy.state_dict().items(), loaded.policy.state_dict().values()):
+        assert th.equal(a, b), name
+    np.testing.assert_array_equal(model.sampler.history[-1], loaded.sampler.history[-1])
+    for a, b in zip(model.sampler.discriminator.network.parameters(), loaded.sampler.discriminator.network.parameters()):
+        assert th.equal(a, b)
+
+
+def test_meta_adr_wrapper_as_env_and_warmup():
+    env = MetaADRTaskWrapper(small_env(), n_particles=2, rollout_length=2, warmup_iterations=2, hidden_sizes=(8,))
+    model = MAML("MlpPolicy", env, meta_batch_size=4, fast_batch_size=2, seed=0)
+    assert isinstance(model.sampler, MetaADR)
+    model.learn(200)
+    assert model.sampler.iteration >= 2 and model.sampler.discriminator is not None
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"n_particles": 1}, "n_particles"),
+        ({"max_step_length": 0.0}, "max_step_length"),
+        ({"temperature": -1.0}, "temperature"),
+        ({"svpg_lr": 0.0}, "lr"),
+        ({"discriminator_lr": 0.0}, "discriminator_lr"),
+        ({"rollout_length": 0}, "rollout_length"),
+    ],
+)
+def test_meta_adr_bad_arguments(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        MetaADR(**kwargs)
+
+
+def test_meta_adr_needs_a_box_task_space():
+    with pytest.raises(ValueError, match="Box"):
+        MetaADR().bind(spaces.Discrete(3))
+    with pytest.raises(ValueError, match="flat"):
+        MetaADR().bind(spaces.Box(0, 1, (2, 2)))
+    assert gym.spaces.Box(0, 1, (2,))  # a flat box binds
+    MetaADR().bind(spaces.Box(0, 1, (2,)))
