@@ -4,7 +4,7 @@ Trains one model per seed for ``--iterations`` meta-iterations (20 tasks x 20 ep
 evaluates the final policy on fresh tasks from the training distribution (one inner step on 20 episodes, then
 20 fresh episodes) and prints pre/post-adaptation returns per seed and their mean and spread.
 
-    python benchmarks/learning_navigation.py --seeds 0 1 2 --iterations 100
+    python benchmarks/learning_navigation.py --seeds 0 1 2 --iterations 100 [--sampler meta-adr]
 """
 
 from __future__ import annotations
@@ -32,17 +32,19 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--iterations", type=int, default=100)
-    parser.add_argument("--sampler", choices=["uniform"], default="uniform")
+    parser.add_argument("--sampler", choices=["uniform", "meta-adr"], default="uniform")
     parser.add_argument("--eval-tasks", type=int, default=40)
     parser.add_argument("--threads", type=int, default=2)
-    parser.add_argument("--output", type=pathlib.Path, default=pathlib.Path("benchmarks/results/learning_navigation.json"))
+    parser.add_argument("--output", type=pathlib.Path, default=None)
     args = parser.parse_args()
     th.set_num_threads(args.threads)
+    args.output = args.output or pathlib.Path(f"benchmarks/results/learning_navigation_{args.sampler}.json")
 
     eval_tasks = np.random.default_rng(12345).uniform(-0.5, 0.5, size=(args.eval_tasks, 2))
     rows, records = [], []
     for seed in args.seeds:
-        model = sb3_meta.MAML("MlpPolicy", "sb3_meta/Navigation2D-v0", seed=seed, device="cpu")
+        sampler = sb3_meta.MetaADR() if args.sampler == "meta-adr" else sb3_meta.Uniform()
+        model = sb3_meta.MAML("MlpPolicy", "sb3_meta/Navigation2D-v0", sampler=sampler, seed=seed, device="cpu")
         start = time.perf_counter()
         train_for_iterations(model, args.iterations)
         seconds = time.perf_counter() - start
@@ -62,14 +64,14 @@ def main() -> None:
         rows.append([f"mean +- std ({key})", "", "", "", f"{statistics.mean(values):.2f} +- {spread:.2f}"])
     print()
     print(
-        f"MAML-TRPO on sb3_meta/Navigation2D-v0, {args.iterations} meta-iterations, "
+        f"MAML-TRPO ({args.sampler} sampler) on sb3_meta/Navigation2D-v0, {args.iterations} meta-iterations, "
         f"{args.eval_tasks} fresh tasks U[-0.5, 0.5]^2"
     )
     print(machine_line())
     print(command_line())
     print_table(["seed", "pre-adaptation", "post-adaptation", "gain", "s / iteration"], rows)
     args.output.parent.mkdir(parents=True, exist_ok=True)
-    args.output.write_text(json.dumps({"iterations": args.iterations, "records": records}, indent=2))
+    args.output.write_text(json.dumps({"sampler": args.sampler, "iterations": args.iterations, "records": records}, indent=2))
 
 
 if __name__ == "__main__":

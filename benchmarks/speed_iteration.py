@@ -1,5 +1,7 @@
 """Speed benchmark: seconds per MAML-TRPO meta-iteration on Navigation2D, default configuration
-(20 tasks x 20 episodes x 100 steps, 10 CG iterations + line search), with a phase breakdown.
+(20 tasks x 20 episodes x 100 steps, 10 CG iterations + line search), with a phase breakdown; second order
+(exact), first order, and second order with the Meta-ADR sampler (its overhead is the "curriculum" column plus
+its share of sampling).
 
     python benchmarks/speed_iteration.py --iterations 20 --threads 2
 """
@@ -36,6 +38,7 @@ def measure(first_order: bool, iterations: int, warmup: int, seed: int) -> dict[
         phases["sampling"].append(timings["sampling"])
         phases["adaptation"].append(timings["adaptation"])
         phases["sampling+adaptation"].append(timings["sampling"] + timings["adaptation"])
+        phases["curriculum"].append(timings["curriculum"])
         phases["trpo_step"].append(timings["trpo_step"])
         phases["total"].append(total)
     return phases
@@ -47,6 +50,12 @@ def main() -> None:
     parser.add_argument("--warmup", type=int, default=2)
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--configs",
+        nargs="+",
+        default=["second-order", "first-order", "second-order+meta-adr"],
+        choices=["second-order", "first-order", "second-order+meta-adr", "first-order+meta-adr"],
+    )
     parser.add_argument("--output", type=pathlib.Path, default=pathlib.Path("benchmarks/results/speed_iteration.json"))
     args = parser.parse_args()
     th.set_num_threads(args.threads)
@@ -61,7 +70,16 @@ def main() -> None:
     print(f"MAML-TRPO meta-iteration on sb3_meta/Navigation2D-v0, seconds: median (min-max) of {args.iterations} iterations")
     print(machine_line())
     print(command_line())
-    print_table(["config", "sampling", "inner adaptation", "sampling+adaptation", "TRPO step", "whole iteration"], rows)
+    headers = [
+        "config",
+        "sampling",
+        "inner adaptation",
+        "sampling+adaptation",
+        "curriculum update",
+        "TRPO step",
+        "whole iteration",
+    ]
+    print_table(headers, rows)
     args.output.parent.mkdir(parents=True, exist_ok=True)
     args.output.write_text(json.dumps(results, indent=2))
 

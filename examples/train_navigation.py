@@ -1,6 +1,6 @@
 """Meta-train MAML-TRPO on 2D navigation, then look at adaptation on the paper's 9 x 9 goal grid.
 
-    python examples/train_navigation.py
+python examples/train_navigation.py
 """
 
 import gymnasium as gym

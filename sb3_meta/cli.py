@@ -18,12 +18,14 @@ from stable_baselines3.common.logger import configure
 import sb3_meta
 from sb3_meta.common.callbacks import StopTrainingOnMaxIterations
 from sb3_meta.common.evaluation import evaluate_adaptation, task_grid
+from sb3_meta.common.plotting import plot_curriculum, save_curriculum_csv
 from sb3_meta.envs.task_space import get_task_env
 from sb3_meta.samplers.base import TaskSampler
+from sb3_meta.samplers.meta_adr import MetaADR
 from sb3_meta.samplers.uniform import Uniform
 
 DEFAULT_ENV = "sb3_meta/Navigation2D-v0"
-SAMPLERS: dict[str, type[TaskSampler]] = {"uniform": Uniform}
+SAMPLERS: dict[str, type[TaskSampler]] = {"uniform": Uniform, "meta-adr": MetaADR}
 
 
 def _parse_grid(text: str) -> tuple[float, float, float]:
@@ -53,6 +55,7 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--env", default=DEFAULT_ENV, help=f"task env id (default {DEFAULT_ENV})")
     train.add_argument("--env-kwargs", type=_parse_json_dict, default={}, help="JSON object of env constructor kwargs")
     train.add_argument("--sampler", choices=sorted(SAMPLERS), default="uniform", help="training-task sampler")
+    train.add_argument("--sampler-kwargs", type=_parse_json_dict, default={}, help="JSON object of sampler kwargs")
     train.add_argument("--iterations", type=int, default=100, help="meta-iterations (the reference trains 500)")
     train.add_argument("--seed", type=int, default=0)
     train.add_argument(
@@ -114,7 +117,7 @@ def train(args: argparse.Namespace) -> pathlib.Path:
     model = sb3_meta.MAML(
         "MlpPolicy",
         env,
-        sampler=SAMPLERS[args.sampler](),
+        sampler=SAMPLERS[args.sampler](**args.sampler_kwargs),
         seed=args.seed,
         device=args.device,
         verbose=args.verbose,
@@ -128,6 +131,9 @@ def train(args: argparse.Namespace) -> pathlib.Path:
     budget = args.iterations * args.meta_batch_size * args.fast_batch_size * horizon * (args.num_inner_steps + 1)
     model.learn(budget, callback=StopTrainingOnMaxIterations(args.iterations), progress_bar=not args.no_progress_bar)
     model.save(run_dir / "model.zip")
+    if getattr(model.sampler, "history", None):
+        save_curriculum_csv(model, run_dir / "curriculum.csv")
+        plot_curriculum(model, path=run_dir / "curriculum.png")
     print(f"Saved the model and its progress.csv to {run_dir}")
     return run_dir
 

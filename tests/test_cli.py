@@ -36,3 +36,32 @@ def test_train_then_evaluate(tmp_path, capsys):
 def test_evaluate_missing_run(tmp_path, capsys):
     assert main(["evaluate", str(tmp_path / "nope")]) == 2
     assert "No saved model" in capsys.readouterr().err
+
+
+def test_train_with_meta_adr_writes_the_curriculum(tmp_path):
+    run = tmp_path / "adr"
+    code = main(
+        [
+            "train",
+            "--sampler",
+            "meta-adr",
+            "--sampler-kwargs",
+            '{"n_particles": 2, "hidden_sizes": [8]}',
+            "--iterations",
+            "2",
+            "--meta-batch-size",
+            "4",
+            "--fast-batch-size",
+            "2",
+            "--env-kwargs",
+            '{"max_episode_steps": 5}',
+            "--run-dir",
+            str(run),
+            "--no-progress-bar",
+            "--verbose",
+            "0",
+        ]
+    )
+    assert code == 0
+    assert {"curriculum.csv", "curriculum.png", "model.zip"} <= {p.name for p in run.iterdir()}
+    assert json.loads((run / "config.json").read_text())["sampler"] == "meta-adr"

@@ -129,13 +129,25 @@ def test_proposals_cover_exactly_the_requested_tasks():
 
 
 def test_maml_with_meta_adr_trains_logs_and_resumes_identically():
-    model = MAML("MlpPolicy", small_env(), sampler=MetaADR(n_particles=2, rollout_length=2, hidden_sizes=(8,)),
-                 meta_batch_size=4, fast_batch_size=3, seed=0)
+    model = MAML(
+        "MlpPolicy",
+        small_env(),
+        sampler=MetaADR(n_particles=2, rollout_length=2, hidden_sizes=(8,)),
+        meta_batch_size=4,
+        fast_batch_size=3,
+        seed=0,
+    )
     capture = CaptureLogger()
     model.set_logger(capture)
     model.learn(300)
-    for key in ("curriculum/discriminator_loss", "curriculum/discriminator_accuracy", "curriculum/reward_mean",
-                "curriculum/particle_spread", "curriculum/task_mean_0", "curriculum/task_mean_1"):
+    for key in (
+        "curriculum/discriminator_loss",
+        "curriculum/discriminator_accuracy",
+        "curriculum/reward_mean",
+        "curriculum/particle_spread",
+        "curriculum/task_mean_0",
+        "curriculum/task_mean_1",
+    ):
         assert key in capture.dumped[-1], key
     assert len(model.sampler.history) == model._n_updates and model.sampler.history[0].shape == (4, 2)
 
@@ -186,3 +198,27 @@ def test_meta_adr_needs_a_box_task_space():
         MetaADR().bind(spaces.Box(0, 1, (2, 2)))
     assert gym.spaces.Box(0, 1, (2,))  # a flat box binds
     MetaADR().bind(spaces.Box(0, 1, (2,)))
+
+
+def test_curriculum_plots_and_csv(tmp_path):
+    from sb3_meta.common.plotting import plot_curriculum, save_curriculum_csv
+
+    model = MAML(
+        "MlpPolicy",
+        small_env(),
+        sampler=MetaADR(n_particles=2, rollout_length=2, hidden_sizes=(8,)),
+        meta_batch_size=4,
+        fast_batch_size=2,
+        seed=0,
+    )
+    model.learn(200)
+    figure = plot_curriculum(model, path=tmp_path / "curriculum.png")
+    assert (tmp_path / "curriculum.png").stat().st_size > 0 and len(figure.axes) == 2  # scatter + colour bar
+    assert len(figure.axes[0].patches) == 1  # the training box
+    one_d = [np.random.default_rng(i).uniform(0, 2, size=(5, 1)) for i in range(4)]
+    plot_curriculum(one_d, task_space=spaces.Box(0.0, 2.0, (1,)), path=tmp_path / "curve.pdf")
+    assert (tmp_path / "curve.pdf").exists()
+    rows = save_curriculum_csv(model, tmp_path / "curriculum.csv").read_text().strip().splitlines()
+    assert rows[0] == "iteration,task_0,task_1" and len(rows) == 1 + 4 * len(model.sampler.history)
+    with pytest.raises(ValueError, match="No curriculum history"):
+        plot_curriculum(MAML("MlpPolicy", small_env()))

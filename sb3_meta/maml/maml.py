@@ -287,6 +287,11 @@ class MAML(BaseAlgorithm):
         return [*super()._excluded_save_params(), "rng", "_task_wrapper", "_vec_env"]
 
     @property
+    def sampler_history(self) -> list[np.ndarray]:
+        """The tasks the sampler proposed at each meta-iteration (samplers that record them, e.g. MetaADR)."""
+        return list(getattr(self.sampler, "history", []))
+
+    @property
     def sampler_torch_state(self) -> TaskSampler:
         """The sampler, under another name: SB3 drops from the pickled data the top-level attribute of every name
         in ``_get_torch_save_params``, so the sampler's networks are listed under this alias while the sampler

@@ -27,7 +27,12 @@ class TransitionDiscriminator:
     """
 
     def __init__(
-        self, input_dim: int, hidden_sizes: Sequence[int] = (128, 128), lr: float = 3e-3, batch_size: int = 320, seed: int | None = None
+        self,
+        input_dim: int,
+        hidden_sizes: Sequence[int] = (128, 128),
+        lr: float = 3e-3,
+        batch_size: int = 320,
+        seed: int | None = None,
     ) -> None:
         if batch_size < 1:
             raise ValueError(f"discriminator_batch_size must be at least 1, got {batch_size}.")
@@ -50,7 +55,7 @@ class TransitionDiscriminator:
                 in_dim = size
             layers.append(nn.Linear(in_dim, 1))
             self.network = nn.Sequential(*layers)
-        self.optimizer = th.optim.Adam(self.network.parameters(), lr=self.lr)
+        self.optimizer = th.optim.Adam(self.network.parameters(), lr=self.lr, foreach=True)
 
     @staticmethod
     def features(transitions: Transitions) -> th.Tensor:

@@ -143,8 +143,8 @@ class SVPG:
             th.manual_seed(torch_seed)
             self.actors = nn.ModuleList(ParticleActor(self.task_dim, self.hidden_sizes) for _ in range(self.n_particles))
             self.critics = nn.ModuleList(_mlp(self.task_dim, 1, self.hidden_sizes) for _ in range(self.n_particles))
-        self.actor_optimizer = th.optim.Adam(self.actors.parameters(), lr=self.lr)
-        self.critic_optimizer = th.optim.Adam(self.critics.parameters(), lr=self.lr)
+        self.actor_optimizer = th.optim.Adam(self.actors.parameters(), lr=self.lr, foreach=True)
+        self.critic_optimizer = th.optim.Adam(self.critics.parameters(), lr=self.lr, foreach=True)
 
     def _step_direction(self, actions: np.ndarray) -> np.ndarray:
         """Unit-length steps for ``d > 1`` (as ADR); for ``d = 1`` the action is clipped to ``[-1, 1]``."""
@@ -221,7 +221,9 @@ class SVPG:
             values = self.critics[index](states).squeeze(-1)
             with th.no_grad():
                 bootstrap = self.critics[index](th.as_tensor(rollout["next_state"])).squeeze(-1)
-            returns = discounted_returns_with_bootstrap(particle_rewards, th.as_tensor(rollout["dones"]), bootstrap, self.gamma)
+            returns = discounted_returns_with_bootstrap(
+                particle_rewards, th.as_tensor(rollout["dones"]), bootstrap, self.gamma
+            )
             advantages = returns - values
             critic_loss = 0.5 * advantages.pow(2).mean()
             critic_loss.backward()
