@@ -135,3 +135,11 @@ def test_sequential_vec_env_matches_batched():
 def test_import_registers_env():
     assert sb3_meta.__version__
     assert gym.spec("sb3_meta/Navigation2D-v0").entry_point == "sb3_meta.envs.navigation:Navigation2DEnv"
+
+
+def test_sequential_vec_env_keeps_the_wrappers():
+    wrapped = gym.wrappers.TransformReward(gym.make("sb3_meta/Navigation2D-v0", max_episode_steps=3), lambda r: 2 * r)
+    vec_env = make_task_vec_env(wrapped)
+    vec_env.reset(np.array([[0.3, 0.4]]))
+    _, rewards, _, _ = vec_env.step(np.zeros((1, 2)))
+    assert rewards[0] == pytest.approx(-1.0)

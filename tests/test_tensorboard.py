@@ -14,5 +14,5 @@ def test_tensorboard_run_naming(tmp_path):
     model.learn(50, tb_log_name="custom")
     model.learn(50, reset_num_timesteps=False)
     names = sorted(p.name for p in tmp_path.iterdir())
-    assert names == ["MAML_1", "MAML_2", "custom_1"] or names == ["MAML_1", "custom_1"]
+    assert names == ["MAML_1", "custom_1"]  # reset_num_timesteps=False continues the latest MAML run
     assert any(f.name.startswith("events.out.tfevents") for f in (tmp_path / "MAML_1").iterdir())

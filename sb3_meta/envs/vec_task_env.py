@@ -70,10 +70,14 @@ class SequentialTaskVecEnv(TaskVecEnv):
         self._last_obs = np.zeros((0, *self.observation_space.shape), dtype=self.observation_space.dtype)
 
     def _make_copy(self) -> gym.Env:
-        spec = self._template.spec
-        if spec is not None:
-            return gym.make(spec)
-        return copy.deepcopy(self._template)
+        # A deep copy keeps every wrapper of the template; re-making from the spec would drop those added later.
+        try:
+            return copy.deepcopy(self._template)
+        except Exception as error:
+            raise ValueError(
+                f"Cannot copy {self._template!r} to collect several episodes at once ({error!r}); give its task env "
+                "a batched `make_vec_env(horizon)` or make it deep-copyable."
+            ) from None
 
     def reset(self, tasks: np.ndarray, seed: int | None = None) -> np.ndarray:
         tasks = check_tasks(tasks, self.task_space)

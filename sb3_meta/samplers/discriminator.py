@@ -100,11 +100,22 @@ class TransitionDiscriminator:
             accuracy = float(((logits > 0).float() == labels).float().mean())
         return {"loss": float(loss.detach()), "accuracy": accuracy}
 
-    def accuracy(self, pre: Transitions, post: Transitions) -> float:
-        """:return: classification accuracy on all of ``pre`` (label 0) and ``post`` (label 1)."""
+    def accuracy(self, pre: Transitions, post: Transitions, max_samples: int | None = 4096) -> float:
+        """
+        :param max_samples: evaluate on at most this many transitions of each class, drawn at random
+        :return: classification accuracy on ``pre`` (label 0) and ``post`` (label 1)
+        """
+        pre, post = self._subsample(pre, max_samples), self._subsample(post, max_samples)
         with th.no_grad():
             correct = (self.logits(pre) <= 0).float().sum() + (self.logits(post) > 0).float().sum()
         return float(correct) / (len(pre[0]) + len(post[0]))
+
+    def _subsample(self, transitions: Transitions, max_samples: int | None) -> Transitions:
+        n = len(transitions[0])
+        if max_samples is None or n <= max_samples:
+            return transitions
+        index = th.as_tensor(self.rng.choice(n, size=max_samples, replace=False))
+        return tuple(t[index] for t in transitions)  # type: ignore[return-value]
 
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
