@@ -4,8 +4,9 @@ import os
 
 import gymnasium as gym
 
+from sb3_meta.common.callbacks import MetaEvalCallback, StopTrainingOnMaxIterations
 from sb3_meta.common.episodes import EpisodeBatch
-from sb3_meta.common.evaluation import AdaptationResults, evaluate_adaptation, task_grid
+from sb3_meta.common.evaluation import AdaptationResults, evaluate_adaptation, merge_results, task_grid
 from sb3_meta.maml import MAML, MetaPolicy
 from sb3_meta.samplers import MetaADR, MetaADRTaskWrapper, TaskSampler, TaskSamplerWrapper, Uniform, UniformTaskWrapper
 
@@ -21,12 +22,15 @@ __all__ = [
     "EpisodeBatch",
     "MetaADR",
     "MetaADRTaskWrapper",
+    "MetaEvalCallback",
     "MetaPolicy",
+    "StopTrainingOnMaxIterations",
     "TaskSampler",
     "TaskSamplerWrapper",
     "Uniform",
     "UniformTaskWrapper",
     "__version__",
     "evaluate_adaptation",
+    "merge_results",
     "task_grid",
 ]

@@ -17,8 +17,15 @@ from stable_baselines3.common.logger import configure
 
 import sb3_meta
 from sb3_meta.common.callbacks import StopTrainingOnMaxIterations
-from sb3_meta.common.evaluation import evaluate_adaptation, task_grid
-from sb3_meta.common.plotting import plot_curriculum, save_curriculum_csv
+from sb3_meta.common.evaluation import AdaptationResults, evaluate_adaptation, task_grid
+from sb3_meta.common.plotting import (
+    load_curriculum_csv,
+    plot_curriculum,
+    plot_negative_adaptation,
+    plot_task_curve,
+    plot_task_heatmap,
+    save_curriculum_csv,
+)
 from sb3_meta.envs.task_space import get_task_env
 from sb3_meta.samplers.base import TaskSampler
 from sb3_meta.samplers.meta_adr import MetaADR
@@ -26,6 +33,7 @@ from sb3_meta.samplers.uniform import Uniform
 
 DEFAULT_ENV = "sb3_meta/Navigation2D-v0"
 SAMPLERS: dict[str, type[TaskSampler]] = {"uniform": Uniform, "meta-adr": MetaADR}
+PLOT_KINDS = ["heatmap", "curve", "negative-adaptation", "curriculum"]
 
 
 def _parse_grid(text: str) -> tuple[float, float, float]:
@@ -82,6 +90,14 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--env", default=None, help="task env id (default: the run's)")
     evaluate.add_argument("--env-kwargs", type=_parse_json_dict, default=None)
     evaluate.add_argument("--output", type=pathlib.Path, default=None, help="results path stem (default RUN/evaluation)")
+
+    plot = commands.add_parser("plot", help="draw figures from evaluation results or a run's curriculum")
+    plot.add_argument("results", nargs="+", type=pathlib.Path, help="results .csv/.json files (or run folders for curriculum)")
+    plot.add_argument("--kind", choices=PLOT_KINDS, default="heatmap")
+    plot.add_argument("--output", type=pathlib.Path, default=None, help="figure path, .png or .pdf (default beside the input)")
+    plot.add_argument(
+        "--value", default="post_mean", choices=["post_mean", "pre_mean", "adaptation_gain"], help="heatmap value"
+    )
     return parser
 
 
@@ -153,11 +169,38 @@ def evaluate(args: argparse.Namespace) -> pathlib.Path:
     stem = args.output or model_path.parent / "evaluation"
     results.save(pathlib.Path(f"{stem}.csv"))
     results.save(pathlib.Path(f"{stem}.json"))
+    if results.tasks.shape[1] == 2:
+        plot_task_heatmap(results, titles=[model_path.parent.name], path=pathlib.Path(f"{stem}_heatmap.png"))
+        print(f"Wrote {stem}_heatmap.png")
+    elif results.tasks.shape[1] == 1:
+        plot_task_curve(results, path=pathlib.Path(f"{stem}_curve.png"))
+        print(f"Wrote {stem}_curve.png")
     print(f"{len(results)} tasks, {args.episodes} episodes, {args.steps} inner step(s)")
     for key, value in results.summary().items():
         print(f"  {key:24s} {value:9.2f}")
     print(f"Wrote {stem}.csv and {stem}.json")
     return pathlib.Path(f"{stem}.csv")
+
+
+def plot(args: argparse.Namespace) -> pathlib.Path:
+    """Draw one figure from results files (or, for ``--kind curriculum``, run folders / curriculum.csv files)."""
+    first = args.results[0]
+    output = args.output or (first if first.is_dir() else first.parent) / f"{args.kind}.png"
+    if args.kind == "curriculum":
+        paths = [p / "curriculum.csv" if p.is_dir() else p for p in args.results]
+        history = [tasks for path in paths for tasks in load_curriculum_csv(path)]
+        plot_curriculum(history, path=output)
+    else:
+        runs = [AdaptationResults.load(p / "evaluation.json" if p.is_dir() else p) for p in args.results]
+        labels = [p.stem if p.is_file() else p.name for p in args.results]
+        if args.kind == "heatmap":
+            plot_task_heatmap(runs, value=args.value, titles=labels, path=output)
+        elif args.kind == "curve":
+            plot_task_curve(runs, labels=labels, path=output)
+        else:
+            plot_negative_adaptation(runs, path=output)
+    print(f"Wrote {output}")
+    return output
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -169,10 +212,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             break
     args = build_parser().parse_args(argv)
     try:
-        if args.command == "train":
-            train(args)
-        else:
-            evaluate(args)
+        {"train": train, "evaluate": evaluate, "plot": plot}[args.command](args)
     except ValueError as error:
         print(f"sb3-meta {args.command}: error: {error}", file=sys.stderr)
         return 2

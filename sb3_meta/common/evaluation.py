@@ -5,11 +5,13 @@ from __future__ import annotations
 import csv
 import json
 import pathlib
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
+from tqdm.auto import tqdm
 
 from sb3_meta.common.episodes import EpisodeBatch, collect_episodes
 from sb3_meta.common.random import TorchRNG
@@ -79,6 +81,11 @@ class AdaptationResults:
     def adaptation_gain(self) -> np.ndarray:
         """``post_mean - pre_mean``: negative where the policy adapted negatively."""
         return self.post_mean - self.pre_mean
+
+    @property
+    def negative_adaptation(self) -> np.ndarray:
+        """Alias of :attr:`adaptation_gain` (Deleu and Bengio, 2018): ``post - pre``, negative when adapting hurts."""
+        return self.adaptation_gain
 
     def __len__(self) -> int:
         return len(self.tasks)
@@ -166,6 +173,7 @@ def evaluate_adaptation(
     num_steps: int = 1,
     seed: int | None = None,
     max_tasks_per_batch: int = 100,
+    progress_bar: bool = False,
 ) -> AdaptationResults:
     """
     Evaluate the final meta-policy on each task: pre-adaptation returns on ``n_episodes`` episodes, which are
@@ -179,6 +187,7 @@ def evaluate_adaptation(
     :param num_steps: inner steps (0 evaluates the meta-policy twice)
     :param seed: seed of the action noise and env resets (the model's own generator is left untouched)
     :param max_tasks_per_batch: tasks evaluated together (bounds memory)
+    :param progress_bar: show a progress bar over tasks (tqdm)
     :return: the per-task results
     """
     from sb3_meta.maml.maml import MAML
@@ -198,6 +207,7 @@ def evaluate_adaptation(
     tasks = check_tasks(tasks, vec_env.task_space)
     rng = TorchRNG(seed)
     stats: dict[str, list[np.ndarray]] = {"pre_mean": [], "pre_std": [], "post_mean": [], "post_std": []}
+    bar = tqdm(total=len(tasks), desc="evaluating tasks", unit="task", disable=not progress_bar)
     for start in range(0, len(tasks), max_tasks_per_batch):
         chunk = tasks[start : start + max_tasks_per_batch]
         pre: EpisodeBatch | None
@@ -216,6 +226,8 @@ def evaluate_adaptation(
             returns = batch.episode_returns().cpu().numpy()
             stats[f"{prefix}_mean"].append(returns.mean(axis=1))
             stats[f"{prefix}_std"].append(returns.std(axis=1))
+        bar.update(len(chunk))
+    bar.close()
     box = model.sampler.task_space
     assert box is not None
     in_distribution = np.all((tasks >= box.low) & (tasks <= box.high), axis=tuple(range(1, tasks.ndim)))
@@ -229,4 +241,40 @@ def evaluate_adaptation(
             "seed": seed,
             "training_box": [box.low.tolist(), box.high.tolist()],
         },
+    )
+
+
+def merge_results(results: Sequence[AdaptationResults], converged_threshold: float | None = None) -> AdaptationResults:
+    """
+    Combine the results of several seeds on the same tasks: per task, the mean across seeds of the pre/post
+    means, with the std across seeds in ``pre_std``/``post_std``.
+
+    :param results: one result per seed, all on the same tasks
+    :param converged_threshold: a seed "converged" when its mean in-distribution post-adaptation return is at least
+        this; the count goes to ``info["n_converged"]`` and the per-seed flags to ``info["converged"]``
+    :return: the merged results (``info["n_seeds"]`` seeds)
+    """
+    if len(results) == 0:
+        raise ValueError("merge_results needs at least one AdaptationResults.")
+    tasks = results[0].tasks
+    for other in results[1:]:
+        if other.tasks.shape != tasks.shape or not np.allclose(other.tasks, tasks):
+            raise ValueError("merge_results needs results on the same tasks (same grid, same order).")
+    pre = np.stack([r.pre_mean for r in results])
+    post = np.stack([r.post_mean for r in results])
+    info: dict[str, Any] = {"n_seeds": len(results), "seeds": [r.info.get("seed") for r in results]}
+    if converged_threshold is not None:
+        converged = []
+        for r in results:
+            inside = r.in_distribution if r.in_distribution.any() else np.ones(len(r), dtype=bool)
+            converged.append(bool(np.mean(r.post_mean[inside]) >= converged_threshold))
+        info.update(converged_threshold=converged_threshold, converged=converged, n_converged=int(sum(converged)))
+    return AdaptationResults(
+        tasks=tasks.copy(),
+        pre_mean=pre.mean(axis=0),
+        pre_std=pre.std(axis=0),
+        post_mean=post.mean(axis=0),
+        post_std=post.std(axis=0),
+        in_distribution=results[0].in_distribution.copy(),
+        info=info,
     )

@@ -13,6 +13,8 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
+from sb3_meta.common.evaluation import AdaptationResults
+
 
 def _history_of(source: Any) -> list[np.ndarray]:
     """Accept a model, a sampler, or a list of ``[n_tasks, d]`` arrays."""
@@ -100,3 +102,194 @@ def save_curriculum_csv(source: Any, path: str | pathlib.Path) -> pathlib.Path:
             for task in np.asarray(tasks).reshape(len(tasks), -1):
                 writer.writerow([iteration, *task.tolist()])
     return path
+
+
+def load_curriculum_csv(path: str | pathlib.Path) -> list[np.ndarray]:
+    """:return: the per-iteration task arrays of a file written by :func:`save_curriculum_csv`."""
+    path = pathlib.Path(path)
+    if not path.exists():
+        raise ValueError(f"No curriculum file at {str(path)!r}.")
+    rows = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    if rows.size == 0:
+        return []
+    return [rows[rows[:, 0] == i, 1:] for i in np.unique(rows[:, 0]).astype(int)]
+
+
+def _training_box(results: AdaptationResults, task_box: Any) -> tuple[np.ndarray, np.ndarray] | None:
+    if task_box is not None:
+        low, high = (task_box.low, task_box.high) if isinstance(task_box, spaces.Box) else task_box
+        return np.asarray(low, dtype=np.float64), np.asarray(high, dtype=np.float64)
+    box = results.info.get("training_box")
+    return (np.asarray(box[0]), np.asarray(box[1])) if box else None
+
+
+def _panel_grid(results: Any) -> list[list[AdaptationResults]]:
+    if isinstance(results, AdaptationResults):
+        return [[results]]
+    rows = list(results)
+    if not rows:
+        raise ValueError("No results to plot.")
+    if all(isinstance(r, AdaptationResults) for r in rows):
+        return [rows]
+    grid = [list(row) for row in rows]
+    if len({len(row) for row in grid}) != 1 or not all(isinstance(r, AdaptationResults) for row in grid for r in row):
+        raise ValueError("Pass one AdaptationResults, a list of them (one row), or equal-length lists (rows x columns).")
+    return grid
+
+
+def plot_task_heatmap(
+    results: Any,
+    value: str = "post_mean",
+    titles: Sequence[Sequence[str]] | Sequence[str] | None = None,
+    task_box: Any = None,
+    ax: Axes | None = None,
+    path: str | pathlib.Path | None = None,
+) -> Figure:
+    """
+    Return over a 2D task grid, the training box drawn as a red rectangle (the paper's Fig. 2/3/6: redder is
+    higher return). Several results give a grid of panels with one colour scale (e.g. rows = seeds, columns =
+    training distributions).
+
+    :param results: an :class:`AdaptationResults`, a list of them (one row) or a list of rows
+    :param value: the per-task quantity: "post_mean", "pre_mean" or "adaptation_gain"
+    :param titles: panel titles, shaped like ``results``
+    :param task_box: training box to draw, ``(low, high)`` or a Box (default: the one stored in the results)
+    :param ax: axes to draw on (a single result only)
+    :param path: where to save the figure (.png, .pdf or .svg)
+    :return: the figure: one axes per panel, plus one colour bar
+    """
+    grid = _panel_grid(results)
+    n_rows, n_cols = len(grid), len(grid[0])
+    if ax is not None and n_rows * n_cols != 1:
+        raise ValueError("`ax` takes a single result; for several, let plot_task_heatmap make the figure.")
+    values = [[np.asarray(getattr(r, value), dtype=np.float64) for r in row] for row in grid]
+    vmin = min(v.min() for row in values for v in row)
+    vmax = max(v.max() for row in values for v in row)
+    figure = ax.figure if ax is not None else Figure(figsize=(3.6 * n_cols + 0.8, 3.3 * n_rows))
+    axes = (
+        [[ax]]
+        if ax is not None
+        else [[figure.add_subplot(n_rows, n_cols, i * n_cols + j + 1) for j in range(n_cols)] for i in range(n_rows)]
+    )
+    image = None
+    for i, row in enumerate(grid):
+        for j, result in enumerate(row):
+            if result.tasks.shape[1] != 2:
+                raise ValueError(f"plot_task_heatmap needs 2D tasks, got {result.tasks.shape[1]}D; use plot_task_curve.")
+            xs, ys = np.unique(result.tasks[:, 0]), np.unique(result.tasks[:, 1])
+            matrix = np.full((len(ys), len(xs)), np.nan)
+            matrix[np.searchsorted(ys, result.tasks[:, 1]), np.searchsorted(xs, result.tasks[:, 0])] = values[i][j]
+            dx = (xs[1] - xs[0]) / 2 if len(xs) > 1 else 0.5
+            dy = (ys[1] - ys[0]) / 2 if len(ys) > 1 else 0.5
+            panel = axes[i][j]
+            image = panel.imshow(
+                matrix,
+                origin="lower",
+                cmap="YlOrRd",
+                vmin=vmin,
+                vmax=vmax,
+                extent=(xs[0] - dx, xs[-1] + dx, ys[0] - dy, ys[-1] + dy),
+            )
+            box = _training_box(result, task_box)
+            if box is not None:
+                panel.add_patch(Rectangle(box[0], *(box[1] - box[0]), fill=False, edgecolor="red", linewidth=2))
+            panel.set_xlabel("task[0]")
+            panel.set_ylabel("task[1]")
+            if titles is not None:
+                panel.set_title(titles[j] if n_rows == 1 and isinstance(titles[0], str) else titles[i][j])  # type: ignore[index]
+    assert image is not None
+    figure.colorbar(image, ax=[a for row in axes for a in row], label=value.replace("_", " "))
+    return _finish(figure, path)
+
+
+def plot_task_curve(
+    results: Any,
+    labels: Sequence[str] | None = None,
+    task_box: Any = None,
+    ax: Axes | None = None,
+    path: str | pathlib.Path | None = None,
+) -> Figure:
+    """
+    Pre- and post-adaptation return against a 1D task parameter (velocity, direction...), with the training range
+    shaded (the paper's Fig. 5/7). Several results are overlaid.
+
+    :param results: an :class:`AdaptationResults` on 1D tasks, or a list of them
+    :param labels: one label per result
+    :return: the figure
+    """
+    runs = [results] if isinstance(results, AdaptationResults) else list(results)
+    figure = ax.figure if ax is not None else Figure(figsize=(5.5, 3.8))
+    ax = ax or figure.add_subplot()
+    for index, result in enumerate(runs):
+        if result.tasks.shape[1] != 1:
+            raise ValueError(f"plot_task_curve needs 1D tasks, got {result.tasks.shape[1]}D; use plot_task_heatmap.")
+        order = np.argsort(result.tasks[:, 0])
+        x = result.tasks[order, 0]
+        label = labels[index] if labels is not None else f"run {index}" if len(runs) > 1 else ""
+        for name, style in (("pre", "--"), ("post", "-")):
+            mean, std = getattr(result, f"{name}_mean")[order], getattr(result, f"{name}_std")[order]
+            (line,) = ax.plot(x, mean, style, label=f"{label} {name}-adaptation".strip())
+            ax.fill_between(x, mean - std, mean + std, color=line.get_color(), alpha=0.15)
+        box = _training_box(result, task_box)
+        if box is not None and index == 0:
+            ax.axvspan(float(box[0][0]), float(box[1][0]), color="grey", alpha=0.15, label="training range")
+    ax.set_xlabel("task")
+    ax.set_ylabel("return")
+    ax.legend(fontsize="small")
+    return _finish(figure, path)
+
+
+def plot_task_learning_curves(
+    timesteps: Sequence[float],
+    returns: np.ndarray,
+    tasks: np.ndarray,
+    ax: Axes | None = None,
+    path: str | pathlib.Path | None = None,
+) -> Figure:
+    """
+    Per-task post-adaptation return over training (the paper's Fig. 9), e.g. from :class:`MetaEvalCallback`.
+
+    :param timesteps: ``[n_evaluations]``
+    :param returns: ``[n_evaluations, n_tasks]``
+    :param tasks: ``[n_tasks, d]`` (for the legend)
+    :return: the figure
+    """
+    returns = np.asarray(returns)
+    if returns.ndim != 2 or returns.shape[0] != len(timesteps) or returns.shape[1] != len(tasks):
+        raise ValueError(f"returns must be [n_evaluations={len(timesteps)}, n_tasks={len(tasks)}], got {returns.shape}.")
+    figure = ax.figure if ax is not None else Figure(figsize=(5.5, 3.8))
+    ax = ax or figure.add_subplot()
+    for index, task in enumerate(np.asarray(tasks).reshape(len(tasks), -1)):
+        ax.plot(timesteps, returns[:, index], label=np.array2string(task, precision=2))
+    ax.set_xlabel("timesteps")
+    ax.set_ylabel("post-adaptation return")
+    if len(tasks) <= 12:
+        ax.legend(fontsize="x-small", title="task")
+    return _finish(figure, path)
+
+
+def plot_negative_adaptation(results: Any, ax: Axes | None = None, path: str | pathlib.Path | None = None) -> Figure:
+    """
+    Final (post-adaptation) return against the adaptation gain ``post - pre`` per task, with a least-squares line
+    and the Pearson correlation coefficient in the title (the paper's Fig. 8).
+
+    :param results: an :class:`AdaptationResults` or a list of them (pooled)
+    :return: the figure
+    """
+    runs = [results] if isinstance(results, AdaptationResults) else list(results)
+    gain = np.concatenate([r.adaptation_gain for r in runs])
+    final = np.concatenate([r.post_mean for r in runs])
+    figure = ax.figure if ax is not None else Figure(figsize=(5.0, 3.8))
+    ax = ax or figure.add_subplot()
+    ax.scatter(gain, final, s=12, alpha=0.7)
+    ax.axvline(0.0, color="grey", linewidth=0.8)
+    title = "final return vs adaptation gain"
+    if len(gain) >= 2 and np.std(gain) > 0 and np.std(final) > 0:
+        slope, intercept = np.polyfit(gain, final, 1)
+        xs = np.linspace(gain.min(), gain.max(), 50)
+        ax.plot(xs, slope * xs + intercept, color="red")
+        title += f" (r = {np.corrcoef(gain, final)[0, 1]:.2f})"
+    ax.set_title(title)
+    ax.set_xlabel("post - pre (negative: negative adaptation)")
+    ax.set_ylabel("post-adaptation return")
+    return _finish(figure, path)
