@@ -117,7 +117,7 @@ class MetaEvalCallback(BaseCallback):
     def evaluate(self) -> AdaptationResults:
         """Run one evaluation now; :return: its results."""
         results = evaluate_adaptation(
-            self.model,
+            self.model,  # type: ignore[arg-type]
             self.eval_env,
             self.eval_tasks,
             n_episodes=self.n_episodes,

@@ -37,7 +37,7 @@ def _task_box(source: Any, task_space: spaces.Box | None) -> spaces.Box | None:
     return None
 
 
-def _finish(figure: Figure, path: str | pathlib.Path | None) -> Figure:
+def _finish(figure: Any, path: str | pathlib.Path | None) -> Figure:
     if path is not None:
         path = pathlib.Path(path)
         if path.suffix.lower() not in (".png", ".pdf", ".svg"):
@@ -79,7 +79,7 @@ def plot_curriculum(
         points = ax.scatter(tasks[:, 0], tasks[:, 1], c=iterations, s=6, cmap="viridis", alpha=0.7)
         figure.colorbar(points, ax=ax, label="meta-iteration")
         if box is not None:
-            ax.add_patch(Rectangle(box.low, *(box.high - box.low), fill=False, edgecolor="red", linewidth=1.5))
+            ax.add_patch(Rectangle(tuple(box.low), *(box.high - box.low), fill=False, edgecolor="red", linewidth=1.5))
         ax.set_xlabel("task[0]")
         ax.set_ylabel("task[1]")
         ax.set_aspect("equal", adjustable="datalim")
@@ -192,11 +192,11 @@ def plot_task_heatmap(
             )
             box = _training_box(result, task_box)
             if box is not None:
-                panel.add_patch(Rectangle(box[0], *(box[1] - box[0]), fill=False, edgecolor="red", linewidth=2))
+                panel.add_patch(Rectangle(tuple(box[0]), *(box[1] - box[0]), fill=False, edgecolor="red", linewidth=2))
             panel.set_xlabel("task[0]")
             panel.set_ylabel("task[1]")
             if titles is not None:
-                panel.set_title(titles[j] if n_rows == 1 and isinstance(titles[0], str) else titles[i][j])  # type: ignore[index]
+                panel.set_title(titles[j] if n_rows == 1 and isinstance(titles[0], str) else titles[i][j])  # type: ignore[index, arg-type]
     assert image is not None
     figure.colorbar(image, ax=[a for row in axes for a in row], label=value.replace("_", " "))
     return _finish(figure, path)

@@ -146,6 +146,10 @@ class SVPG:
         self.actor_optimizer = th.optim.Adam(self.actors.parameters(), lr=self.lr, foreach=True)
         self.critic_optimizer = th.optim.Adam(self.critics.parameters(), lr=self.lr, foreach=True)
 
+    def actor(self, index: int) -> ParticleActor:
+        """:return: particle ``index``'s actor."""
+        return self.actors[index]  # type: ignore[return-value]
+
     def _step_direction(self, actions: np.ndarray) -> np.ndarray:
         """Unit-length steps for ``d > 1`` (as ADR); for ``d = 1`` the action is clipped to ``[-1, 1]``."""
         if self.task_dim == 1:
@@ -165,12 +169,13 @@ class SVPG:
             raise ValueError(f"steps_per_particle needs {self.n_particles} non-negative counts, got {steps}.")
         rollout, proposals = [], []
         for index, n_steps in enumerate(steps):
+            actor = self.actor(index)
             states, actions, dones = [], [], []
             for _ in range(n_steps):
                 state = self.states[index].copy()
                 with th.no_grad():
-                    mean = self.actors[index].mean(th.as_tensor(state, dtype=th.float32)).numpy()
-                    std = self.actors[index].log_std.exp().numpy()
+                    mean = actor.mean(th.as_tensor(state, dtype=th.float32)).numpy()
+                    std = actor.log_std.exp().numpy()
                 action = mean + std * self.rng.standard_normal(self.task_dim)
                 new_state = np.clip(state + self.max_step_length * self._step_direction(action), 0.0, 1.0)
                 self.episode_steps[index] += 1
@@ -213,7 +218,7 @@ class SVPG:
             n_steps = len(rollout["dones"])
             particle_rewards = th.as_tensor(rewards[offset : offset + n_steps])
             offset += n_steps
-            actor = self.actors[index]
+            actor = self.actor(index)
             if n_steps == 0:
                 gradients.append(th.zeros_like(parameters_to_vector(actor.parameters())))
                 continue
@@ -230,18 +235,18 @@ class SVPG:
             critic_losses.append(float(critic_loss.detach()))
             log_probs = actor.distribution(states).log_prob(th.as_tensor(rollout["actions"])).sum(-1)
             objective = (log_probs * advantages.detach()).sum()
-            grads = th.autograd.grad(objective, list(actor.parameters()))
-            gradients.append(parameters_to_vector(grads))
+            actor_grads = th.autograd.grad(objective, list(actor.parameters()))
+            gradients.append(parameters_to_vector(actor_grads))
         self.critic_optimizer.step()
 
         points = th.stack([parameters_to_vector(actor.parameters()).detach() for actor in self.actors])
         direction = stein_direction(points, th.stack(gradients), self.temperature)
         self.actor_optimizer.zero_grad()
-        for actor, particle_direction in zip(self.actors, direction):
+        for particle, particle_direction in zip(self.actors, direction):
             # Adam minimises: the gradient it takes is minus the ascent direction.
-            grads = [th.empty_like(p) for p in actor.parameters()]
-            vector_to_parameters(-particle_direction, grads)
-            for param, grad in zip(actor.parameters(), grads):
+            grads = [th.empty_like(p) for p in particle.parameters()]
+            vector_to_parameters(-particle_direction, grads)  # type: ignore[arg-type]
+            for param, grad in zip(particle.parameters(), grads):
                 param.grad = grad
         self.actor_optimizer.step()
         self._rollout = None
@@ -284,10 +289,15 @@ def check_svpg_arguments(
     """Raise ``ValueError`` naming the first bad SVPG argument."""
     if isinstance(n_particles, bool) or not isinstance(n_particles, (int, np.integer)) or n_particles < 2:
         raise ValueError(f"n_particles must be an integer >= 2 (the Stein kernel needs pairs), got {n_particles!r}.")
-    for name, value in (("rollout_length", rollout_length), ("horizon", horizon)):
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-            raise ValueError(f"{name} must be an integer >= 1, got {value!r}.")
-    for name, value in (("max_step_length", max_step_length), ("temperature", temperature), ("svpg_lr / lr", lr)):
+    for name, count in (("rollout_length", rollout_length), ("horizon", horizon)):
+        if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 1:
+            raise ValueError(f"{name} must be an integer >= 1, got {count!r}.")
+    positive: tuple[tuple[str, float], ...] = (
+        ("max_step_length", max_step_length),
+        ("temperature", temperature),
+        ("svpg_lr / lr", lr),
+    )
+    for name, value in positive:
         if not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0):
             raise ValueError(f"{name} must be a finite number > 0, got {value!r}.")
     if not 0.0 <= gamma <= 1.0:
