@@ -7,7 +7,7 @@ from gymnasium import spaces
 from sb3_meta import AdaptationResults, MetaEvalCallback, evaluate_adaptation, merge_results, task_grid
 from sb3_meta.cli import main
 from sb3_meta.common.plotting import plot_negative_adaptation, plot_task_curve, plot_task_heatmap, plot_task_learning_curves
-from tests.conftest import small_env
+from tests.conftest import CaptureLogger, small_env
 
 
 def _results(tasks, post, pre=None, box=((-0.5, -0.5), (0.5, 0.5)), seed=0):
@@ -84,12 +84,16 @@ def test_meta_eval_callback_logs_and_keeps_curves(tmp_path, model):
     callback = MetaEvalCallback(
         small_env(), tasks, eval_freq=100, n_episodes=2, log_path=tmp_path, best_model_save_path=tmp_path, verbose=0
     )
+    capture = CaptureLogger()
+    model.set_logger(capture)
     model.learn(400, callback=callback)
     assert len(callback.timesteps) >= 2 and np.array(callback.post_returns).shape == (len(callback.timesteps), 9)
     saved = np.load(tmp_path / "evaluations.npz")
     np.testing.assert_array_equal(saved["timesteps"], callback.timesteps)
     assert (tmp_path / "best_model.zip").exists()
-    assert "eval/post_adaptation_return" in model.logger.name_to_value or callback.last_results is not None
+    logged = [dump for dump in capture.dumped if "eval/post_adaptation_return" in dump]
+    assert len(logged) == len(callback.timesteps)
+    assert logged[-1]["eval/post_adaptation_return"] == pytest.approx(callback.post_returns[-1].mean())
     with pytest.raises(ValueError, match="shape"):
         MetaEvalCallback(small_env(), np.zeros((2, 3)))
 
