@@ -17,9 +17,9 @@ import time
 
 import numpy as np
 import torch as th
+from bench_utils import command_line, machine_line, print_table
 
 import sb3_meta
-from benchmarks.common import command_line, machine_line, print_table
 
 
 def train_for_iterations(model: sb3_meta.MAML, iterations: int) -> None:

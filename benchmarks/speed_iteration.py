@@ -14,9 +14,9 @@ import pathlib
 import time
 
 import torch as th
+from bench_utils import command_line, machine_line, median_range, print_table
 
 import sb3_meta
-from benchmarks.common import command_line, machine_line, median_range, print_table
 
 
 def measure(first_order: bool, iterations: int, warmup: int, seed: int) -> dict[str, list[float]]:
