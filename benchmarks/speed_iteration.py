@@ -19,14 +19,13 @@ from bench_utils import command_line, machine_line, median_range, print_table
 import sb3_meta
 
 
-def measure(first_order: bool, iterations: int, warmup: int, seed: int) -> dict[str, list[float]]:
-    model = sb3_meta.MAML("MlpPolicy", "sb3_meta/Navigation2D-v0", first_order=first_order, seed=seed, device="cpu")
+def measure(first_order: bool, sampler: str, iterations: int, warmup: int, seed: int) -> dict[str, list[float]]:
+    task_sampler = sb3_meta.MetaADR() if sampler == "meta-adr" else sb3_meta.Uniform()
+    model = sb3_meta.MAML(
+        "MlpPolicy", "sb3_meta/Navigation2D-v0", sampler=task_sampler, first_order=first_order, seed=seed, device="cpu"
+    )
     phases: dict[str, list[float]] = {
-        "sampling": [],
-        "adaptation": [],
-        "sampling+adaptation": [],
-        "trpo_step": [],
-        "total": [],
+        name: [] for name in ("sampling", "adaptation", "sampling+adaptation", "curriculum", "trpo_step", "total")
     }
     for index in range(warmup + iterations):
         start = time.perf_counter()
@@ -61,12 +60,12 @@ def main() -> None:
     th.set_num_threads(args.threads)
     results = {}
     rows = []
-    for name, first_order in (("second order (exact)", False), ("first order", True)):
-        phases = measure(first_order, args.iterations, args.warmup, args.seed)
+    columns = ("sampling", "adaptation", "sampling+adaptation", "curriculum", "trpo_step", "total")
+    for name in args.configs:
+        order, _, sampler = name.partition("+")
+        phases = measure(order == "first-order", sampler or "uniform", args.iterations, args.warmup, args.seed)
         results[name] = phases
-        rows.append(
-            [name, *(median_range(phases[k]) for k in ("sampling", "adaptation", "sampling+adaptation", "trpo_step", "total"))]
-        )
+        rows.append([name, *(median_range(phases[k]) for k in columns)])
     print(f"MAML-TRPO meta-iteration on sb3_meta/Navigation2D-v0, seconds: median (min-max) of {args.iterations} iterations")
     print(machine_line())
     print(command_line())
