@@ -33,6 +33,7 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--iterations", type=int, default=100)
     parser.add_argument("--sampler", choices=["uniform", "meta-adr"], default="uniform")
+    parser.add_argument("--sampler-kwargs", type=json.loads, default={}, help="JSON object of sampler kwargs")
     parser.add_argument("--eval-tasks", type=int, default=40)
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--output", type=pathlib.Path, default=None)
@@ -43,7 +44,7 @@ def main() -> None:
     eval_tasks = np.random.default_rng(12345).uniform(-0.5, 0.5, size=(args.eval_tasks, 2))
     rows, records = [], []
     for seed in args.seeds:
-        sampler = sb3_meta.MetaADR() if args.sampler == "meta-adr" else sb3_meta.Uniform()
+        sampler = (sb3_meta.MetaADR if args.sampler == "meta-adr" else sb3_meta.Uniform)(**args.sampler_kwargs)
         model = sb3_meta.MAML("MlpPolicy", "sb3_meta/Navigation2D-v0", sampler=sampler, seed=seed, device="cpu")
         start = time.perf_counter()
         train_for_iterations(model, args.iterations)
@@ -64,14 +65,24 @@ def main() -> None:
         rows.append([f"mean +- std ({key})", "", "", "", f"{statistics.mean(values):.2f} +- {spread:.2f}"])
     print()
     print(
-        f"MAML-TRPO ({args.sampler} sampler) on sb3_meta/Navigation2D-v0, {args.iterations} meta-iterations, "
+        f"MAML-TRPO ({args.sampler} sampler {args.sampler_kwargs}) on sb3_meta/Navigation2D-v0, {args.iterations} iterations, "
         f"{args.eval_tasks} fresh tasks U[-0.5, 0.5]^2"
     )
     print(machine_line())
     print(command_line())
     print_table(["seed", "pre-adaptation", "post-adaptation", "gain", "s / iteration"], rows)
     args.output.parent.mkdir(parents=True, exist_ok=True)
-    args.output.write_text(json.dumps({"sampler": args.sampler, "iterations": args.iterations, "records": records}, indent=2))
+    args.output.write_text(
+        json.dumps(
+            {
+                "sampler": args.sampler,
+                "sampler_kwargs": args.sampler_kwargs,
+                "iterations": args.iterations,
+                "records": records,
+            },
+            indent=2,
+        )
+    )
 
 
 if __name__ == "__main__":

@@ -65,3 +65,22 @@ def test_results_file_errors(tmp_path):
     (tmp_path / "other.csv").write_text("a,b\n1,2\n")
     with pytest.raises(ValueError, match="not an AdaptationResults"):
         AdaptationResults.load(tmp_path / "other.csv")
+
+
+def test_results_of_a_policy_that_always_moves_toward_plus_x(model):
+    with th.no_grad():
+        for name, param in model.policy.named_parameters():
+            param.zero_()
+            if name == "log_std":
+                param.fill_(-20.0)
+        model.policy.mean_net[-1].bias.copy_(th.tensor([5.0, 0.0]))  # clipped to a step of (+0.1, 0)
+    goals = np.array([[0.5, 0.0], [0.0, 0.3], [-0.2, 0.0]])
+    results = evaluate_adaptation(model, small_env(horizon=10), goals, n_episodes=2, num_steps=0, seed=0)
+    steps = 0.1 * np.arange(1, 11)
+    expected = [
+        -np.abs(steps[:5] - 0.5).sum(),  # reaches (0.5, 0) at step 5 and stops there
+        -np.hypot(steps, 0.3).sum(),
+        -(steps + 0.2).sum(),
+    ]
+    np.testing.assert_allclose(results.pre_mean, expected, atol=1e-4)
+    np.testing.assert_allclose(results.post_mean, expected, atol=1e-4)
