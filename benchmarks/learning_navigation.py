@@ -59,10 +59,12 @@ def main() -> None:
         rows.append([str(seed), f"{pre:.2f}", f"{post:.2f}", f"{post - pre:.2f}", f"{seconds / args.iterations:.2f}"])
         print(f"seed {seed}: pre {pre:.2f} post {post:.2f} ({seconds:.0f} s)", flush=True)
 
-    for key in ("pre", "post", "gain"):
+    summary = ["mean +- std"]
+    for key in ("pre", "post", "gain", "seconds_per_iteration"):
         values = [r[key] for r in records]
         spread = statistics.stdev(values) if len(values) > 1 else 0.0
-        rows.append([f"mean +- std ({key})", "", "", "", f"{statistics.mean(values):.2f} +- {spread:.2f}"])
+        summary.append(f"{statistics.mean(values):.2f} +- {spread:.2f}")
+    rows.append(summary)
     print()
     print(
         f"MAML-TRPO ({args.sampler} sampler {args.sampler_kwargs}) on sb3_meta/Navigation2D-v0, {args.iterations} iterations, "

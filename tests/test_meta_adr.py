@@ -10,6 +10,7 @@ import torch as th
 from gymnasium import spaces
 
 from sb3_meta import MAML, MetaADR, MetaADRTaskWrapper
+from sb3_meta.common.callbacks import StopTrainingOnMaxIterations
 from sb3_meta.samplers import SVPG, TransitionDiscriminator
 from sb3_meta.samplers.svpg import median_bandwidth, pairwise_squared_distances, rbf_kernel, stein_direction
 from tests.conftest import CaptureLogger, small_env
@@ -165,6 +166,13 @@ def test_maml_with_meta_adr_trains_logs_and_resumes_identically():
     np.testing.assert_array_equal(model.sampler.history[-1], loaded.sampler.history[-1])
     for a, b in zip(model.sampler.discriminator.network.parameters(), loaded.sampler.discriminator.network.parameters()):
         assert th.equal(a, b)
+
+
+def test_history_holds_only_completed_iterations():
+    model = MAML("MlpPolicy", small_env(), sampler=MetaADR(n_particles=2, hidden_sizes=(8,)), meta_batch_size=4, fast_batch_size=2)
+    model.learn(10**6, callback=StopTrainingOnMaxIterations(2))
+    # The third iteration sampled tasks before the callback cancelled it: they were never trained on.
+    assert model._n_updates == 2 and len(model.sampler.history) == 2
 
 
 def test_meta_adr_wrapper_as_env_and_warmup():

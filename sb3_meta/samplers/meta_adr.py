@@ -95,7 +95,7 @@ class MetaADR(TaskSampler):
         self.svpg: SVPG | None = None
         self.discriminator: TransitionDiscriminator | None = None
         self.iteration = 0
-        #: proposed tasks of every meta-iteration (task units), for plots of the curriculum
+        #: tasks of every completed meta-iteration (task units), for plots of the curriculum
         self.history: list[np.ndarray] = []
         self._assignment: np.ndarray | None = None
         self._n_proposals = 0
@@ -154,7 +154,6 @@ class MetaADR(TaskSampler):
             self._n_proposals = len(proposals)
             self._assignment = np.arange(n) % self._n_proposals
             tasks = task_space.low + (task_space.high - task_space.low) * proposals[self._assignment]
-        self.history.append(tasks.copy())
         return tasks
 
     def update(self, tasks: np.ndarray, pre_episodes: EpisodeBatch, post_episodes: EpisodeBatch) -> dict[str, Any]:
@@ -189,6 +188,8 @@ class MetaADR(TaskSampler):
         for dim, value in enumerate(np.asarray(tasks).mean(axis=0)):
             stats[f"curriculum/task_mean_{dim}"] = float(value)
         stats["curriculum/task_spread"] = float(normalised.std(axis=0).mean())
+        # Recorded here, not in sample_tasks: an iteration cancelled by a callback trains on nothing.
+        self.history.append(np.array(tasks, dtype=float))
         self.iteration += 1
         return stats
 
