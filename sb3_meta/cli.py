@@ -95,6 +95,7 @@ def build_parser() -> argparse.ArgumentParser:
     plot.add_argument("results", nargs="+", type=pathlib.Path, help="results .csv/.json files (or run folders for curriculum)")
     plot.add_argument("--kind", choices=PLOT_KINDS, default="heatmap")
     plot.add_argument("--output", type=pathlib.Path, default=None, help="figure path, .png or .pdf (default beside the input)")
+    plot.add_argument("--titles", nargs="+", default=None, help="one panel title / legend label per results file")
     plot.add_argument(
         "--value", default="post_mean", choices=["post_mean", "pre_mean", "adaptation_gain"], help="heatmap value"
     )
@@ -192,7 +193,10 @@ def plot(args: argparse.Namespace) -> pathlib.Path:
         plot_curriculum(history, path=output)
     else:
         runs = [AdaptationResults.load(p / "evaluation.json" if p.is_dir() else p) for p in args.results]
-        labels = [p.stem if p.is_file() else p.name for p in args.results]
+        # A run's evaluation file is named "evaluation": its run folder says more.
+        labels = args.titles or [p.parent.name if p.stem == "evaluation" else p.stem if p.suffix else p.name for p in args.results]
+        if len(labels) != len(runs):
+            raise ValueError(f"--titles got {len(labels)} titles for {len(runs)} results files; give one per file.")
         if args.kind == "heatmap":
             plot_task_heatmap(runs, value=args.value, titles=labels, path=output)
         elif args.kind == "curve":

@@ -32,6 +32,13 @@ def test_train_then_evaluate(tmp_path, capsys):
     assert len((run / "evaluation.csv").read_text().strip().splitlines()) == 1 + 9
     assert "in/post_mean" in capsys.readouterr().out
 
+    figure = tmp_path / "fig2.png"
+    files = [str(run / "evaluation.json"), str(run / "evaluation.csv")]
+    assert main(["plot", *files, "--titles", "json", "csv", "--output", str(figure)]) == 0
+    assert figure.stat().st_size > 0
+    assert main(["plot", *files, "--titles", "only one"]) == 2
+    assert "one per file" in capsys.readouterr().err
+
 
 def test_evaluate_missing_run(tmp_path, capsys):
     assert main(["evaluate", str(tmp_path / "nope")]) == 2
