@@ -99,6 +99,8 @@ def build_parser() -> argparse.ArgumentParser:
     plot.add_argument(
         "--value", default="post_mean", choices=["post_mean", "pre_mean", "adaptation_gain"], help="heatmap value"
     )
+    plot.add_argument("--vmin", type=float, default=None, help="heatmap colour-scale minimum (lower values share its colour)")
+    plot.add_argument("--vmax", type=float, default=None, help="heatmap colour-scale maximum")
     return parser
 
 
@@ -198,11 +200,11 @@ def plot(args: argparse.Namespace) -> pathlib.Path:
         if len(labels) != len(runs):
             raise ValueError(f"--titles got {len(labels)} titles for {len(runs)} results files; give one per file.")
         if args.kind == "heatmap":
-            plot_task_heatmap(runs, value=args.value, titles=labels, path=output)
+            plot_task_heatmap(runs, value=args.value, titles=labels, vmin=args.vmin, vmax=args.vmax, path=output)
         elif args.kind == "curve":
             plot_task_curve(runs, labels=labels, path=output)
         else:
-            plot_negative_adaptation(runs, path=output)
+            plot_negative_adaptation(runs, labels=labels, path=output)
     print(f"Wrote {output}")
     return output
 

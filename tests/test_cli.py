@@ -34,7 +34,7 @@ def test_train_then_evaluate(tmp_path, capsys):
 
     figure = tmp_path / "fig2.png"
     files = [str(run / "evaluation.json"), str(run / "evaluation.csv")]
-    assert main(["plot", *files, "--titles", "json", "csv", "--output", str(figure)]) == 0
+    assert main(["plot", *files, "--titles", "json", "csv", "--vmin", "-300", "--output", str(figure)]) == 0
     assert figure.stat().st_size > 0
     assert main(["plot", *files, "--titles", "only one"]) == 2
     assert "one per file" in capsys.readouterr().err

@@ -52,6 +52,10 @@ def test_heatmap_panels_box_and_files(tmp_path):
     grid = [[result, result, result], [result, result, result]]  # seeds x distributions
     figure = plot_task_heatmap(grid, titles=[["a", "b", "c"], ["d", "e", "f"]], path=tmp_path / "grid.pdf")
     assert len(figure.axes) == 6 + 1 and (tmp_path / "grid.pdf").exists()
+    clipped = plot_task_heatmap(result, vmin=-1.0)
+    assert clipped.axes[0].images[0].get_clim() == (-1.0, 0.0)
+    with pytest.raises(ValueError, match="vmin <= vmax"):
+        plot_task_heatmap(result, vmin=1.0)
     with pytest.raises(ValueError, match="2D tasks"):
         plot_task_heatmap(_results(np.zeros((3, 1)), np.zeros(3), box=((0,), (1,))))
     with pytest.raises(ValueError, match=".png"):
@@ -67,6 +71,10 @@ def test_curve_negative_adaptation_and_learning_curves(tmp_path):
     r = np.corrcoef(result.adaptation_gain, result.post_mean)[0, 1]
     assert 0.0 < abs(r) < 0.999 and f"r = {r:.2f}" in figure.axes[0].get_title()
     assert len(figure.axes[0].lines) == 2  # the zero-gain line and the fitted line
+    figure = plot_negative_adaptation([result, result], labels=["a", "b"])
+    assert len(figure.axes[0].collections) == 2 and [t.get_text() for t in figure.axes[0].get_legend().get_texts()] == ["a", "b"]
+    with pytest.raises(ValueError, match="one per result"):
+        plot_negative_adaptation([result, result], labels=["a"])
     figure = plot_task_learning_curves([0, 10, 20], np.random.default_rng(0).normal(size=(3, 4)), np.zeros((4, 2)))
     assert len(figure.axes[0].lines) == 4
     with pytest.raises(ValueError, match="n_evaluations"):

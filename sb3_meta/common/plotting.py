@@ -142,6 +142,8 @@ def plot_task_heatmap(
     value: str = "post_mean",
     titles: Sequence[Sequence[str]] | Sequence[str] | None = None,
     task_box: Any = None,
+    vmin: float | None = None,
+    vmax: float | None = None,
     ax: Axes | None = None,
     path: str | pathlib.Path | None = None,
 ) -> Figure:
@@ -154,6 +156,9 @@ def plot_task_heatmap(
     :param value: the per-task quantity: "post_mean", "pre_mean" or "adaptation_gain"
     :param titles: panel titles, shaped like ``results``
     :param task_box: training box to draw, ``(low, high)`` or a Box (default: the one stored in the results)
+    :param vmin: lower end of the colour scale (default: the lowest value); lower values get its colour, so that
+        one strongly negatively adapted task does not wash out the rest
+    :param vmax: upper end of the colour scale (default: the highest value)
     :param ax: axes to draw on (a single result only)
     :param path: where to save the figure (.png, .pdf or .svg)
     :return: the figure: one axes per panel, plus one colour bar
@@ -163,8 +168,15 @@ def plot_task_heatmap(
     if ax is not None and n_rows * n_cols != 1:
         raise ValueError("`ax` takes a single result; for several, let plot_task_heatmap make the figure.")
     values = [[np.asarray(getattr(r, value), dtype=np.float64) for r in row] for row in grid]
-    vmin = min(v.min() for row in values for v in row)
-    vmax = max(v.max() for row in values for v in row)
+    lowest = min(v.min() for row in values for v in row)
+    highest = max(v.max() for row in values for v in row)
+    vmin = lowest if vmin is None else vmin
+    vmax = highest if vmax is None else vmax
+    if vmin > vmax:
+        raise ValueError(f"The colour scale needs vmin <= vmax, got vmin={vmin} and vmax={vmax}.")
+    extend = {(False, False): "neither", (True, False): "min", (False, True): "max", (True, True): "both"}[
+        (lowest < vmin, highest > vmax)
+    ]
     figure = ax.figure if ax is not None else Figure(figsize=(3.6 * n_cols + 0.8, 3.3 * n_rows))
     axes = (
         [[ax]]
@@ -193,12 +205,15 @@ def plot_task_heatmap(
             box = _training_box(result, task_box)
             if box is not None:
                 panel.add_patch(Rectangle(tuple(box[0]), *(box[1] - box[0]), fill=False, edgecolor="red", linewidth=2))
-            panel.set_xlabel("task[0]")
-            panel.set_ylabel("task[1]")
+            # Inner panels share their neighbours' axes: labels only on the outer ones.
+            if i == n_rows - 1:
+                panel.set_xlabel("task[0]")
+            if j == 0:
+                panel.set_ylabel("task[1]")
             if titles is not None:
                 panel.set_title(titles[j] if n_rows == 1 and isinstance(titles[0], str) else titles[i][j])  # type: ignore[index, arg-type]
     assert image is not None
-    figure.colorbar(image, ax=[a for row in axes for a in row], label=value.replace("_", " "))
+    figure.colorbar(image, ax=[a for row in axes for a in row], label=value.replace("_", " "), extend=extend)
     return _finish(figure, path)
 
 
@@ -268,20 +283,33 @@ def plot_task_learning_curves(
     return _finish(figure, path)
 
 
-def plot_negative_adaptation(results: Any, ax: Axes | None = None, path: str | pathlib.Path | None = None) -> Figure:
+def plot_negative_adaptation(
+    results: Any,
+    labels: Sequence[str] | None = None,
+    ax: Axes | None = None,
+    path: str | pathlib.Path | None = None,
+) -> Figure:
     """
     Final (post-adaptation) return against the adaptation gain ``post - pre`` per task, with a least-squares line
-    and the Pearson correlation coefficient in the title (the paper's Fig. 8).
+    and the Pearson correlation coefficient of all tasks pooled in the title (the paper's Fig. 8).
 
-    :param results: an :class:`AdaptationResults` or a list of them (pooled)
+    :param results: an :class:`AdaptationResults` or a list of them (one colour each)
+    :param labels: legend labels, one per result
+    :param ax: axes to draw on
+    :param path: where to save the figure (.png, .pdf or .svg)
     :return: the figure
     """
     runs = [results] if isinstance(results, AdaptationResults) else list(results)
+    if labels is not None and len(labels) != len(runs):
+        raise ValueError(f"Got {len(labels)} labels for {len(runs)} results; give one per result.")
     gain = np.concatenate([r.adaptation_gain for r in runs])
     final = np.concatenate([r.post_mean for r in runs])
     figure = ax.figure if ax is not None else Figure(figsize=(5.0, 3.8))
     ax = ax or figure.add_subplot()
-    ax.scatter(gain, final, s=12, alpha=0.7)
+    for index, run in enumerate(runs):
+        ax.scatter(run.adaptation_gain, run.post_mean, s=12, alpha=0.7, label=None if labels is None else labels[index])
+    if labels is not None:
+        ax.legend(loc="lower right")
     ax.axvline(0.0, color="grey", linewidth=0.8)
     title = "final return vs adaptation gain"
     if len(gain) >= 2 and np.std(gain) > 0 and np.std(final) > 0:
