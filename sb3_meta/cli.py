@@ -196,7 +196,8 @@ def plot(args: argparse.Namespace) -> pathlib.Path:
     else:
         runs = [AdaptationResults.load(p / "evaluation.json" if p.is_dir() else p) for p in args.results]
         # A run's evaluation file is named "evaluation": its run folder says more.
-        labels = args.titles or [p.parent.name if p.stem == "evaluation" else p.stem if p.suffix else p.name for p in args.results]
+        default_labels = [p.parent.name if p.stem == "evaluation" else p.stem if p.suffix else p.name for p in args.results]
+        labels = args.titles or default_labels
         if len(labels) != len(runs):
             raise ValueError(f"--titles got {len(labels)} titles for {len(runs)} results files; give one per file.")
         if args.kind == "heatmap":

@@ -12,6 +12,16 @@ th.set_num_threads(1)
 SMALL = {"meta_batch_size": 3, "fast_batch_size": 4}
 
 
+def cli_train_args(run_dir, iterations: int = 2, meta_batch_size: int = 2, *extra: str) -> list[str]:
+    """``sb3-meta train`` arguments for a tiny, quiet run on a 5-step Navigation2D."""
+    return [
+        "train",
+        *("--iterations", str(iterations), "--meta-batch-size", str(meta_batch_size), "--fast-batch-size", "2"),
+        *("--env-kwargs", '{"max_episode_steps": 5}', "--run-dir", str(run_dir), "--no-progress-bar", "--verbose", "0"),
+        *extra,
+    ]
+
+
 def small_env(horizon: int = 10) -> gym.Env:
     return sb3_meta.envs.Navigation2DEnv(max_episode_steps=horizon)
 

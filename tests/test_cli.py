@@ -1,28 +1,12 @@
 import json
 
 from sb3_meta.cli import main
+from tests.conftest import cli_train_args
 
 
 def test_train_then_evaluate(tmp_path, capsys):
     run = tmp_path / "run"
-    code = main(
-        [
-            "train",
-            "--iterations",
-            "2",
-            "--meta-batch-size",
-            "2",
-            "--fast-batch-size",
-            "2",
-            "--env-kwargs",
-            '{"max_episode_steps": 5}',
-            "--run-dir",
-            str(run),
-            "--no-progress-bar",
-            "--verbose",
-            "0",
-        ]
-    )
+    code = main(cli_train_args(run))
     assert code == 0
     assert {"model.zip", "progress.csv", "config.json"} <= {p.name for p in run.iterdir()}
     assert len((run / "progress.csv").read_text().strip().splitlines()) == 1 + 2
@@ -47,28 +31,8 @@ def test_evaluate_missing_run(tmp_path, capsys):
 
 def test_train_with_meta_adr_writes_the_curriculum(tmp_path):
     run = tmp_path / "adr"
-    code = main(
-        [
-            "train",
-            "--sampler",
-            "meta-adr",
-            "--sampler-kwargs",
-            '{"n_particles": 2, "hidden_sizes": [8]}',
-            "--iterations",
-            "2",
-            "--meta-batch-size",
-            "4",
-            "--fast-batch-size",
-            "2",
-            "--env-kwargs",
-            '{"max_episode_steps": 5}',
-            "--run-dir",
-            str(run),
-            "--no-progress-bar",
-            "--verbose",
-            "0",
-        ]
-    )
+    sampler_kwargs = '{"n_particles": 2, "hidden_sizes": [8]}'
+    code = main(cli_train_args(run, 2, 4, "--sampler", "meta-adr", "--sampler-kwargs", sampler_kwargs))
     assert code == 0
     assert {"curriculum.csv", "curriculum.png", "model.zip"} <= {p.name for p in run.iterdir()}
     assert json.loads((run / "config.json").read_text())["sampler"] == "meta-adr"

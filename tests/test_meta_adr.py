@@ -169,7 +169,8 @@ def test_maml_with_meta_adr_trains_logs_and_resumes_identically():
 
 
 def test_history_holds_only_completed_iterations():
-    model = MAML("MlpPolicy", small_env(), sampler=MetaADR(n_particles=2, hidden_sizes=(8,)), meta_batch_size=4, fast_batch_size=2)
+    sampler = MetaADR(n_particles=2, hidden_sizes=(8,))
+    model = MAML("MlpPolicy", small_env(), sampler=sampler, meta_batch_size=4, fast_batch_size=2)
     model.learn(10**6, callback=StopTrainingOnMaxIterations(2))
     # The third iteration sampled tasks before the callback cancelled it: they were never trained on.
     assert model._n_updates == 2 and len(model.sampler.history) == 2

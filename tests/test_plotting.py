@@ -7,7 +7,7 @@ from gymnasium import spaces
 from sb3_meta import AdaptationResults, MetaEvalCallback, evaluate_adaptation, merge_results, task_grid
 from sb3_meta.cli import main
 from sb3_meta.common.plotting import plot_negative_adaptation, plot_task_curve, plot_task_heatmap, plot_task_learning_curves
-from tests.conftest import CaptureLogger, small_env
+from tests.conftest import CaptureLogger, cli_train_args, small_env
 
 
 def _results(tasks, post, pre=None, box=((-0.5, -0.5), (0.5, 0.5)), seed=0):
@@ -72,7 +72,8 @@ def test_curve_negative_adaptation_and_learning_curves(tmp_path):
     assert 0.0 < abs(r) < 0.999 and f"r = {r:.2f}" in figure.axes[0].get_title()
     assert len(figure.axes[0].lines) == 2  # the zero-gain line and the fitted line
     figure = plot_negative_adaptation([result, result], labels=["a", "b"])
-    assert len(figure.axes[0].collections) == 2 and [t.get_text() for t in figure.axes[0].get_legend().get_texts()] == ["a", "b"]
+    legend = [text.get_text() for text in figure.axes[0].get_legend().get_texts()]
+    assert len(figure.axes[0].collections) == 2 and legend == ["a", "b"]
     with pytest.raises(ValueError, match="one per result"):
         plot_negative_adaptation([result, result], labels=["a"])
     figure = plot_task_learning_curves([0, 10, 20], np.random.default_rng(0).normal(size=(3, 4)), np.zeros((4, 2)))
@@ -108,27 +109,7 @@ def test_meta_eval_callback_logs_and_keeps_curves(tmp_path, model):
 
 def test_evaluate_and_plot_commands(tmp_path, capsys):
     run = tmp_path / "run"
-    assert (
-        main(
-            [
-                "train",
-                "--iterations",
-                "1",
-                "--meta-batch-size",
-                "2",
-                "--fast-batch-size",
-                "2",
-                "--env-kwargs",
-                '{"max_episode_steps": 5}',
-                "--run-dir",
-                str(run),
-                "--no-progress-bar",
-                "--verbose",
-                "0",
-            ]
-        )
-        == 0
-    )
+    assert main(cli_train_args(run, 1)) == 0
     assert main(["evaluate", str(run), "--grid", "-2:2:0.5", "--episodes", "2"]) == 0
     assert (run / "evaluation_heatmap.png").exists()
     for kind in ("heatmap", "negative-adaptation"):
