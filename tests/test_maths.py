@@ -41,6 +41,14 @@ def test_normalize_advantages_per_task_ignores_padding():
     th.testing.assert_close(out[1, 0], th.tensor([-1.0, -1.0, 1.0, 1.0]))
 
 
+def test_normalize_advantages_weighs_episodes_equally():
+    # Episode means 2 and 6 -> mean 4 (not 14/5 over steps); each episode's mean square of the centred values is 4.
+    advantages = th.tensor([[[2.0, 2.0, 2.0, 2.0], [6.0, 9.0, 9.0, 9.0]]])
+    masks = th.tensor([[[1.0, 1.0, 1.0, 1.0], [1.0, 0.0, 0.0, 0.0]]])
+    out = normalize_advantages(advantages, masks, eps=0.0)
+    th.testing.assert_close(out, th.tensor([[[-1.0, -1.0, -1.0, -1.0], [1.0, 0.0, 0.0, 0.0]]]))
+
+
 def test_baseline_features_by_hand():
     observations = th.tensor([[[[1.0, 2.0], [3.0, 4.0]]]])
     masks = th.tensor([[[1.0, 0.0]]])

@@ -51,16 +51,21 @@ def generalized_advantages(
 
 def normalize_advantages(advantages: th.Tensor, masks: th.Tensor, n_batch_dims: int = 1, eps: float = 1e-8) -> th.Tensor:
     """
-    Standardise advantages over the real steps of each batch (population std, as pytorch-maml-rl).
+    Standardise advantages within each batch of episodes as pytorch-maml-rl's ``weighted_normalize`` does: the
+    mean and the (population) variance are averages over episodes of each episode's own time average, so an
+    episode that ends early (goal reached) weighs as much as a full-length one.
 
-    :param advantages: ``[*batch, ...]``
-    :param masks: same shape
+    :param advantages: ``[*batch, *episodes, horizon]``
+    :param masks: same shape, 1 on real steps
     :param n_batch_dims: leading dimensions that index separate batches (1: one batch per task)
     :return: normalised advantages, zero on padding
     """
-    reduce_dims = tuple(range(n_batch_dims, advantages.dim()))
-    count = masks.sum(dim=reduce_dims, keepdim=True).clamp(min=1.0)
-    mean = (advantages * masks).sum(dim=reduce_dims, keepdim=True) / count
-    centered = (advantages - mean) * masks
-    std = ((centered**2).sum(dim=reduce_dims, keepdim=True) / count).sqrt()
-    return centered / (std + eps)
+    lengths = masks.sum(dim=-1, keepdim=True).clamp(min=1.0)
+    episode_dims = tuple(range(n_batch_dims, advantages.dim() - 1))
+
+    def episode_mean(values: th.Tensor) -> th.Tensor:
+        per_episode = (values * masks).sum(dim=-1, keepdim=True) / lengths
+        return per_episode.mean(dim=episode_dims, keepdim=True) if episode_dims else per_episode
+
+    centered = (advantages - episode_mean(advantages)) * masks
+    return centered / (episode_mean(centered**2).sqrt() + eps)
