@@ -185,6 +185,13 @@ def evaluate(args: argparse.Namespace) -> pathlib.Path:
     return pathlib.Path(f"{stem}.csv")
 
 
+def _results_label(path: pathlib.Path) -> str:
+    """Panel title for a results path: a run's evaluation file is named "evaluation", so its run folder says more."""
+    if path.is_dir() or path.stem == "evaluation":
+        return path.name if path.is_dir() else path.parent.name
+    return path.stem
+
+
 def plot(args: argparse.Namespace) -> pathlib.Path:
     """Draw one figure from results files (or, for ``--kind curriculum``, run folders / curriculum.csv files)."""
     first = args.results[0]
@@ -195,9 +202,7 @@ def plot(args: argparse.Namespace) -> pathlib.Path:
         plot_curriculum(history, path=output)
     else:
         runs = [AdaptationResults.load(p / "evaluation.json" if p.is_dir() else p) for p in args.results]
-        # A run's evaluation file is named "evaluation": its run folder says more.
-        default_labels = [p.parent.name if p.stem == "evaluation" else p.stem if p.suffix else p.name for p in args.results]
-        labels = args.titles or default_labels
+        labels = args.titles or [_results_label(p) for p in args.results]
         if len(labels) != len(runs):
             raise ValueError(f"--titles got {len(labels)} titles for {len(runs)} results files; give one per file.")
         if args.kind == "heatmap":

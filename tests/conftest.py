@@ -12,7 +12,7 @@ th.set_num_threads(1)
 SMALL = {"meta_batch_size": 3, "fast_batch_size": 4}
 
 
-def cli_train_args(run_dir, iterations: int = 2, meta_batch_size: int = 2, *extra: str) -> list[str]:
+def cli_train_args(run_dir, *extra: str, iterations: int = 2, meta_batch_size: int = 2) -> list[str]:
     """``sb3-meta train`` arguments for a tiny, quiet run on a 5-step Navigation2D."""
     return [
         "train",

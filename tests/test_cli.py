@@ -32,7 +32,7 @@ def test_evaluate_missing_run(tmp_path, capsys):
 def test_train_with_meta_adr_writes_the_curriculum(tmp_path):
     run = tmp_path / "adr"
     sampler_kwargs = '{"n_particles": 2, "hidden_sizes": [8]}'
-    code = main(cli_train_args(run, 2, 4, "--sampler", "meta-adr", "--sampler-kwargs", sampler_kwargs))
+    code = main(cli_train_args(run, "--sampler", "meta-adr", "--sampler-kwargs", sampler_kwargs, meta_batch_size=4))
     assert code == 0
     assert {"curriculum.csv", "curriculum.png", "model.zip"} <= {p.name for p in run.iterdir()}
     assert json.loads((run / "config.json").read_text())["sampler"] == "meta-adr"

@@ -109,7 +109,7 @@ def test_meta_eval_callback_logs_and_keeps_curves(tmp_path, model):
 
 def test_evaluate_and_plot_commands(tmp_path, capsys):
     run = tmp_path / "run"
-    assert main(cli_train_args(run, 1)) == 0
+    assert main(cli_train_args(run, iterations=1)) == 0
     assert main(["evaluate", str(run), "--grid", "-2:2:0.5", "--episodes", "2"]) == 0
     assert (run / "evaluation_heatmap.png").exists()
     for kind in ("heatmap", "negative-adaptation"):

@@ -174,9 +174,8 @@ def plot_task_heatmap(
     vmax = highest if vmax is None else vmax
     if vmin > vmax:
         raise ValueError(f"The colour scale needs vmin <= vmax, got vmin={vmin} and vmax={vmax}.")
-    extend = {(False, False): "neither", (True, False): "min", (False, True): "max", (True, True): "both"}[
-        (lowest < vmin, highest > vmax)
-    ]
+    below, above = lowest < vmin, highest > vmax
+    extend = "both" if below and above else "min" if below else "max" if above else "neither"
     figure = ax.figure if ax is not None else Figure(figsize=(3.6 * n_cols + 0.8, 3.3 * n_rows))
     axes = (
         [[ax]]
