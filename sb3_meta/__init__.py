@@ -4,9 +4,10 @@ import os
 
 import gymnasium as gym
 
-from sb3_meta.common.callbacks import MetaEvalCallback, StopTrainingOnMaxIterations
+from sb3_meta.common.callbacks import StopTrainingOnMaxIterations
 from sb3_meta.common.episodes import EpisodeBatch
-from sb3_meta.common.evaluation import AdaptationResults, evaluate_adaptation, merge_results, task_grid
+from sb3_meta.common.results import AdaptationResults, merge_results, task_grid
+from sb3_meta.evaluation import MetaEvalCallback, evaluate_adaptation
 from sb3_meta.maml import MAML, MetaPolicy
 from sb3_meta.samplers import MetaADR, MetaADRTaskWrapper, TaskSampler, TaskSamplerWrapper, Uniform, UniformTaskWrapper
 

@@ -17,7 +17,6 @@ from stable_baselines3.common.logger import configure
 
 import sb3_meta
 from sb3_meta.common.callbacks import StopTrainingOnMaxIterations
-from sb3_meta.common.evaluation import AdaptationResults, evaluate_adaptation, task_grid
 from sb3_meta.common.plotting import (
     load_curriculum_csv,
     plot_curriculum,
@@ -26,7 +25,9 @@ from sb3_meta.common.plotting import (
     plot_task_heatmap,
     save_curriculum_csv,
 )
+from sb3_meta.common.results import AdaptationResults, task_grid
 from sb3_meta.envs.task_space import get_task_env
+from sb3_meta.evaluation import evaluate_adaptation
 from sb3_meta.samplers.base import TaskSampler
 from sb3_meta.samplers.meta_adr import MetaADR
 from sb3_meta.samplers.uniform import Uniform

@@ -13,7 +13,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
-from sb3_meta.common.evaluation import AdaptationResults
+from sb3_meta.common.results import AdaptationResults
 
 
 def _history_of(source: Any) -> list[np.ndarray]:

@@ -1,4 +1,4 @@
-"""Adaptation on task grids: returns before and after the inner loop, per task."""
+"""Task grids and per-task adaptation results (returns before and after the inner loop), with no algorithm code."""
 
 from __future__ import annotations
 
@@ -7,19 +7,9 @@ import json
 import pathlib
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
-import gymnasium as gym
 import numpy as np
-from tqdm.auto import tqdm
-
-from sb3_meta.common.episodes import EpisodeBatch, collect_episodes
-from sb3_meta.common.random import TorchRNG
-from sb3_meta.envs.task_space import check_tasks, get_task_env
-from sb3_meta.envs.vec_task_env import make_task_vec_env
-
-if TYPE_CHECKING:
-    from sb3_meta.maml.maml import MAML
 
 
 def task_grid(low: float | np.ndarray, high: float | np.ndarray, step: float | np.ndarray, dim: int = 2) -> np.ndarray:
@@ -163,85 +153,6 @@ class AdaptationResults:
             in_distribution=columns["in_distribution"].astype(bool),
             info=info,
         )
-
-
-def evaluate_adaptation(
-    model: MAML,
-    env: gym.Env | str | None,
-    tasks: Any,
-    n_episodes: int = 20,
-    num_steps: int = 1,
-    seed: int | None = None,
-    max_tasks_per_batch: int = 100,
-    progress_bar: bool = False,
-) -> AdaptationResults:
-    """
-    Evaluate the final meta-policy on each task: pre-adaptation returns on ``n_episodes`` episodes, which are
-    also the data of the first inner step; ``num_steps`` inner steps; post-adaptation returns on ``n_episodes``
-    fresh episodes. All tasks of a batch are evaluated in one batched pass.
-
-    :param model: a trained :class:`~sb3_meta.MAML`
-    :param env: the task env (id or instance; its wrappers' samplers are ignored), ``None`` for the model's
-    :param tasks: ``[n, d]`` tasks, e.g. from :func:`task_grid`; tasks outside the training box are allowed
-    :param n_episodes: episodes per task per inner step, and for the post-adaptation estimate
-    :param num_steps: inner steps (0 evaluates the meta-policy twice)
-    :param seed: seed of the action noise and env resets (the model's own generator is left untouched)
-    :param max_tasks_per_batch: tasks evaluated together (bounds memory)
-    :param progress_bar: show a progress bar over tasks (tqdm)
-    :return: the per-task results
-    """
-    from sb3_meta.maml.maml import MAML
-
-    if not isinstance(model, MAML):
-        raise ValueError(f"evaluate_adaptation needs a sb3_meta MAML model, got {type(model).__name__}.")
-    if n_episodes < 1 or num_steps < 0 or max_tasks_per_batch < 1:
-        raise ValueError(
-            "Need n_episodes >= 1, num_steps >= 0 and max_tasks_per_batch >= 1, "
-            f"got {n_episodes}, {num_steps}, {max_tasks_per_batch}."
-        )
-    if isinstance(env, str):
-        env = gym.make(env)
-    vec_env = make_task_vec_env(env) if env is not None else model._require_vec_env()
-    if env is not None:
-        get_task_env(env)
-    tasks = check_tasks(tasks, vec_env.task_space)
-    rng = TorchRNG(seed)
-    stats: dict[str, list[np.ndarray]] = {"pre_mean": [], "pre_std": [], "post_mean": [], "post_std": []}
-    bar = tqdm(total=len(tasks), desc="evaluating tasks", unit="task", disable=not progress_bar)
-    for start in range(0, len(tasks), max_tasks_per_batch):
-        chunk = tasks[start : start + max_tasks_per_batch]
-        pre: EpisodeBatch | None
-        if num_steps > 0:
-            result = model.adapt_to_tasks(chunk, n_episodes, num_steps, vec_env=vec_env, rng=rng)
-            assert result is not None
-            inner_data, adapted = result
-            pre = inner_data[0].batch
-            policy_fn = model._policy_fn(adapted)
-        else:
-            policy_fn = model._policy_fn(None)
-            pre = collect_episodes(vec_env, policy_fn, chunk, n_episodes, rng.generator, model.device, seed=rng.integers())
-        post = collect_episodes(vec_env, policy_fn, chunk, n_episodes, rng.generator, model.device, seed=rng.integers())
-        assert pre is not None and post is not None
-        for prefix, batch in (("pre", pre), ("post", post)):
-            returns = batch.episode_returns().cpu().numpy()
-            stats[f"{prefix}_mean"].append(returns.mean(axis=1))
-            stats[f"{prefix}_std"].append(returns.std(axis=1))
-        bar.update(len(chunk))
-    bar.close()
-    box = model.sampler.task_space
-    assert box is not None
-    in_distribution = np.all((tasks >= box.low) & (tasks <= box.high), axis=tuple(range(1, tasks.ndim)))
-    return AdaptationResults(
-        tasks=tasks.reshape(len(tasks), -1),
-        **{name: np.concatenate(values) for name, values in stats.items()},
-        in_distribution=in_distribution,
-        info={
-            "n_episodes": n_episodes,
-            "num_steps": num_steps,
-            "seed": seed,
-            "training_box": [box.low.tolist(), box.high.tolist()],
-        },
-    )
 
 
 def merge_results(results: Sequence[AdaptationResults], converged_threshold: float | None = None) -> AdaptationResults:
