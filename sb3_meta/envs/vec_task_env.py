@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import copy
 from abc import ABC, abstractmethod
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -140,16 +141,28 @@ def find_horizon(env: gym.Env) -> int:
     return int(min(limits))
 
 
-def make_task_vec_env(env: gym.Env) -> TaskVecEnv:
+def make_task_vec_env(
+    env: gym.Env,
+    n_workers: int | None = None,
+    vec_env_cls: type[TaskVecEnv] | None = None,
+    vec_env_kwargs: dict[str, Any] | None = None,
+) -> TaskVecEnv:
     """
     Build the vectorised env MAML collects with: the env's own batched implementation when its wrappers
     change nothing (see ``_TRANSPARENT_WRAPPERS``), else copies of ``env`` stepped one by one.
 
     :param env: a task env, possibly wrapped
+    :param n_workers: worker processes for envs without a batched implementation (``None``: automatic)
+    :param vec_env_cls: a :class:`TaskVecEnv` class built as ``vec_env_cls(env, horizon, **vec_env_kwargs)``
+    :param vec_env_kwargs: its extra arguments
     :return: the vectorised env
     """
     task_env = get_task_env(env)
     horizon = find_horizon(env)
+    if vec_env_cls is not None:
+        return vec_env_cls(env, horizon, **(vec_env_kwargs or {}))
+    if n_workers is not None and n_workers != 1:
+        raise NotImplementedError("Parallel sampling (n_workers > 1) is not available yet.")
     current = env
     transparent = True
     while isinstance(current, gym.Wrapper):

@@ -12,7 +12,7 @@ from sb3_meta.common.episodes import EpisodeBatch, collect_episodes
 from sb3_meta.common.random import TorchRNG
 from sb3_meta.common.results import AdaptationResults
 from sb3_meta.envs.task_space import check_tasks, get_task_env
-from sb3_meta.envs.vec_task_env import make_task_vec_env
+from sb3_meta.envs.vec_task_env import TaskVecEnv
 from sb3_meta.maml.maml import MAML
 
 
@@ -50,13 +50,48 @@ def evaluate_adaptation(
         )
     if isinstance(env, str):
         env = gym.make(env)
-    vec_env = make_task_vec_env(env) if env is not None else model._require_vec_env()
+    own_vec_env = env is not None
+    vec_env = model.make_collection_env(env) if own_vec_env else model._require_vec_env()
     if env is not None:
         get_task_env(env)
     tasks = check_tasks(tasks, vec_env.task_space)
     rng = TorchRNG(seed)
-    stats: dict[str, list[np.ndarray]] = {"pre_mean": [], "pre_std": [], "post_mean": [], "post_std": []}
     bar = tqdm(total=len(tasks), desc="evaluating tasks", unit="task", disable=not progress_bar)
+    try:
+        stats = _evaluate_chunks(model, vec_env, tasks, n_episodes, num_steps, rng, max_tasks_per_batch, bar)
+    finally:
+        bar.close()
+        if own_vec_env:
+            vec_env.close()
+
+    box = model.sampler.task_space
+    assert box is not None
+    in_distribution = np.all((tasks >= box.low) & (tasks <= box.high), axis=tuple(range(1, tasks.ndim)))
+    return AdaptationResults(
+        tasks=tasks.reshape(len(tasks), -1),
+        **{name: np.concatenate(values) for name, values in stats.items()},
+        in_distribution=in_distribution,
+        info={
+            "n_episodes": n_episodes,
+            "num_steps": num_steps,
+            "seed": seed,
+            "training_box": [box.low.tolist(), box.high.tolist()],
+        },
+    )
+
+
+def _evaluate_chunks(
+    model: MAML,
+    vec_env: TaskVecEnv,
+    tasks: np.ndarray,
+    n_episodes: int,
+    num_steps: int,
+    rng: TorchRNG,
+    max_tasks_per_batch: int,
+    bar: tqdm,
+) -> dict[str, list[np.ndarray]]:
+    """:return: per-chunk pre/post means and stds of the episode returns, chunk by chunk."""
+    stats: dict[str, list[np.ndarray]] = {"pre_mean": [], "pre_std": [], "post_mean": [], "post_std": []}
     for start in range(0, len(tasks), max_tasks_per_batch):
         chunk = tasks[start : start + max_tasks_per_batch]
         pre: EpisodeBatch | None
@@ -76,18 +111,4 @@ def evaluate_adaptation(
             stats[f"{prefix}_mean"].append(returns.mean(axis=1))
             stats[f"{prefix}_std"].append(returns.std(axis=1))
         bar.update(len(chunk))
-    bar.close()
-    box = model.sampler.task_space
-    assert box is not None
-    in_distribution = np.all((tasks >= box.low) & (tasks <= box.high), axis=tuple(range(1, tasks.ndim)))
-    return AdaptationResults(
-        tasks=tasks.reshape(len(tasks), -1),
-        **{name: np.concatenate(values) for name, values in stats.items()},
-        in_distribution=in_distribution,
-        info={
-            "n_episodes": n_episodes,
-            "num_steps": num_steps,
-            "seed": seed,
-            "training_box": [box.low.tolist(), box.high.tolist()],
-        },
-    )
+    return stats

@@ -106,6 +106,11 @@ class MAML(BaseAlgorithm):
     :param cg_damping: damping added to the Hessian-vector product
     :param line_search_shrinking_factor: step-fraction shrink factor of the line search
     :param line_search_max_iter: maximum step fractions tried by the line search
+    :param n_workers: worker processes that step the sub-envs of envs without a batched implementation
+        (``None``: what is fastest for the env, see :func:`~sb3_meta.envs.vec_task_env.make_task_vec_env`)
+    :param vec_env_cls: the :class:`TaskVecEnv` class to collect with, as SB3's ``vec_env_cls`` (``None``: chosen
+        from ``n_workers`` and the env)
+    :param vec_env_kwargs: extra arguments of ``vec_env_cls``
     :param policy_kwargs: extra arguments of the policy (``net_arch``, ``activation_fn``, ``log_std_init``)
     :param tensorboard_log: tensorboard log folder (None: no tensorboard)
     :param verbose: 0 none, 1 training information, 2 debug
@@ -135,6 +140,9 @@ class MAML(BaseAlgorithm):
         cg_damping: float = 1e-5,
         line_search_shrinking_factor: float = 0.8,
         line_search_max_iter: int = 15,
+        n_workers: int | None = None,
+        vec_env_cls: type[TaskVecEnv] | None = None,
+        vec_env_kwargs: dict[str, Any] | None = None,
         policy_kwargs: dict[str, Any] | None = None,
         tensorboard_log: str | None = None,
         verbose: int = 0,
@@ -188,6 +196,9 @@ class MAML(BaseAlgorithm):
         self.cg_damping = cg_damping
         self.line_search_shrinking_factor = line_search_shrinking_factor
         self.line_search_max_iter = line_search_max_iter
+        self.n_workers = n_workers
+        self.vec_env_cls = vec_env_cls
+        self.vec_env_kwargs = dict(vec_env_kwargs or {})
         self._n_updates = 0
         #: wall-clock seconds of the last meta-iteration's phases (sampling, adaptation, curriculum, trpo_step)
         self.last_timings: dict[str, float] = {}
@@ -275,7 +286,13 @@ class MAML(BaseAlgorithm):
             raise ValueError("The env has no task-sampler wrapper; create the model with MAML(...) or MAML.load(...).")
         wrapper.set_sampler(self.sampler)
         self._task_wrapper = wrapper
-        self._vec_env = make_task_vec_env(wrapper.env)
+        self._vec_env = self.make_collection_env(wrapper.env)
+
+    def make_collection_env(self, env: gym.Env) -> TaskVecEnv:
+        """:return: the vectorised env that collects ``env``'s episodes, built with this model's sampling options."""
+        return make_task_vec_env(
+            env, n_workers=self.n_workers, vec_env_cls=self.vec_env_cls, vec_env_kwargs=self.vec_env_kwargs
+        )
 
     def set_env(self, env: GymEnv | str, force_reset: bool = True) -> None:
         """Use a new task env (same spaces); the model's sampler keeps its state."""
@@ -514,13 +531,17 @@ class MAML(BaseAlgorithm):
             total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar
         )
         callback.on_training_start(locals(), globals())
-        while self.num_timesteps < total_timesteps:
-            if not self._meta_iteration(callback):
-                break
-            iteration += 1
-            self._update_current_progress_remaining(self.num_timesteps, total_timesteps)
-            if log_interval is not None and iteration % log_interval == 0:
-                self._dump_logs(iteration)
+        try:
+            while self.num_timesteps < total_timesteps:
+                if not self._meta_iteration(callback):
+                    break
+                iteration += 1
+                self._update_current_progress_remaining(self.num_timesteps, total_timesteps)
+                if log_interval is not None and iteration % log_interval == 0:
+                    self._dump_logs(iteration)
+        finally:
+            # Worker processes of a parallel collection env must not outlive learn (they restart on demand).
+            self._require_vec_env().close()
         callback.on_training_end()
         return self
 
