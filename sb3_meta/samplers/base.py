@@ -12,6 +12,7 @@ and lists in ``torch_state_names`` the attributes whose ``state_dict`` MAML must
 
 from __future__ import annotations
 
+import copy
 from abc import ABC, abstractmethod
 from typing import TYPE_CHECKING, Any
 
@@ -99,6 +100,25 @@ class TaskSampler(ABC):
         :return: statistics to log (key -> number)
         """
         return {}
+
+    def sampling_state(self) -> dict[str, Any]:
+        """
+        :return: a copy of everything :meth:`sample_tasks` changes (RNG states, particle positions...): MAML takes it
+            before sampling and hands it to :meth:`restore_sampling_state` when a callback cancels the iteration, so
+            that a stopped run resumes exactly where an uninterrupted one would be. Subclasses with more such state
+            extend both methods.
+        """
+        return {"rng": None if self.rng is None else copy.deepcopy(self.rng.bit_generator.state)}
+
+    def restore_sampling_state(self, state: dict[str, Any]) -> None:
+        """Undo every :meth:`sample_tasks` since ``state = sampling_state()``."""
+        if state["rng"] is None:
+            self.rng = None
+        else:
+            if self.rng is None:
+                self.seed()
+            assert self.rng is not None
+            self.rng.bit_generator.state = copy.deepcopy(state["rng"])
 
     def torch_state_names(self) -> list[str]:
         """:return: attributes of this sampler with a ``state_dict`` that must be saved with the model."""

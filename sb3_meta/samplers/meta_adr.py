@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import warnings
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
@@ -192,6 +193,22 @@ class MetaADR(TaskSampler):
         self.history.append(np.array(tasks, dtype=float))
         self.iteration += 1
         return stats
+
+    def sampling_state(self) -> dict[str, Any]:
+        # The particles' networks change only in update(); their positions, step counters, RNG and pending rollout
+        # change in sample_tasks(), and all of those are in SVPG.__getstate__.
+        state = super().sampling_state()
+        state["svpg"] = None if self.svpg is None else copy.deepcopy(self.svpg.__getstate__())
+        state["assignment"] = (copy.deepcopy(self._assignment), self._n_proposals)
+        return state
+
+    def restore_sampling_state(self, state: dict[str, Any]) -> None:
+        super().restore_sampling_state(state)
+        if state["svpg"] is None:
+            self.svpg = None
+        elif self.svpg is not None:
+            self.svpg.__dict__.update(copy.deepcopy(state["svpg"]))
+        self._assignment, self._n_proposals = copy.deepcopy(state["assignment"][0]), state["assignment"][1]
 
     def torch_state_names(self) -> list[str]:
         names = ["svpg.actors", "svpg.critics", "svpg.actor_optimizer", "svpg.critic_optimizer"] if self.svpg else []
