@@ -7,8 +7,10 @@ end are zero-padded and have ``masks == 0``.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import torch as th
@@ -17,6 +19,8 @@ from sb3_meta.envs.vec_task_env import TaskVecEnv
 
 #: ``obs [n_tasks, n_episodes, *obs_shape] -> (mean, log_std)``, both broadcastable to ``[n_tasks, n_episodes, act_dim]``
 GaussianPolicyFn = Callable[[th.Tensor], tuple[th.Tensor, th.Tensor]]
+#: called after every vectorised step with that step's locals (see :func:`collect_episodes`); ``False`` stops
+StepCallback = Callable[[dict[str, Any]], bool]
 
 
 @dataclass(frozen=True)
@@ -82,7 +86,7 @@ def collect_episodes(
     generator: th.Generator,
     device: th.device | str = "cpu",
     seed: int | None = None,
-    on_step: Callable[[int], bool] | None = None,
+    on_step: StepCallback | None = None,
 ) -> EpisodeBatch | None:
     """
     Run ``n_episodes`` episodes of every task at once with a diagonal-Gaussian policy: one batched policy call
@@ -95,7 +99,11 @@ def collect_episodes(
     :param generator: random generator of the action noise
     :param device: device of the policy
     :param seed: seed for the sub-envs' resets
-    :param on_step: called after each vectorised step with the number of new transitions; returning ``False``
+    :param on_step: called after each vectorised step with a dict in the layout of an SB3 VecEnv step, one entry
+        per sub-env: ``new_obs``, ``rewards`` (0 for sub-envs whose episode had already ended), ``dones`` (the episode
+        ended at this step), ``infos`` (an ending episode's info holds Monitor's ``{"r", "l", "t"}`` under
+        ``"episode"``, ``t`` counting seconds from the start of this collection, plus ``"terminal_observation"`` and
+        ``"TimeLimit.truncated"``), ``actions``, and ``n_transitions`` (the new transitions); returning ``False``
         stops the collection
     :return: the episodes, or ``None`` if ``on_step`` stopped the collection
     """
@@ -112,6 +120,8 @@ def collect_episodes(
     rewards = np.zeros((n_envs, horizon), dtype=np.float32)
     masks = np.zeros((n_envs, horizon), dtype=np.float32)
     active = np.ones(n_envs, dtype=bool)
+    running_returns = np.zeros(n_envs)
+    start_time = time.time()
     for t in range(horizon):
         obs_tensor = th.as_tensor(obs, dtype=th.float32, device=device).reshape(n_tasks, n_episodes, *obs_shape)
         with th.no_grad():
@@ -126,9 +136,20 @@ def collect_episodes(
         next_observations[:, t] = obs
         rewards[:, t] = np.where(active, reward, 0.0)
         n_new = int(active.sum())
-        active = active & ~(terminated | truncated)
-        if on_step is not None and not on_step(n_new):
-            return None
+        ended = active & (terminated | truncated | (t == horizon - 1))
+        active = active & ~ended
+        if on_step is not None:
+            running_returns += rewards[:, t]
+            step_locals = {
+                "new_obs": obs,
+                "actions": action_np,
+                "rewards": rewards[:, t].copy(),
+                "dones": ended,
+                "infos": _step_infos(ended, terminated, obs, running_returns, t + 1, time.time() - start_time),
+                "n_transitions": n_new,
+            }
+            if not on_step(step_locals):
+                return None
         if not active.any():
             break
 
@@ -143,3 +164,18 @@ def collect_episodes(
         next_observations=to_tensor(next_observations),
         masks=to_tensor(masks),
     )
+
+
+def _step_infos(
+    ended: np.ndarray, terminated: np.ndarray, obs: np.ndarray, returns: np.ndarray, length: int, seconds: float
+) -> list[dict[str, Any]]:
+    """Per-sub-env infos of one vectorised step, as SB3's Monitor and VecEnv write them for ending episodes."""
+    infos: list[dict[str, Any]] = [{} for _ in range(len(ended))]
+    for index in np.flatnonzero(ended):
+        infos[index] = {
+            "episode": {"r": float(returns[index]), "l": length, "t": round(seconds, 6)},
+            "terminal_observation": obs[index].copy(),
+            "TimeLimit.truncated": not bool(terminated[index]),
+        }
+    return infos
+

@@ -254,20 +254,37 @@ def plot_task_curve(
 
 
 def plot_task_learning_curves(
-    timesteps: Sequence[float],
-    returns: np.ndarray,
-    tasks: np.ndarray,
+    source: Any,
+    returns: np.ndarray | None = None,
+    tasks: np.ndarray | None = None,
+    value: str = "post",
     ax: Axes | None = None,
     path: str | pathlib.Path | None = None,
 ) -> Figure:
     """
-    Per-task post-adaptation return over training (the paper's Fig. 9), e.g. from :class:`MetaEvalCallback`.
+    Per-task return over training (the paper's Fig. 9), from a :class:`~sb3_meta.evaluation.MetaEvalCallback`, the
+    ``evaluations.npz`` it writes, or arrays.
 
-    :param timesteps: ``[n_evaluations]``
-    :param returns: ``[n_evaluations, n_tasks]``
-    :param tasks: ``[n_tasks, d]`` (for the legend)
+    :param source: a ``MetaEvalCallback`` (after training), a path to its ``evaluations.npz``, or ``[n_evaluations]``
+        timesteps (then give ``returns`` and ``tasks``)
+    :param returns: ``[n_evaluations, n_tasks]`` returns, with timesteps as ``source``
+    :param tasks: ``[n_tasks, d]`` (for the legend), with timesteps as ``source``
+    :param value: ``"post"`` (post-adaptation) or ``"pre"`` returns, when ``source`` is a callback or a file
     :return: the figure
     """
+    if value not in ("post", "pre"):
+        raise ValueError(f"value must be 'post' or 'pre', got {value!r}.")
+    if isinstance(source, (str, pathlib.Path)):
+        with np.load(source) as data:
+            timesteps, returns, tasks = data["timesteps"], data[f"{value}_returns"], data["tasks"]
+    elif hasattr(source, "post_returns") and hasattr(source, "eval_tasks"):
+        if not source.timesteps:
+            raise ValueError("The MetaEvalCallback has no evaluations yet: train with it first.")
+        timesteps, returns, tasks = source.timesteps, np.array(getattr(source, f"{value}_returns")), source.eval_tasks
+    else:
+        timesteps = source
+        if returns is None or tasks is None:
+            raise ValueError("Pass a MetaEvalCallback (or its evaluations.npz), or timesteps with returns= and tasks=.")
     returns = np.asarray(returns)
     if returns.ndim != 2 or returns.shape[0] != len(timesteps) or returns.shape[1] != len(tasks):
         raise ValueError(f"returns must be [n_evaluations={len(timesteps)}, n_tasks={len(tasks)}], got {returns.shape}.")
@@ -276,7 +293,7 @@ def plot_task_learning_curves(
     for index, task in enumerate(np.asarray(tasks).reshape(len(tasks), -1)):
         ax.plot(timesteps, returns[:, index], label=np.array2string(task, precision=2))
     ax.set_xlabel("timesteps")
-    ax.set_ylabel("post-adaptation return")
+    ax.set_ylabel(f"{value}-adaptation return")
     if len(tasks) <= 12:
         ax.legend(fontsize="x-small", title="task")
     return _finish(figure, path)

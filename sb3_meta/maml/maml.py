@@ -8,6 +8,7 @@ import os
 import pathlib
 import sys
 import time
+import warnings
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Any, ClassVar, TypeVar
@@ -17,6 +18,7 @@ import numpy as np
 import torch as th
 from gymnasium import spaces
 from sb3_contrib.common.utils import conjugate_gradient_solver
+from stable_baselines3.common import logger as sb3_logger
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList, ConvertCallback
 from stable_baselines3.common.policies import BasePolicy
@@ -25,7 +27,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
 from sb3_meta.common.baselines import linear_baseline_values
 from sb3_meta.common.callbacks import MetaProgressBarCallback
-from sb3_meta.common.episodes import EpisodeBatch, collect_episodes
+from sb3_meta.common.episodes import EpisodeBatch, StepCallback, collect_episodes
 from sb3_meta.common.mlp_curvature import mlp_fisher_product, mlp_inner_loss_hessian_product
 from sb3_meta.common.policy_gradient import (
     episode_mean,
@@ -67,6 +69,11 @@ class InnerStep:
     batch: EpisodeBatch
     advantages: th.Tensor
     params: Params
+
+
+def _with_locals(on_step: StepCallback, **extra: Any) -> StepCallback:
+    """:return: ``on_step`` with ``extra`` added to every step's locals (the collection phase)."""
+    return lambda step_locals: on_step({**step_locals, **extra})
 
 
 def _repeat_over_tasks(params: Params, n_tasks: int) -> Params:
@@ -166,7 +173,18 @@ class MAML(BaseAlgorithm):
         self._check_policy(policy)
         if sampler is not None and not isinstance(sampler, TaskSampler):
             raise ValueError(f"sampler must be a sb3_meta TaskSampler such as Uniform() or MetaADR(), got {sampler!r}.")
+        if tensorboard_log is not None and sb3_logger.SummaryWriter is None:
+            raise ValueError(
+                f"tensorboard_log={tensorboard_log!r} needs tensorboard, which is not installed: "
+                'pip install "sb3-meta[tensorboard]" (or pass tensorboard_log=None).'
+            )
         wrapper = self._wrap_task_env(env, sampler) if env is not None else None
+        spec = wrapper.spec if wrapper is not None else None
+        #: id and kwargs of the registered env, from which ``load`` rebuilds the env when none is given
+        self.env_id: str | None = spec.id if spec is not None else None
+        self.env_kwargs: dict[str, Any] = dict(spec.kwargs) if spec is not None else {}
+        if spec is not None and spec.max_episode_steps is not None:
+            self.env_kwargs["max_episode_steps"] = spec.max_episode_steps  # gym.make's TimeLimit, not in spec.kwargs
         if env is None and _init_setup_model:
             raise ValueError("MAML needs a task env to build the model: pass an env id such as 'sb3_meta/Navigation2D-v0'.")
         super().__init__(
@@ -304,6 +322,11 @@ class MAML(BaseAlgorithm):
         return [*super()._excluded_save_params(), "rng", "_task_wrapper", "_vec_env"]
 
     @property
+    def num_iterations(self) -> int:
+        """Completed meta-iterations over the model's whole training (saved with it, like ``num_timesteps``)."""
+        return self._n_updates
+
+    @property
     def sampler_history(self) -> list[np.ndarray]:
         """The tasks the sampler proposed at each meta-iteration (samplers that record them, e.g. MetaADR)."""
         return list(getattr(self.sampler, "history", []))
@@ -365,13 +388,35 @@ class MAML(BaseAlgorithm):
         if env is not None:
             env = cls._wrap_task_env(env, None)
         try:
-            return super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
+            model = super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
         except ValueError:
             raise
         except Exception as error:
             raise ValueError(
                 f"Could not load a MAML model from {str(path)!r}: the file is corrupted or foreign ({error!r})."
             ) from None
+        if env is None:
+            model._rebuild_saved_env()
+        return model
+
+    def _rebuild_saved_env(self) -> None:
+        """Make the env again from its saved id and kwargs (``load`` without ``env=``), warning when it cannot."""
+        env_id = getattr(self, "env_id", None)
+        if env_id is None:
+            warnings.warn(
+                "The model was saved with an env that was not made from a registered id, so it has no env now: "
+                "pass `env=` to MAML.load() or call model.set_env(env) to adapt or train.",
+                stacklevel=3,
+            )
+            return
+        if env_id not in gym.registry:
+            warnings.warn(
+                f"The model's env {env_id!r} is not registered (import the package that registers it first); the model "
+                "has no env: pass `env=` to MAML.load() or call model.set_env(env) to adapt or train.",
+                stacklevel=3,
+            )
+            return
+        self.set_env(gym.make(env_id, **self.env_kwargs))
 
     def _init_callback(self, callback: MaybeCallback, progress_bar: bool = False) -> BaseCallback:
         # SB3's ProgressBarCallback advances by `training_env.num_envs` (1 here) per call; ours by timesteps.
@@ -433,7 +478,7 @@ class MAML(BaseAlgorithm):
         num_steps: int,
         vec_env: TaskVecEnv | None = None,
         rng: TorchRNG | None = None,
-        on_step: Any = None,
+        on_step: StepCallback | None = None,
     ) -> tuple[list[InnerStep], Params] | None:
         """
         Collect episodes and take ``num_steps`` inner steps for each task, in one batched pass over tasks.
@@ -443,7 +488,8 @@ class MAML(BaseAlgorithm):
         :param num_steps: inner steps
         :param vec_env: env to collect with (default: the model's)
         :param rng: random generator (default: the model's)
-        :param on_step: collection callback (see :func:`collect_episodes`)
+        :param on_step: collection callback (see :func:`collect_episodes`); its step locals also hold
+            ``phase="pre_adaptation"`` and ``inner_step``
         :return: each step's episodes and advantages, and the adapted task-batched parameters (detached);
             ``None`` if ``on_step`` stopped the collection
         """
@@ -460,7 +506,7 @@ class MAML(BaseAlgorithm):
                 rng.generator,
                 self.device,
                 seed=rng.integers(),
-                on_step=on_step,
+                on_step=None if on_step is None else _with_locals(on_step, phase="pre_adaptation", inner_step=step),
             )
             if batch is None:
                 return None
@@ -546,21 +592,34 @@ class MAML(BaseAlgorithm):
         return self
 
     def _meta_iteration(self, callback: BaseCallback) -> bool:
-        """Sample tasks, adapt, collect post-adaptation episodes, update the curriculum, take the TRPO step."""
-        assert self._task_wrapper is not None
+        """
+        Sample tasks, adapt, collect post-adaptation episodes, update the curriculum, take the TRPO step.
 
-        def on_step(n_transitions: int) -> bool:
-            self.num_timesteps += n_transitions
-            callback.update_locals({"n_transitions": n_transitions})
+        :return: ``False`` if a callback stopped training; the cancelled iteration then leaves no trace in the random
+            generators or the sampler, so that training resumed later goes on exactly as if never stopped
+        """
+        assert self._task_wrapper is not None
+        rng_state, sampler_state = self.rng.state_dict(), self.sampler.sampling_state()
+        callback.on_rollout_start()
+        tasks = self._task_wrapper.sample_tasks(self.meta_batch_size)
+        meta_locals = {"tasks": tasks, "env_tasks": np.repeat(tasks, self.fast_batch_size, axis=0)}
+        meta_locals["meta_iteration"] = self._n_updates
+
+        def on_step(step_locals: dict[str, Any]) -> bool:
+            self.num_timesteps += step_locals["n_transitions"]
+            callback.update_locals({**step_locals, **meta_locals})
             return callback.on_step()
 
-        tasks = self._task_wrapper.sample_tasks(self.meta_batch_size)
-        callback.on_rollout_start()
+        def cancel() -> bool:
+            self.rng.load_state_dict(rng_state)
+            self.sampler.restore_sampling_state(sampler_state)
+            return False
+
         self._adaptation_time = 0.0
         start = time.perf_counter()
         result = self.adapt_to_tasks(tasks, self.fast_batch_size, self.num_inner_steps, on_step=on_step)
         if result is None:
-            return False
+            return cancel()
         inner_data, adapted = result
         post = collect_episodes(
             self._require_vec_env(),
@@ -570,10 +629,10 @@ class MAML(BaseAlgorithm):
             self.rng.generator,
             self.device,
             seed=self.rng.integers(),
-            on_step=on_step,
+            on_step=_with_locals(on_step, phase="post_adaptation", inner_step=None),
         )
         if post is None:
-            return False
+            return cancel()
         post_advantages = self.compute_advantages(post)
         callback.update_locals(locals())
         callback.on_rollout_end()
