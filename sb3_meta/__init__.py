@@ -7,19 +7,22 @@ import gymnasium as gym
 from sb3_meta.common.callbacks import StopTrainingOnMaxIterations
 from sb3_meta.common.episodes import EpisodeBatch
 from sb3_meta.common.results import AdaptationResults, merge_results, task_grid
+from sb3_meta.envs.registration import register_envs
 from sb3_meta.evaluation import MetaEvalCallback, evaluate_adaptation
 from sb3_meta.maml import MAML, MetaPolicy
-from sb3_meta.samplers import MetaADR, MetaADRTaskWrapper, TaskSampler, TaskSamplerWrapper, Uniform, UniformTaskWrapper
+from sb3_meta.samplers import Choice, MetaADR, MetaADRTaskWrapper, TaskSampler, TaskSamplerWrapper, Uniform, UniformTaskWrapper
 
 with open(os.path.join(os.path.dirname(__file__), "version.txt")) as file_handler:
     __version__ = file_handler.read().strip()
 
 if "sb3_meta/Navigation2D-v0" not in gym.registry:
     gym.register(id="sb3_meta/Navigation2D-v0", entry_point="sb3_meta.envs.navigation:Navigation2DEnv")
+register_envs()
 
 __all__ = [
     "MAML",
     "AdaptationResults",
+    "Choice",
     "EpisodeBatch",
     "MetaADR",
     "MetaADRTaskWrapper",

@@ -1,4 +1,5 @@
 from sb3_meta.samplers.base import TaskSampler
+from sb3_meta.samplers.choice import Choice
 from sb3_meta.samplers.discriminator import TransitionDiscriminator
 from sb3_meta.samplers.meta_adr import MetaADR
 from sb3_meta.samplers.svpg import SVPG
@@ -12,6 +13,7 @@ from sb3_meta.samplers.wrappers import (
 
 __all__ = [
     "SVPG",
+    "Choice",
     "MetaADR",
     "MetaADRTaskWrapper",
     "TaskSampler",

@@ -1,0 +1,227 @@
+"""Ant-Velocity, Ant-Direction and Ant-Navigation (Finn et al., 2017; pytorch-maml-rl) on gymnasium's Ant-v5.
+
+Every Ant task env's reward is ``task term - ctrl - contact + survive`` with (pytorch-maml-rl's values)
+
+- ``ctrl = 0.005 ||a||^2`` of the env-range action,
+- ``contact = 0.0005 ||clip(cfrc_ext, -1, 1)||^2`` over all bodies,
+- ``survive = 0.05`` on every step (as the reference; gymnasium gives 0 on the terminating step);
+
+the episode terminates when the state is not finite or the torso height leaves ``[0.2, 1.0]`` (gymnasium's
+``healthy_z_range``, the reference's rule), and is truncated after ``max_episode_steps``. ``v`` is the torso's x
+displacement over one env step divided by ``dt``.
+
+Observation: Ant-v5's 105 values (qpos without x, y; qvel; clipped ``cfrc_ext`` of the 13 bodies), or with
+``legacy_observation=True`` the paper's 111 (gym Ant-v2's layout), which also holds the world body's 6
+``cfrc_ext`` entries, always zero, at index 27.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium.envs.mujoco.ant_v5 import AntEnv
+from gymnasium.utils import EzPickle
+
+from sb3_meta.envs.mujoco.base import MujocoTaskEnv
+from sb3_meta.envs.mujoco.rewards import (
+    clipped_contact_cost,
+    control_cost,
+    direction_reward,
+    goal_l1_reward,
+    velocity_tracking_reward,
+)
+
+#: pytorch-maml-rl's ``0.5 * 1e-2``, ``0.5 * 1e-3`` and survive reward
+ANT_CTRL_COST_WEIGHT = 0.005
+ANT_CONTACT_COST_WEIGHT = 5e-4
+ANT_SURVIVE_REWARD = 0.05
+#: where the world body's cfrc_ext entries sit in the legacy observation (after qpos[2:] and qvel)
+ANT_LEGACY_INSERT_INDEX = 27
+ANT_LEGACY_SIZE = 111
+
+
+class _AntTaskEnv(MujocoTaskEnv, AntEnv):
+    """Ant with a task term; subclasses define :meth:`_task_reward` and :attr:`task_info_key`."""
+
+    task_info_key = "reward_forward"
+
+    def __init__(
+        self,
+        task_low: float | np.ndarray,
+        task_high: float | np.ndarray,
+        task_shape: tuple[int, ...],
+        max_episode_steps: int = 100,
+        action_scale: float | None = None,
+        legacy_observation: bool = False,
+        **kwargs: Any,
+    ) -> None:
+        if legacy_observation and (
+            not kwargs.get("exclude_current_positions_from_observation", True)
+            or not kwargs.get("include_cfrc_ext_in_observation", True)
+        ):
+            raise ValueError("legacy_observation=True needs Ant-v5's default observation options; drop them or the flag.")
+        defaults = {
+            "ctrl_cost_weight": ANT_CTRL_COST_WEIGHT,
+            "contact_cost_weight": ANT_CONTACT_COST_WEIGHT,
+            "healthy_reward": ANT_SURVIVE_REWARD,
+        }
+        AntEnv.__init__(self, **{**defaults, **kwargs})
+        EzPickle.__init__(
+            self,
+            task_low=task_low,
+            task_high=task_high,
+            max_episode_steps=max_episode_steps,
+            action_scale=action_scale,
+            legacy_observation=legacy_observation,
+            **kwargs,
+        )
+        self.legacy_observation = bool(legacy_observation)
+        if self.legacy_observation:
+            self._world_forces = np.zeros(6)
+            self.observation_space = type(self.observation_space)(
+                -np.inf, np.inf, shape=(self.observation_space.shape[0] + 6,), dtype=np.float64
+            )
+        self._init_task(task_low, task_high, task_shape, max_episode_steps, action_scale)
+        self._body_id = self.data.body(self._main_body).id
+        self._dt = self.dt
+
+    def _get_obs(self) -> np.ndarray:
+        observation = super()._get_obs()
+        if not self.legacy_observation:
+            return observation
+        index = ANT_LEGACY_INSERT_INDEX
+        return np.concatenate((observation[:index], self._world_forces, observation[index:]))
+
+    def _task_reward(self, xy_position: np.ndarray, xy_velocity: np.ndarray) -> float:
+        raise NotImplementedError
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        action = self._scale_action(action)
+        xy_before = self.data.xpos[self._body_id, :2].copy()
+        self.do_simulation(action, self.frame_skip)
+        xy_after = self.data.xpos[self._body_id, :2].copy()
+        xy_velocity = (xy_after - xy_before) / self._dt
+        task_term = self._task_reward(xy_after, xy_velocity)
+        ctrl = control_cost(action, self._ctrl_cost_weight)
+        low, high = self._contact_force_range
+        contact = clipped_contact_cost(self.data.cfrc_ext, self._contact_cost_weight, low, high)
+        survive = self._healthy_reward
+        terminated = bool(self._terminate_when_unhealthy and not self.is_healthy)
+        observation = self._get_obs()
+        truncated = self._count_step(terminated)
+        qpos = self.data.qpos
+        info = {
+            "x_position": qpos[0],
+            "y_position": qpos[1],
+            "distance_from_origin": np.sqrt(qpos[0] ** 2 + qpos[1] ** 2),
+            "x_velocity": xy_velocity[0],
+            "y_velocity": xy_velocity[1],
+            self.task_info_key: task_term,
+            "reward_ctrl": -ctrl,
+            "reward_contact": -contact,
+            "reward_survive": survive,
+            "task": self._active_task.copy(),
+        }
+        if self.render_mode == "human":
+            self.render()
+        return observation, task_term - ctrl - contact + survive, terminated, truncated, info
+
+
+class AntVelocityEnv(_AntTaskEnv):
+    """
+    Ant-Velocity: walk forward at the target speed ``v*`` (the task, shape (1,)).
+    Task term ``-|v - v*| + 1.0`` (``info["reward_forward"]``); shared terms in :mod:`sb3_meta.envs.mujoco.ant`.
+
+    :param task_low: lower bound of the training speeds
+    :param task_high: upper bound of the training speeds
+    :param max_episode_steps: horizon
+    :param action_scale: policy actions are clipped to ``[-s, s]`` and mapped onto the env's range (the reference
+        uses 10; ``None``: actions are only clipped to the env's range), see :class:`~sb3_meta.envs.mujoco.base.ActionScaling`
+    :param legacy_observation: the paper's 111-value observation instead of Ant-v5's 105
+    :param kwargs: arguments of gymnasium's ``AntEnv`` (``render_mode``, ``reset_noise_scale``...)
+    """
+
+    def __init__(
+        self,
+        task_low: float | np.ndarray = 0.0,
+        task_high: float | np.ndarray = 3.0,
+        max_episode_steps: int = 100,
+        action_scale: float | None = None,
+        legacy_observation: bool = False,
+        **kwargs: Any,
+    ) -> None:
+        super().__init__(task_low, task_high, (1,), max_episode_steps, action_scale, legacy_observation, **kwargs)
+
+    def _start_task(self, task: np.ndarray) -> None:
+        self._target_velocity = float(task[0])
+
+    def _task_reward(self, xy_position: np.ndarray, xy_velocity: np.ndarray) -> float:
+        return velocity_tracking_reward(float(xy_velocity[0]), self._target_velocity) + 1.0
+
+
+class AntDirectionEnv(_AntTaskEnv):
+    """
+    Ant-Direction: walk forward or backward. The task is a signed direction weight ``d`` (shape (1,)): task term
+    ``d * v`` (``info["reward_forward"]``), so ``d = +1`` is forward and ``d = -1`` backward as in the
+    reference, which samples ``d`` from {-1, +1} (``sb3_meta.samplers.Choice([[-1.0], [1.0]])``). A box sampler
+    over the default ``[-1, 1]`` also gives intermediate tasks: ``|d|`` scales the reward for speed.
+
+    :param task_low: lower bound of the task box
+    :param task_high: upper bound of the task box
+    :param max_episode_steps: horizon
+    :param action_scale: see :class:`AntVelocityEnv`
+    :param legacy_observation: the paper's 111-value observation instead of Ant-v5's 105
+    :param kwargs: arguments of gymnasium's ``AntEnv``
+    """
+
+    def __init__(
+        self,
+        task_low: float | np.ndarray = -1.0,
+        task_high: float | np.ndarray = 1.0,
+        max_episode_steps: int = 100,
+        action_scale: float | None = None,
+        legacy_observation: bool = False,
+        **kwargs: Any,
+    ) -> None:
+        super().__init__(task_low, task_high, (1,), max_episode_steps, action_scale, legacy_observation, **kwargs)
+
+    def _start_task(self, task: np.ndarray) -> None:
+        self._direction = float(task[0])
+
+    def _task_reward(self, xy_position: np.ndarray, xy_velocity: np.ndarray) -> float:
+        return direction_reward(float(xy_velocity[0]), self._direction)
+
+
+class AntNavigationEnv(_AntTaskEnv):
+    """
+    Ant-Navigation (the reference's AntPos): walk to a goal position (the task, shape (2,)). Task term
+    ``-||xy - goal||_1 + 4.0`` of the torso position after the step (``info["reward_goal"]``, the reference's
+    key); shared terms in :mod:`sb3_meta.envs.mujoco.ant`. The paper evaluates on ``task_grid(-7, 7, 0.5)``.
+
+    :param task_low: lower bound of the training goals (scalar or shape (2,))
+    :param task_high: upper bound of the training goals
+    :param max_episode_steps: horizon
+    :param action_scale: see :class:`AntVelocityEnv`
+    :param legacy_observation: the paper's 111-value observation instead of Ant-v5's 105
+    :param kwargs: arguments of gymnasium's ``AntEnv``
+    """
+
+    task_info_key = "reward_goal"
+
+    def __init__(
+        self,
+        task_low: float | np.ndarray = -3.0,
+        task_high: float | np.ndarray = 3.0,
+        max_episode_steps: int = 100,
+        action_scale: float | None = None,
+        legacy_observation: bool = False,
+        **kwargs: Any,
+    ) -> None:
+        super().__init__(task_low, task_high, (2,), max_episode_steps, action_scale, legacy_observation, **kwargs)
+
+    def _start_task(self, task: np.ndarray) -> None:
+        self._goal = task.copy()
+
+    def _task_reward(self, xy_position: np.ndarray, xy_velocity: np.ndarray) -> float:
+        return goal_l1_reward(xy_position, self._goal) + 4.0

@@ -1,0 +1,137 @@
+"""HalfCheetah-Velocity and HalfCheetah-Direction (Finn et al., 2017) on gymnasium's HalfCheetah-v5.
+
+Reward (pytorch-maml-rl): the task term minus ``0.05 ||a||^2``, with ``v`` the x displacement of the root over
+one env step divided by ``dt``; the episode never terminates, it is truncated after ``max_episode_steps``.
+The observation is HalfCheetah-v5's 17 values, which is also the paper-era (v2) layout, so
+``legacy_observation`` changes nothing here; it is accepted for a uniform interface.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium.envs.mujoco.half_cheetah_v5 import HalfCheetahEnv
+from gymnasium.utils import EzPickle
+
+from sb3_meta.envs.mujoco.base import MujocoTaskEnv
+from sb3_meta.envs.mujoco.rewards import control_cost, direction_reward, velocity_tracking_reward
+
+#: pytorch-maml-rl's ``0.5 * 1e-1``
+HALF_CHEETAH_CTRL_COST_WEIGHT = 0.05
+
+
+class _HalfCheetahTaskEnv(MujocoTaskEnv, HalfCheetahEnv):
+    """HalfCheetah with a task term; subclasses define :meth:`_task_reward`."""
+
+    def __init__(
+        self,
+        task_low: float | np.ndarray,
+        task_high: float | np.ndarray,
+        max_episode_steps: int = 100,
+        action_scale: float | None = None,
+        legacy_observation: bool = False,
+        **kwargs: Any,
+    ) -> None:
+        HalfCheetahEnv.__init__(self, **{"ctrl_cost_weight": HALF_CHEETAH_CTRL_COST_WEIGHT, **kwargs})
+        EzPickle.__init__(
+            self,
+            task_low=task_low,
+            task_high=task_high,
+            max_episode_steps=max_episode_steps,
+            action_scale=action_scale,
+            legacy_observation=legacy_observation,
+            **kwargs,
+        )
+        self.legacy_observation = bool(legacy_observation)
+        self._init_task(task_low, task_high, (1,), max_episode_steps, action_scale)
+        self._dt = self.dt
+
+    def _task_reward(self, x_velocity: float) -> float:
+        raise NotImplementedError
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        action = self._scale_action(action)
+        x_before = self.data.qpos[0]
+        self.do_simulation(action, self.frame_skip)
+        x_after = self.data.qpos[0]
+        x_velocity = (x_after - x_before) / self._dt
+        forward = self._task_reward(x_velocity)
+        ctrl = control_cost(action, self._ctrl_cost_weight)
+        observation = self._get_obs()
+        truncated = self._count_step(False)
+        info = {
+            "x_position": x_after,
+            "x_velocity": x_velocity,
+            "reward_forward": forward,
+            "reward_ctrl": -ctrl,
+            "task": self._active_task.copy(),
+        }
+        if self.render_mode == "human":
+            self.render()
+        return observation, forward - ctrl, False, truncated, info
+
+
+class HalfCheetahVelocityEnv(_HalfCheetahTaskEnv):
+    """
+    HalfCheetah-Velocity: run at the target forward speed ``v*`` (the task, shape (1,)).
+    Reward ``-|v - v*| - 0.05 ||a||^2``.
+
+    :param task_low: lower bound of the training speeds
+    :param task_high: upper bound of the training speeds
+    :param max_episode_steps: horizon
+    :param action_scale: policy actions are clipped to ``[-s, s]`` and mapped onto the env's range (the reference
+        uses 10; ``None``: actions are only clipped to the env's range), see :class:`~sb3_meta.envs.mujoco.base.ActionScaling`
+    :param legacy_observation: accepted for a uniform interface; the layout is the same (17 values)
+    :param kwargs: arguments of gymnasium's ``HalfCheetahEnv`` (``render_mode``, ``reset_noise_scale``...)
+    """
+
+    def __init__(
+        self,
+        task_low: float | np.ndarray = 0.0,
+        task_high: float | np.ndarray = 2.0,
+        max_episode_steps: int = 100,
+        action_scale: float | None = None,
+        legacy_observation: bool = False,
+        **kwargs: Any,
+    ) -> None:
+        super().__init__(task_low, task_high, max_episode_steps, action_scale, legacy_observation, **kwargs)
+
+    def _start_task(self, task: np.ndarray) -> None:
+        self._target_velocity = float(task[0])
+
+    def _task_reward(self, x_velocity: float) -> float:
+        return velocity_tracking_reward(x_velocity, self._target_velocity)
+
+
+class HalfCheetahDirectionEnv(_HalfCheetahTaskEnv):
+    """
+    HalfCheetah-Direction: run forward or backward. The task is a signed direction weight ``d`` (shape (1,)):
+    reward ``d * v - 0.05 ||a||^2``, so ``d = +1`` is forward and ``d = -1`` backward as in the reference, which
+    samples ``d`` from {-1, +1} (``sb3_meta.samplers.Choice([[-1.0], [1.0]])``). A box sampler over the default
+    ``[-1, 1]`` also gives intermediate tasks: ``|d|`` scales the reward for speed, ``d = 0`` rewards no motion.
+
+    :param task_low: lower bound of the task box
+    :param task_high: upper bound of the task box
+    :param max_episode_steps: horizon
+    :param action_scale: see :class:`HalfCheetahVelocityEnv`
+    :param legacy_observation: accepted for a uniform interface; the layout is the same (17 values)
+    :param kwargs: arguments of gymnasium's ``HalfCheetahEnv``
+    """
+
+    def __init__(
+        self,
+        task_low: float | np.ndarray = -1.0,
+        task_high: float | np.ndarray = 1.0,
+        max_episode_steps: int = 100,
+        action_scale: float | None = None,
+        legacy_observation: bool = False,
+        **kwargs: Any,
+    ) -> None:
+        super().__init__(task_low, task_high, max_episode_steps, action_scale, legacy_observation, **kwargs)
+
+    def _start_task(self, task: np.ndarray) -> None:
+        self._direction = float(task[0])
+
+    def _task_reward(self, x_velocity: float) -> float:
+        return direction_reward(x_velocity, self._direction)

@@ -1,0 +1,136 @@
+"""Humanoid-Direction-2D (ProMP's Humanoid-Direc-2D, used by the paper) on gymnasium's Humanoid-v5.
+
+The task is a heading angle ``theta`` (shape (1,), radians; training box ``[0, 2 pi]`` by default): the
+humanoid should walk along ``d = (cos theta, sin theta)``; ``theta = 0`` is forward (+x) and ``theta = pi``
+backward, the 1D case. Reward (ProMP, which gymnasium's Humanoid-v5 defaults reproduce):
+
+``1.25 * d . v_xy - 0.1 ||a||^2 - min(5e-7 ||cfrc_ext||^2, 10) + 5.0``
+
+with ``v_xy`` the centre of mass's displacement over one env step divided by ``dt``, and the survive bonus 5.0
+on every step (as ProMP). The episode terminates when the torso height leaves ``(1.0, 2.0)`` and is truncated
+after ``max_episode_steps`` (ProMP used 200; the presets keep the 100 of the other families).
+
+Observation: Humanoid-v5's 348 values, or with ``legacy_observation=True`` the paper's 376 (gym v2's layout),
+which also holds the world body's always-zero entries of ``cinert`` (10), ``cvel`` (6), ``cfrc_ext`` (6) and the
+free joint's ``qfrc_actuator`` (6).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium.envs.mujoco.humanoid_v5 import HumanoidEnv, mass_center
+from gymnasium.utils import EzPickle
+
+from sb3_meta.envs.mujoco.base import MujocoTaskEnv
+from sb3_meta.envs.mujoco.rewards import control_cost, direction_reward, heading, impact_cost
+
+HUMANOID_LEGACY_SIZE = 376
+_LEGACY_OPTIONS = (
+    "exclude_current_positions_from_observation",
+    "include_cinert_in_observation",
+    "include_cvel_in_observation",
+    "include_qfrc_actuator_in_observation",
+    "include_cfrc_ext_in_observation",
+)
+
+
+class HumanoidDirectionEnv(MujocoTaskEnv, HumanoidEnv):
+    """
+    Humanoid-Direction-2D: walk along the heading ``(cos theta, sin theta)``; the task is ``theta`` (shape (1,)).
+    Reward terms and termination in :mod:`sb3_meta.envs.mujoco.humanoid`; ``info["reward_forward"]`` is the
+    heading term.
+
+    :param task_low: lower bound of the training angles
+    :param task_high: upper bound of the training angles
+    :param max_episode_steps: horizon
+    :param action_scale: policy actions are clipped to ``[-s, s]`` and mapped onto the env's range (the reference
+        uses 10; ``None``: actions are only clipped to the env's range), see :class:`~sb3_meta.envs.mujoco.base.ActionScaling`
+    :param legacy_observation: the paper's 376-value observation instead of Humanoid-v5's 348
+    :param kwargs: arguments of gymnasium's ``HumanoidEnv`` (``render_mode``, ``reset_noise_scale``...)
+    """
+
+    def __init__(
+        self,
+        task_low: float | np.ndarray = 0.0,
+        task_high: float | np.ndarray = 2 * np.pi,
+        max_episode_steps: int = 100,
+        action_scale: float | None = None,
+        legacy_observation: bool = False,
+        **kwargs: Any,
+    ) -> None:
+        if legacy_observation and not all(kwargs.get(name, True) for name in _LEGACY_OPTIONS):
+            raise ValueError("legacy_observation=True needs Humanoid-v5's default observation options; drop them or the flag.")
+        HumanoidEnv.__init__(self, **kwargs)
+        EzPickle.__init__(
+            self,
+            task_low=task_low,
+            task_high=task_high,
+            max_episode_steps=max_episode_steps,
+            action_scale=action_scale,
+            legacy_observation=legacy_observation,
+            **kwargs,
+        )
+        self.legacy_observation = bool(legacy_observation)
+        if self.legacy_observation:
+            self.observation_space = type(self.observation_space)(
+                -np.inf, np.inf, shape=(HUMANOID_LEGACY_SIZE,), dtype=np.float64
+            )
+            self._zeros = {name: np.zeros(size) for name, size in (("cinert", 10), ("cvel", 6), ("qfrc", 6), ("cfrc", 6))}
+        self._init_task(task_low, task_high, (1,), max_episode_steps, action_scale)
+        self._dt = self.dt
+
+    def _get_obs(self) -> np.ndarray:
+        if not self.legacy_observation:
+            return super()._get_obs()
+        data, zeros = self.data, self._zeros
+        return np.concatenate(
+            (
+                data.qpos[2:],
+                data.qvel,
+                zeros["cinert"],
+                data.cinert[1:].ravel(),
+                zeros["cvel"],
+                data.cvel[1:].ravel(),
+                zeros["qfrc"],
+                data.qfrc_actuator[6:],
+                zeros["cfrc"],
+                data.cfrc_ext[1:].ravel(),
+            )
+        )
+
+    def _start_task(self, task: np.ndarray) -> None:
+        self._direction = heading(float(task[0]))
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        action = self._scale_action(action)
+        xy_before = mass_center(self.model, self.data)
+        self.do_simulation(action, self.frame_skip)
+        xy_after = mass_center(self.model, self.data)
+        xy_velocity = (xy_after - xy_before) / self._dt
+        forward = self._forward_reward_weight * direction_reward(xy_velocity, self._direction)
+        ctrl = control_cost(action, self._ctrl_cost_weight)
+        contact = impact_cost(self.data.cfrc_ext, self._contact_cost_weight, self._contact_cost_range[1])
+        survive = self._healthy_reward
+        terminated = bool(self._terminate_when_unhealthy and not self.is_healthy)
+        observation = self._get_obs()
+        truncated = self._count_step(terminated)
+        qpos = self.data.qpos
+        info = {
+            "x_position": qpos[0],
+            "y_position": qpos[1],
+            "tendon_length": self.data.ten_length.copy(),
+            "tendon_velocity": self.data.ten_velocity.copy(),
+            "distance_from_origin": np.sqrt(qpos[0] ** 2 + qpos[1] ** 2),
+            "x_velocity": xy_velocity[0],
+            "y_velocity": xy_velocity[1],
+            "reward_survive": survive,
+            "reward_forward": forward,
+            "reward_ctrl": -ctrl,
+            "reward_contact": -contact,
+            "task": self._active_task.copy(),
+        }
+        if self.render_mode == "human":
+            self.render()
+        return observation, forward - ctrl - contact + survive, terminated, truncated, info
