@@ -2,12 +2,14 @@
 
 MAML collects every episode of a meta-iteration through this interface, so an env family only has to provide
 either a fast batched implementation (``unwrapped.make_vec_env()``, as the navigation env does) or nothing, in
-which case :class:`SequentialTaskVecEnv` steps copies of the env one by one.
+which case copies of the env are stepped one by one (:class:`SequentialTaskVecEnv`) or spread over worker
+processes (:class:`~sb3_meta.envs.subproc_task_vec_env.SubprocTaskVecEnv`); :func:`make_task_vec_env` picks.
 """
 
 from __future__ import annotations
 
 import copy
+import time
 from abc import ABC, abstractmethod
 from typing import Any
 
@@ -141,6 +143,46 @@ def find_horizon(env: gym.Env) -> int:
     return int(min(limits))
 
 
+# An env step at least this long is worth worker processes for any env: their start-up (about a second) and one
+# message per worker per step then cost little. MuJoCo envs (25-250 us a step) always qualify, since a pure-Python
+# toy env under gymnasium's wrappers costs 10-50 us too and timing alone cannot tell them apart.
+PARALLEL_MIN_STEP_S = 100e-6
+
+
+def simulates_mujoco(env: gym.Env) -> bool:
+    """:return: whether the unwrapped env steps a MuJoCo model (``env.unwrapped.model`` is a ``mujoco.MjModel``)"""
+    return type(getattr(env.unwrapped, "model", None)).__module__.startswith("mujoco")
+
+
+def measure_step_seconds(env: gym.Env, n_steps: int = 10, repeats: int = 3) -> float:
+    """
+    Time ``env.step`` on a copy of ``env`` with random actions.
+
+    :param env: the env (left untouched)
+    :param n_steps: steps per timing
+    :param repeats: timings; the fastest counts, since other processes only ever slow a timing down
+    :return: seconds per step, or ``0.0`` if the env cannot be copied
+    """
+    try:
+        probe = copy.deepcopy(env)
+    except Exception:
+        return 0.0
+    try:
+        probe.reset(seed=0)
+        probe.action_space.seed(0)
+        best = float("inf")
+        for _ in range(repeats):
+            start = time.perf_counter()
+            for _ in range(n_steps):
+                _, _, terminated, truncated, _ = probe.step(probe.action_space.sample())
+                if terminated or truncated:
+                    probe.reset()
+            best = min(best, (time.perf_counter() - start) / n_steps)
+        return best
+    finally:
+        probe.close()
+
+
 def make_task_vec_env(
     env: gym.Env,
     n_workers: int | None = None,
@@ -148,21 +190,37 @@ def make_task_vec_env(
     vec_env_kwargs: dict[str, Any] | None = None,
 ) -> TaskVecEnv:
     """
-    Build the vectorised env MAML collects with: the env's own batched implementation when its wrappers
-    change nothing (see ``_TRANSPARENT_WRAPPERS``), else copies of ``env`` stepped one by one.
+    Build the vectorised env MAML collects with.
+
+    - ``vec_env_cls`` given: ``vec_env_cls(env, horizon, **vec_env_kwargs)`` (with ``n_workers`` added for a
+      :class:`~sb3_meta.envs.subproc_task_vec_env.SubprocTaskVecEnv` that does not set it);
+    - else the env's own batched implementation when its wrappers change nothing (see ``_TRANSPARENT_WRAPPERS``),
+      whatever ``n_workers`` says: it is faster than any number of processes;
+    - else ``n_workers=1``: :class:`SequentialTaskVecEnv`, copies stepped one by one in this process;
+    - else ``n_workers > 1``: a :class:`~sb3_meta.envs.subproc_task_vec_env.SubprocTaskVecEnv` with that many workers;
+    - else (``n_workers=None``): one worker per available core if there are several and the env is expensive:
+      it steps a MuJoCo model (:func:`simulates_mujoco`) or one ``env.step`` (timed on a copy with
+      :func:`measure_step_seconds`) takes at least ``PARALLEL_MIN_STEP_S``; sequential otherwise. The choice
+      changes only the speed: seeded runs give the same episodes either way.
 
     :param env: a task env, possibly wrapped
     :param n_workers: worker processes for envs without a batched implementation (``None``: automatic)
     :param vec_env_cls: a :class:`TaskVecEnv` class built as ``vec_env_cls(env, horizon, **vec_env_kwargs)``
-    :param vec_env_kwargs: its extra arguments
+    :param vec_env_kwargs: its extra arguments (also passed to the automatically chosen ``SubprocTaskVecEnv``)
     :return: the vectorised env
     """
+    # Imported here: the parallel env builds on SequentialTaskVecEnv from this module.
+    from sb3_meta.envs.subproc_task_vec_env import SubprocTaskVecEnv, available_cores
+
+    if n_workers is not None and (isinstance(n_workers, bool) or not isinstance(n_workers, int) or n_workers < 1):
+        raise ValueError(f"n_workers={n_workers!r} must be an integer >= 1 (or None to choose automatically).")
     task_env = get_task_env(env)
     horizon = find_horizon(env)
+    kwargs = dict(vec_env_kwargs or {})
     if vec_env_cls is not None:
-        return vec_env_cls(env, horizon, **(vec_env_kwargs or {}))
-    if n_workers is not None and n_workers != 1:
-        raise NotImplementedError("Parallel sampling (n_workers > 1) is not available yet.")
+        if n_workers is not None and issubclass(vec_env_cls, SubprocTaskVecEnv):
+            kwargs.setdefault("n_workers", n_workers)
+        return vec_env_cls(env, horizon, **kwargs)
     current = env
     transparent = True
     while isinstance(current, gym.Wrapper):
@@ -173,4 +231,10 @@ def make_task_vec_env(
     if transparent and callable(make_batched):
         vec_env: TaskVecEnv = make_batched(horizon=horizon)
         return vec_env
-    return SequentialTaskVecEnv(env, horizon)
+    if n_workers is None:
+        cores = available_cores()
+        expensive = simulates_mujoco(env) or measure_step_seconds(env) >= PARALLEL_MIN_STEP_S
+        n_workers = cores if cores > 1 and expensive else 1
+    if n_workers == 1:
+        return SequentialTaskVecEnv(env, horizon)
+    return SubprocTaskVecEnv(env, horizon, n_workers=n_workers, **kwargs)

@@ -1,0 +1,271 @@
+"""Parallel sampling: the sub-envs of a :class:`~sb3_meta.envs.vec_task_env.TaskVecEnv` spread over worker processes.
+
+Each worker holds a contiguous slice of the sub-envs (a :class:`~sb3_meta.envs.vec_task_env.SequentialTaskVecEnv`
+over copies of the env) and answers one message per vectorised step: the main process sends each worker its
+slice of the actions and receives the slice's observations, rewards and end flags. The policy forward stays in
+the main process, batched over all sub-envs.
+
+Workers are built from a cloudpickle copy of the env, as SB3's ``SubprocVecEnv`` builds them from pickled env
+factories. Pickling keeps every wrapper the user added (re-making the env from its spec would drop them) and
+works for unregistered envs; gymnasium's MuJoCo envs pickle their constructor arguments (``EzPickle``), so a
+copy is a few hundred bytes. Sub-env ``i`` is always reset with ``seed + i``, whichever worker holds it, so a
+seeded run gives the same episodes for any number of workers.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import signal
+import time
+import traceback
+from dataclasses import dataclass, field
+from multiprocessing.connection import Connection, wait
+from multiprocessing.process import BaseProcess
+from typing import Any, NoReturn
+
+import cloudpickle
+import gymnasium as gym
+import numpy as np
+
+from sb3_meta.envs.task_space import check_tasks, get_task_env
+from sb3_meta.envs.vec_task_env import SequentialTaskVecEnv, TaskVecEnv
+
+# How often a waiting main process re-checks that its workers are alive (a dead worker's sentinel usually
+# wakes it at once; this bounds the delay when it does not).
+_POLL_S = 0.5
+# How long close() lets a worker finish its current step and exit before terminating it.
+_CLOSE_TIMEOUT_S = 5.0
+
+
+class WorkerError(RuntimeError):
+    """A worker process of a :class:`SubprocTaskVecEnv` died or raised; the env has closed all its workers."""
+
+
+def available_cores() -> int:
+    """:return: the CPU cores this process may run on"""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def _worker(conn: Connection, env_bytes: bytes, horizon: int) -> None:
+    """Serve ``reset``/``step``/``close`` requests for one slice of sub-envs until told to close."""
+    # Ctrl-C goes to the whole foreground process group; only the main process should react (and close us).
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    vec_env: SequentialTaskVecEnv | None = None
+    try:
+        vec_env = SequentialTaskVecEnv(cloudpickle.loads(env_bytes), horizon)
+        while True:
+            command, data = conn.recv()
+            if command == "step":
+                conn.send(("ok", vec_env.step(data)))
+            elif command == "reset":
+                tasks, seed = data
+                conn.send(("ok", vec_env.reset(tasks, seed=seed)))
+            else:  # "close"
+                break
+    except (EOFError, BrokenPipeError):
+        pass  # the main process is gone or closed the pipe: nothing to report to
+    except Exception:
+        try:
+            conn.send(("error", traceback.format_exc()))
+        except (BrokenPipeError, OSError):
+            pass
+    finally:
+        if vec_env is not None:
+            vec_env.close()
+        conn.close()
+
+
+@dataclass(eq=False)
+class _Worker:
+    process: BaseProcess
+    conn: Connection
+    busy: bool = False  # a request was sent and its answer not read yet
+    sub_envs: slice = field(default_factory=lambda: slice(0, 0))
+
+
+class SubprocTaskVecEnv(TaskVecEnv):
+    """
+    Sub-envs stepped in ``n_workers`` processes, several (a contiguous slice) per process.
+
+    Workers start at the first ``reset()`` and stop at ``close()``; the next ``reset()`` starts them again.
+    A worker that dies or raises makes the waiting call raise :class:`WorkerError` (with the worker's traceback
+    when it raised) after closing the other workers; it never hangs. Workers ignore SIGINT: Ctrl-C interrupts
+    the main process, whose ``close()`` (MAML calls it when ``learn`` ends) stops them.
+
+    :param env: the task env to copy into each worker (its wrappers included); it must be picklable by cloudpickle
+    :param horizon: maximum episode length
+    :param n_workers: worker processes (``None``: one per available core); at most one per sub-env is started
+    :param start_method: multiprocessing start method (``None``: ``"forkserver"`` where available, else
+        ``"spawn"``; ``"fork"`` is unsafe once torch has started its threads)
+    :param timeout: seconds to wait for a worker's answer before failing (``None``: wait as long as it lives)
+    """
+
+    def __init__(
+        self,
+        env: gym.Env,
+        horizon: int,
+        n_workers: int | None = None,
+        start_method: str | None = None,
+        timeout: float | None = None,
+    ) -> None:
+        n_workers = available_cores() if n_workers is None else n_workers
+        if isinstance(n_workers, bool) or not isinstance(n_workers, int) or n_workers < 1:
+            raise ValueError(f"n_workers={n_workers!r} must be an integer >= 1 (or None for one per core).")
+        methods = mp.get_all_start_methods()
+        if start_method is None:
+            start_method = "forkserver" if "forkserver" in methods else "spawn"
+        if start_method not in methods:
+            raise ValueError(f"start_method={start_method!r} is not available here; use one of {methods}.")
+        if timeout is not None and not timeout > 0:
+            raise ValueError(f"timeout={timeout!r} must be a positive number of seconds or None.")
+        try:
+            self._env_bytes = cloudpickle.dumps(env)
+        except Exception as error:
+            raise ValueError(
+                f"Cannot pickle {env!r} to send it to worker processes ({error!r}); make the env picklable "
+                "(e.g. gymnasium.utils.EzPickle) or collect in-process with n_workers=1."
+            ) from None
+        self.observation_space = env.observation_space  # type: ignore[assignment]
+        self.action_space = env.action_space  # type: ignore[assignment]
+        self.task_space = get_task_env(env).task_space
+        self.horizon = horizon
+        self.n_workers = n_workers
+        self.start_method = start_method
+        self.timeout = timeout
+        self._context = mp.get_context(start_method)
+        if start_method == "forkserver":
+            # Python <= 3.12 never preloads "__main__" into the fork server, so without this every worker would
+            # import torch, SB3 and the env anew (seconds each); with it, a worker forks in milliseconds. The
+            # list only counts when this process starts its fork server, i.e. on first use.
+            self._context.set_forkserver_preload(["__main__", __name__, type(env.unwrapped).__module__])  # type: ignore[attr-defined]
+        self._workers: list[_Worker] = []
+        self._active: list[_Worker] = []
+        self._n = 0
+
+    @property
+    def worker_pids(self) -> list[int]:
+        """Process ids of the running workers (empty before the first ``reset()`` and after ``close()``)."""
+        return [worker.process.pid for worker in self._workers if worker.process.pid is not None]
+
+    def _start_workers(self, count: int) -> None:
+        while len(self._workers) < count:
+            conn, child_conn = self._context.Pipe()
+            process = self._context.Process(  # type: ignore[attr-defined]
+                target=_worker,
+                args=(child_conn, self._env_bytes, self.horizon),
+                daemon=True,  # multiprocessing ends daemons at interpreter exit, should close() never run
+                name=f"SubprocTaskVecEnv-worker-{len(self._workers)}",
+            )
+            process.start()
+            child_conn.close()
+            self._workers.append(_Worker(process, conn))
+
+    def reset(self, tasks: np.ndarray, seed: int | None = None) -> np.ndarray:
+        tasks = check_tasks(tasks, self.task_space)
+        self._n = len(tasks)
+        n_used = min(self.n_workers, self._n)
+        self._start_workers(n_used)
+        self._active = self._workers[:n_used]
+        bounds = np.linspace(0, self._n, n_used + 1).round().astype(int)
+        for worker, start, stop in zip(self._active, bounds[:-1], bounds[1:]):
+            worker.sub_envs = slice(int(start), int(stop))
+            self._send(worker, "reset", (tasks[worker.sub_envs], None if seed is None else seed + int(start)))
+        return np.concatenate(self._gather("reset"))
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        actions = np.asarray(actions)
+        if not self._active:
+            raise ValueError("step() was called before reset(tasks); reset the env first.")
+        if len(actions) != self._n:
+            raise ValueError(f"Got actions for {len(actions)} sub-envs; this env was reset with {self._n} tasks.")
+        for worker in self._active:
+            self._send(worker, "step", actions[worker.sub_envs])
+        results = self._gather("step")
+        obs, rewards, terminated, truncated = (np.concatenate(parts) for parts in zip(*results))
+        return obs, rewards, terminated, truncated
+
+    def _send(self, worker: _Worker, command: str, data: Any) -> None:
+        try:
+            worker.conn.send((command, data))
+        except (BrokenPipeError, OSError):
+            self._fail(worker, command, None)
+        worker.busy = True
+
+    def _gather(self, command: str) -> list[Any]:
+        """:return: the active workers' answers, in sub-env order; raises :class:`WorkerError` if one fails"""
+        pending = {worker.conn: worker for worker in self._active}
+        answers: dict[int, Any] = {}
+        started = time.monotonic()
+        while pending:
+            waiting_for = [*pending, *(worker.process.sentinel for worker in pending.values())]
+            ready = set(wait(waiting_for, timeout=_POLL_S))
+            for conn, worker in list(pending.items()):
+                # A worker that died has a ready sentinel; read its pipe first in case it answered before.
+                if conn not in ready and (worker.process.sentinel not in ready and worker.process.is_alive()):
+                    continue
+                if not conn.poll():
+                    self._fail(worker, command, None)
+                try:
+                    status, payload = conn.recv()
+                except (EOFError, OSError):
+                    self._fail(worker, command, None)
+                worker.busy = False
+                if status == "error":
+                    self._fail(worker, command, payload)
+                answers[id(worker)] = payload
+                del pending[conn]
+            if pending and self.timeout is not None and time.monotonic() - started > self.timeout:
+                self._fail(next(iter(pending.values())), command, None, timed_out=True)
+        return [answers[id(worker)] for worker in self._active]
+
+    def _fail(self, worker: _Worker, command: str, worker_traceback: str | None, timed_out: bool = False) -> NoReturn:
+        index = self._workers.index(worker)
+        where = (
+            f"Worker {index} of {len(self._workers)} (pid {worker.process.pid}, sub-envs "
+            f"{worker.sub_envs.start}-{worker.sub_envs.stop - 1})"
+        )
+        if worker_traceback is not None:
+            message = f"{where} raised during {command}:\n{worker_traceback}"
+        elif timed_out:
+            message = f"{where} did not answer {command} within timeout={self.timeout} s."
+        else:
+            worker.process.join(timeout=1.0)
+            code = worker.process.exitcode
+            if code is not None and code < 0:
+                message = (
+                    f"{where} was killed by {signal.Signals(-code).name} during {command}. Something outside the env "
+                    "stopped it (e.g. the out-of-memory killer or a kill command)."
+                )
+            else:
+                message = (
+                    f"{where} exited with code {code} during {command}, without an answer; its traceback, if any, is "
+                    "on stderr. A script that starts workers must guard its top level with "
+                    "`if __name__ == \"__main__\":` (workers import the main module)."
+                )
+        self.close()
+        raise WorkerError(message + " All workers are closed; the next reset() starts new ones.")
+
+    def close(self) -> None:
+        workers, self._workers, self._active = self._workers, [], []
+        deadline = time.monotonic() + _CLOSE_TIMEOUT_S
+        for worker in workers:
+            try:
+                # An unread answer can block the worker in send(); read it so the worker can see "close".
+                if worker.busy and worker.process.is_alive() and worker.conn.poll(max(0.0, deadline - time.monotonic())):
+                    worker.conn.recv()
+                worker.conn.send(("close", None))
+            except (EOFError, BrokenPipeError, OSError):
+                pass
+        for worker in workers:
+            worker.process.join(timeout=max(0.0, deadline - time.monotonic()))
+            if worker.process.is_alive():
+                worker.process.terminate()
+                worker.process.join(timeout=1.0)
+            if worker.process.is_alive():
+                worker.process.kill()
+                worker.process.join()
+            worker.conn.close()
