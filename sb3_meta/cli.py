@@ -13,27 +13,23 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch as th
-from stable_baselines3.common.logger import configure
+from stable_baselines3.common import logger as sb3_logger
 
 import sb3_meta
-from sb3_meta.common.callbacks import StopTrainingOnMaxIterations
 from sb3_meta.common.plotting import (
     load_curriculum_csv,
     plot_curriculum,
     plot_negative_adaptation,
     plot_task_curve,
     plot_task_heatmap,
-    save_curriculum_csv,
 )
 from sb3_meta.common.results import AdaptationResults, task_grid
 from sb3_meta.envs.task_space import get_task_env
 from sb3_meta.evaluation import evaluate_adaptation
-from sb3_meta.samplers.base import TaskSampler
-from sb3_meta.samplers.meta_adr import MetaADR
-from sb3_meta.samplers.uniform import Uniform
+from sb3_meta.experiments.config import ConfigError, RunConfig, load_run_config, sampler_factories
+from sb3_meta.experiments.runner import train_run
 
 DEFAULT_ENV = "sb3_meta/Navigation2D-v0"
-SAMPLERS: dict[str, type[TaskSampler]] = {"uniform": Uniform, "meta-adr": MetaADR}
 PLOT_KINDS = ["heatmap", "curve", "negative-adaptation", "curriculum"]
 
 
@@ -55,34 +51,60 @@ def _parse_json_dict(text: str) -> dict[str, Any]:
     return value
 
 
+class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows an option's default in ``--help`` where it has one (not for flags and options without a value)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        if action.default in (None, False, argparse.SUPPRESS) or "default" in (action.help or ""):
+            return action.help
+        return super()._get_help_string(action)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="sb3-meta", description="Meta-RL with learned task curricula for SB3.")
     parser.add_argument("--version", action="version", version=f"sb3-meta {sb3_meta.__version__}")
     commands = parser.add_subparsers(dest="command", required=True)
 
-    train = commands.add_parser("train", help="meta-train MAML-TRPO; writes a run folder")
-    train.add_argument("--env", default=DEFAULT_ENV, help=f"task env id (default {DEFAULT_ENV})")
-    train.add_argument("--env-kwargs", type=_parse_json_dict, default={}, help="JSON object of env constructor kwargs")
-    train.add_argument("--sampler", choices=sorted(SAMPLERS), default="uniform", help="training-task sampler")
-    train.add_argument("--sampler-kwargs", type=_parse_json_dict, default={}, help="JSON object of sampler kwargs")
-    train.add_argument("--iterations", type=int, default=100, help="meta-iterations (the reference trains 500)")
-    train.add_argument("--seed", type=int, default=0)
+    defaults = _HelpFormatter
+    train = commands.add_parser(
+        "train",
+        help="meta-train MAML-TRPO; writes a run folder",
+        description="Meta-train MAML-TRPO into a run folder (resumable: run the same command again to continue).",
+        formatter_class=defaults,
+    )
+    train.add_argument("--config", type=pathlib.Path, default=None, help="a run config (.yaml/.json) instead of the run flags")
+    train.add_argument("--env", default=None, help=f"task env id, or module:EnvId (default {DEFAULT_ENV})")
+    train.add_argument("--env-kwargs", type=_parse_json_dict, default=None, help="JSON object of env constructor kwargs")
+    train.add_argument("--sampler", choices=sorted(sampler_factories()), default=None, help="training-task sampler (uniform)")
+    train.add_argument("--sampler-kwargs", type=_parse_json_dict, default=None, help="JSON object of sampler kwargs")
+    train.add_argument("--iterations", type=int, default=None, help="meta-iterations (100; the reference trains 500)")
+    train.add_argument("--seed", type=int, default=None, help="seed (0)")
+    for flag, kind, text in (
+        ("--meta-batch-size", int, "tasks per iteration"),
+        ("--fast-batch-size", int, "episodes per task and phase"),
+        ("--fast-lr", float, "inner-loop learning rate"),
+        ("--num-inner-steps", int, "inner steps"),
+        ("--target-kl", float, "TRPO max KL"),
+        ("--workers", int, "worker processes stepping the sub-envs"),
+    ):
+        train.add_argument(flag, type=kind, default=None, help=f"{text} (default: the env family's preset)")
+    train.add_argument("--first-order", action="store_true", default=None, help="first-order MAML")
+    train.add_argument("--checkpoint-freq", type=int, default=None, help="meta-iterations between checkpoints (10)")
     train.add_argument(
         "--run-dir", type=pathlib.Path, default=None, help="output folder (default runs/<env>-<sampler>-seed<seed>-<time>)"
     )
-    train.add_argument("--meta-batch-size", type=int, default=20)
-    train.add_argument("--fast-batch-size", type=int, default=20)
-    train.add_argument("--fast-lr", type=float, default=0.1)
-    train.add_argument("--num-inner-steps", type=int, default=1)
-    train.add_argument("--first-order", action="store_true", help="first-order MAML")
-    train.add_argument("--target-kl", type=float, default=0.01)
     train.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's choice)")
-    train.add_argument("--device", default="cpu")
+    train.add_argument("--device", default="cpu", help="torch device")
     train.add_argument("--tensorboard", action="store_true", help="also write tensorboard logs to the run folder")
-    train.add_argument("--no-progress-bar", action="store_true")
-    train.add_argument("--verbose", type=int, default=1)
+    train.add_argument("--no-progress-bar", action="store_true", help="hide the progress bar")
+    train.add_argument("--print-freq", type=int, default=10, help="iterations between progress lines")
+    train.add_argument(
+        "--verbose", "-v", type=int, default=1, help="0 quiet, 1 a line every --print-freq iterations, 2 SB3's table too"
+    )
 
-    evaluate = commands.add_parser("evaluate", help="adapt a trained model on a task grid, before and after the inner loop")
+    evaluate = commands.add_parser(
+        "evaluate", help="adapt a trained model on a task grid, before and after the inner loop", formatter_class=defaults
+    )
     evaluate.add_argument("run", type=pathlib.Path, help="run folder (with model.zip) or a model .zip")
     evaluate.add_argument("--grid", type=_parse_grid, default=(-2.0, 2.0, 0.5), help="LOW:HIGH:STEP per task dimension")
     evaluate.add_argument("--episodes", type=int, default=20)
@@ -92,7 +114,9 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--env-kwargs", type=_parse_json_dict, default=None)
     evaluate.add_argument("--output", type=pathlib.Path, default=None, help="results path stem (default RUN/evaluation)")
 
-    plot = commands.add_parser("plot", help="draw figures from evaluation results or a run's curriculum")
+    plot = commands.add_parser(
+        "plot", help="draw figures from evaluation results or a run's curriculum", formatter_class=defaults
+    )
     plot.add_argument("results", nargs="+", type=pathlib.Path, help="results .csv/.json files (or run folders for curriculum)")
     plot.add_argument("--kind", choices=PLOT_KINDS, default="heatmap")
     plot.add_argument("--output", type=pathlib.Path, default=None, help="figure path, .png or .pdf (default beside the input)")
@@ -105,57 +129,80 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+_RUN_FLAGS = {
+    "env": "env",
+    "env_kwargs": "env_kwargs",
+    "sampler": "sampler",
+    "sampler_kwargs": "sampler_kwargs",
+    "iterations": "iterations",
+    "seed": "seed",
+    "checkpoint_freq": "checkpoint_freq",
+}
+_MAML_FLAGS = {
+    "meta_batch_size": "meta_batch_size",
+    "fast_batch_size": "fast_batch_size",
+    "fast_lr": "fast_lr",
+    "num_inner_steps": "num_inner_steps",
+    "target_kl": "target_kl",
+    "first_order": "first_order",
+    "workers": "n_workers",
+}
+
+
+def run_config_from_args(args: argparse.Namespace) -> RunConfig:
+    """:return: the run config of ``sb3-meta train``: the ``--config`` file, or the run flags over the defaults."""
+    given = {flag for flag in [*_RUN_FLAGS, *_MAML_FLAGS] if getattr(args, flag) is not None}
+    if args.config is not None:
+        if given:
+            flags = ", ".join(f"--{flag.replace('_', '-')}" for flag in sorted(given))
+            raise ValueError(f"give the run settings in {args.config} or as flags, not both ({flags})")
+        return load_run_config(args.config)
+    data: dict[str, Any] = {key: getattr(args, flag) for flag, key in _RUN_FLAGS.items() if getattr(args, flag) is not None}
+    data["maml_kwargs"] = {key: getattr(args, flag) for flag, key in _MAML_FLAGS.items() if getattr(args, flag) is not None}
+    try:
+        return RunConfig.from_dict(data, source="flags")
+    except ConfigError as error:
+        flag = {"maml_kwargs": "MAML settings"}.get(error.key, f"--{error.key.split('.')[0].replace('_', '-')}")
+        raise ValueError(f"{flag}: {error.message}") from None
+
+
 def train(args: argparse.Namespace) -> pathlib.Path:
-    """Meta-train and save ``model.zip``, ``progress.csv`` and ``config.json`` in the run folder."""
+    """Meta-train one run into its folder (resuming it if the folder holds a checkpoint); print a summary."""
     if args.threads:
         th.set_num_threads(args.threads)
-    run_dir = (
-        args.run_dir
-        or pathlib.Path("runs") / f"{args.env.split('/')[-1]}-{args.sampler}-seed{args.seed}-{time.strftime('%Y%m%d-%H%M%S')}"
+    config = run_config_from_args(args)
+    run_dir = args.run_dir or pathlib.Path("runs") / (
+        f"{config.env.split('/')[-1].split(':')[-1]}-{config.sampler}-seed{config.seed}-{time.strftime('%Y%m%d-%H%M%S')}"
     )
-    run_dir.mkdir(parents=True, exist_ok=True)
-    maml_kwargs = {
-        "meta_batch_size": args.meta_batch_size,
-        "fast_batch_size": args.fast_batch_size,
-        "fast_lr": args.fast_lr,
-        "num_inner_steps": args.num_inner_steps,
-        "first_order": args.first_order,
-        "target_kl": args.target_kl,
-    }
-    config = {
-        "env": args.env,
-        "env_kwargs": args.env_kwargs,
-        "sampler": args.sampler,
-        "sampler_kwargs": {},
-        "maml_kwargs": maml_kwargs,
-        "seed": args.seed,
-        "iterations": args.iterations,
-        "version": sb3_meta.__version__,
-    }
-    (run_dir / "config.json").write_text(json.dumps(config, indent=2))
-    env = gym.make(args.env, **args.env_kwargs)
-    model = sb3_meta.MAML(
-        "MlpPolicy",
-        env,
-        sampler=SAMPLERS[args.sampler](**args.sampler_kwargs),
-        seed=args.seed,
-        device=args.device,
+    if args.tensorboard and sb3_logger.SummaryWriter is None:
+        raise ValueError('--tensorboard needs tensorboard, which is not installed: pip install "sb3-meta[tensorboard]"')
+    if args.print_freq < 1:
+        raise ValueError(f"--print-freq must be at least 1, got {args.print_freq}")
+    summary = train_run(
+        config,
+        run_dir,
+        progress_bar=not args.no_progress_bar,
         verbose=args.verbose,
-        **maml_kwargs,
+        print_freq=args.print_freq,
+        tensorboard=args.tensorboard,
+        device=args.device,
     )
-    formats = ["stdout", "csv"] if args.verbose else ["csv"]
-    if args.tensorboard:
-        formats.append("tensorboard")
-    model.set_logger(configure(str(run_dir), formats))
-    horizon = model._require_vec_env().horizon
-    budget = args.iterations * args.meta_batch_size * args.fast_batch_size * horizon * (args.num_inner_steps + 1)
-    model.learn(budget, callback=StopTrainingOnMaxIterations(args.iterations), progress_bar=not args.no_progress_bar)
-    model.save(run_dir / "model.zip")
-    if getattr(model.sampler, "history", None):
-        save_curriculum_csv(model, run_dir / "curriculum.csv")
-        plot_curriculum(model, path=run_dir / "curriculum.png")
-    print(f"Saved the model and its progress.csv to {run_dir}")
+    if args.verbose:
+        _print_summary(summary, run_dir)
     return run_dir
+
+
+def _print_summary(summary: dict[str, Any], run_dir: pathlib.Path) -> None:
+    if summary.get("skipped"):
+        print(f"{run_dir} already holds this finished run; nothing to do.")
+    elif summary["resumed_from_iteration"]:
+        print(f"Resumed from the checkpoint of iteration {summary['resumed_from_iteration']}.")
+    returns = [f"{phase}-adaptation return {summary[f'{phase}_adaptation_return']:.2f}" for phase in ("post", "pre")
+               if f"{phase}_adaptation_return" in summary]
+    print(f"Trained {summary['iterations']} meta-iterations; last iteration: {', '.join(returns)}.")
+    for key, value in summary.get("evaluation", {}).items():
+        print(f"  evaluation {key:22s} {value:9.2f}")
+    print(f"Wrote to {run_dir}: {', '.join(summary['files'])}")
 
 
 def evaluate(args: argparse.Namespace) -> pathlib.Path:
@@ -226,9 +273,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         {"train": train, "evaluate": evaluate, "plot": plot}[args.command](args)
-    except ValueError as error:
+    except (ValueError, ImportError) as error:
         print(f"sb3-meta {args.command}: error: {error}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"sb3-meta {args.command}: interrupted; run it again to continue from the last checkpoint", file=sys.stderr)
+        return 130
     return 0
 
 

@@ -26,7 +26,8 @@ from sb3_meta.samplers.uniform import Uniform
 
 #: the samplers a preset can name, for JSON configs
 PRESET_SAMPLERS: dict[str, type[TaskSampler]] = {"uniform": Uniform, "choice": Choice}
-_ACTIVATIONS: dict[str, type[th.nn.Module]] = {"tanh": th.nn.Tanh, "relu": th.nn.ReLU}
+#: activation names a JSON config may use in policy_kwargs
+ACTIVATIONS: dict[str, type[th.nn.Module]] = {"tanh": th.nn.Tanh, "relu": th.nn.ReLU}
 
 #: pytorch-maml-rl's shared MAML-TRPO settings (its configs), in MAML's argument names
 REFERENCE_MAML_KWARGS: dict[str, Any] = {
@@ -74,7 +75,7 @@ class Preset:
         kwargs = copy.deepcopy(self.maml)
         policy_kwargs = kwargs.get("policy_kwargs", {})
         if isinstance(policy_kwargs.get("activation_fn"), str):
-            policy_kwargs["activation_fn"] = _ACTIVATIONS[policy_kwargs["activation_fn"]]
+            policy_kwargs["activation_fn"] = ACTIVATIONS[policy_kwargs["activation_fn"]]
         return kwargs
 
     def make_sampler(self) -> TaskSampler | None:
@@ -97,7 +98,9 @@ class Preset:
 
 
 def _mujoco(name: str, env_id: str, **extra: Any) -> Preset:
-    return Preset(name=name, env_id=env_id, maml=copy.deepcopy(REFERENCE_MAML_KWARGS), env_kwargs={"action_scale": 10.0}, **extra)
+    return Preset(
+        name=name, env_id=env_id, maml=copy.deepcopy(REFERENCE_MAML_KWARGS), env_kwargs={"action_scale": 10.0}, **extra
+    )
 
 
 _DIRECTIONS = {"sampler": "choice", "sampler_kwargs": {"tasks": [[-1.0], [1.0]]}}

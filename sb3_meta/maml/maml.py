@@ -327,6 +327,14 @@ class MAML(BaseAlgorithm):
         return self._n_updates
 
     @property
+    def max_timesteps_per_iteration(self) -> int:
+        """Timesteps one meta-iteration collects at most (fewer when episodes end early): with
+        :class:`~sb3_meta.common.callbacks.StopTrainingOnMaxIterations`, ``learn(n * max_timesteps_per_iteration,
+        callback=StopTrainingOnMaxIterations(n))`` trains exactly ``n`` meta-iterations."""
+        horizon = self._require_vec_env().horizon
+        return self.meta_batch_size * self.fast_batch_size * horizon * (self.num_inner_steps + 1)
+
+    @property
     def sampler_history(self) -> list[np.ndarray]:
         """The tasks the sampler proposed at each meta-iteration (samplers that record them, e.g. MetaADR)."""
         return list(getattr(self.sampler, "history", []))
@@ -389,7 +397,9 @@ class MAML(BaseAlgorithm):
             env = cls._wrap_task_env(env, None)
         try:
             model = super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
-        except ValueError:
+        except ValueError as error:
+            if str(error).startswith("Error: "):  # SB3's words for a file that is not a zip archive
+                raise ValueError(f"{str(path)!r} is not a saved model (not a zip file written by MAML.save).") from None
             raise
         except Exception as error:
             raise ValueError(

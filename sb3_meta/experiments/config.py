@@ -1,0 +1,325 @@
+"""A run is a config: env, sampler, MAML settings, seed, iterations and evaluation protocol, read from YAML/JSON.
+
+Every check happens when the config is read, before anything runs or is written, and every error names the file
+and the key, e.g. ``run.yaml: sampler_kwargs: unknown key 'n_particle' for sampler 'meta-adr' (known: ...)``.
+"""
+
+from __future__ import annotations
+
+import copy
+import inspect
+import json
+import pathlib
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from sb3_meta.common.results import task_grid
+from sb3_meta.envs.task_space import get_task_env
+from sb3_meta.maml.maml import MAML
+from sb3_meta.presets import ACTIVATIONS, find_preset
+from sb3_meta.samplers.base import TaskSampler
+from sb3_meta.samplers.choice import Choice
+from sb3_meta.samplers.meta_adr import MetaADR
+from sb3_meta.samplers.uniform import Uniform
+
+#: MAML arguments a run config may set (the others are the run's own keys or execution settings)
+_NOT_MAML_KWARGS = {"self", "policy", "env", "sampler", "seed", "device", "verbose", "tensorboard_log", "_init_setup_model"}
+MAML_KWARGS = [name for name in inspect.signature(MAML.__init__).parameters if name not in _NOT_MAML_KWARGS]
+
+
+def sampler_factories() -> dict[str, Callable[..., TaskSampler]]:
+    """:return: the samplers a run config can name, name -> factory taking the config's ``sampler_kwargs``."""
+    return {"uniform": Uniform, "meta-adr": MetaADR, "choice": Choice}
+
+
+def _apply_preset(values: dict[str, Any], given: dict[str, Any]) -> None:
+    """Fill what the config does not set from the env family's preset (the reference hyperparameters)."""
+    preset = find_preset(values["env"])
+    if preset is None:
+        return
+    values["maml_kwargs"] = {**copy.deepcopy(preset.maml), **values["maml_kwargs"]}
+    values["env_kwargs"] = {**copy.deepcopy(preset.env_kwargs), **values["env_kwargs"]}
+    if "sampler" not in given and preset.sampler is not None:
+        values["sampler"] = preset.sampler
+        values["sampler_kwargs"] = {**copy.deepcopy(preset.sampler_kwargs), **values["sampler_kwargs"]}
+
+
+def _maml_objects(maml_kwargs: dict[str, Any]) -> dict[str, Any]:
+    """:return: ``maml_kwargs`` with JSON names turned into objects (``policy_kwargs.activation_fn: "tanh"``)."""
+    kwargs = copy.deepcopy(maml_kwargs)
+    policy_kwargs = kwargs.get("policy_kwargs") or {}
+    activation = policy_kwargs.get("activation_fn")
+    if isinstance(activation, str):
+        if activation not in ACTIVATIONS:
+            raise ValueError(f"policy_kwargs.activation_fn must be one of {sorted(ACTIVATIONS)}, got {activation!r}")
+        policy_kwargs["activation_fn"] = ACTIVATIONS[activation]
+    return kwargs
+
+
+class ConfigError(ValueError):
+    """
+    A run or sweep config that cannot run; the message names the file and the key.
+
+    :param source: the file (or other origin) of the config
+    :param key: the offending key
+    :param message: what is wrong and how to fix it
+    """
+
+    def __init__(self, source: str, key: str, message: str) -> None:
+        super().__init__(f"{source}: {key}: {message}" if key else f"{source}: {message}")
+        self.source, self.key, self.message = source, key, message
+
+
+def _fail(source: str, key: str, message: str) -> ConfigError:
+    return ConfigError(source, key, message)
+
+
+def _expect(source: str, key: str, value: Any, kind: type | tuple[type, ...], what: str) -> Any:
+    if isinstance(value, bool) and kind in (int, float, (int, float)):
+        raise _fail(source, key, f"expected {what}, got {value!r}")
+    if not isinstance(value, kind):
+        raise _fail(source, key, f"expected {what}, got {value!r} ({type(value).__name__})")
+    return value
+
+
+@dataclass
+class EvaluationConfig:
+    """
+    How the final policy is evaluated: ``n_episodes`` episodes per task before adaptation, ``num_steps`` inner steps,
+    ``n_episodes`` fresh episodes after, on a grid ``{low, low + step, ..., high}`` per task dimension or on ``tasks``.
+
+    :param low: grid lower corner (scalar or per dimension)
+    :param high: grid upper corner
+    :param step: grid spacing
+    :param tasks: explicit tasks ``[[...], ...]`` instead of a grid
+    :param n_episodes: episodes per task and phase
+    :param num_steps: inner steps
+    :param seed: seed of the evaluation
+    """
+
+    low: float | list[float] | None = None
+    high: float | list[float] | None = None
+    step: float | list[float] | None = None
+    tasks: list[list[float]] | None = None
+    n_episodes: int = 20
+    num_steps: int = 1
+    seed: int = 0
+
+    def task_array(self, task_dim: int) -> np.ndarray:
+        """:return: ``[n, task_dim]`` evaluation tasks."""
+        if self.tasks is not None:
+            return np.asarray(self.tasks, dtype=np.float64).reshape(len(self.tasks), -1)
+        return task_grid(self.low, self.high, self.step, dim=task_dim)  # type: ignore[arg-type]
+
+    @classmethod
+    def from_dict(cls, data: Any, source: str, task_dim: int) -> EvaluationConfig:
+        key = "evaluation"
+        _expect(source, key, data, dict, "a mapping with grid (low, high, step) or tasks, n_episodes, num_steps, seed")
+        known = set(cls.__dataclass_fields__)
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise _fail(source, f"{key}.{unknown[0]}", f"unknown key (known: {', '.join(sorted(known))})")
+        config = cls(**data)
+        for name in ("n_episodes", "seed"):
+            _expect(source, f"{key}.{name}", getattr(config, name), int, "an integer")
+        _expect(source, f"{key}.num_steps", config.num_steps, int, "an integer")
+        if config.n_episodes < 1 or config.num_steps < 0:
+            raise _fail(source, key, f"needs n_episodes >= 1 and num_steps >= 0, got {config.n_episodes}, {config.num_steps}")
+        grid = [v is not None for v in (config.low, config.high, config.step)]
+        if config.tasks is not None and any(grid):
+            raise _fail(source, key, "give either a grid (low, high and step) or tasks, not both")
+        if config.tasks is None and not all(grid):
+            raise _fail(source, key, "give a grid (all of low, high and step) or a list of tasks")
+        try:
+            tasks = config.task_array(task_dim)
+        except (ValueError, TypeError) as error:
+            raise _fail(source, key, f"bad evaluation tasks: {error}") from None
+        if tasks.size == 0 or tasks.shape[1] != task_dim:
+            raise _fail(source, key, f"the evaluation grid is empty or not {task_dim}-dimensional (got shape {tasks.shape})")
+        return config
+
+
+@dataclass
+class RunConfig:
+    """
+    One training run, fully described: its outputs all land in one folder (see
+    :func:`sb3_meta.experiments.runner.train_run`).
+
+    :param env: task env id (registered, or ``module:EnvId``)
+    :param env_kwargs: env constructor kwargs (e.g. ``task_low``/``task_high``, the training box)
+    :param sampler: sampler name (see :func:`sampler_factories`)
+    :param sampler_kwargs: sampler constructor kwargs
+    :param maml_kwargs: MAML constructor kwargs; the env family's preset fills what is not given
+    :param seed: seed of the run
+    :param iterations: meta-iterations to train
+    :param evaluation: evaluation of the final policy (``None``: none)
+    :param checkpoint_freq: meta-iterations between checkpoints (exact resume points)
+    :param name: label of the run (defaults to the env name)
+    """
+
+    env: str = "sb3_meta/Navigation2D-v0"
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    sampler: str = "uniform"
+    sampler_kwargs: dict[str, Any] = field(default_factory=dict)
+    maml_kwargs: dict[str, Any] = field(default_factory=dict)
+    seed: int = 0
+    iterations: int = 100
+    evaluation: EvaluationConfig | None = None
+    checkpoint_freq: int = 10
+    name: str | None = None
+
+    def make_env(self) -> gym.Env:
+        """:return: a new instance of the run's task env."""
+        return gym.make(self.env, **self.env_kwargs)
+
+    def make_sampler(self) -> TaskSampler:
+        """:return: a new, untrained instance of the run's sampler."""
+        return sampler_factories()[self.sampler](**copy.deepcopy(self.sampler_kwargs))
+
+    def make_model(self, device: str = "cpu", tensorboard_log: str | None = None) -> MAML:
+        """:return: a new MAML model of this run."""
+        return MAML(
+            "MlpPolicy",
+            self.make_env(),
+            sampler=self.make_sampler(),
+            seed=self.seed,
+            device=device,
+            tensorboard_log=tensorboard_log,
+            **_maml_objects(self.maml_kwargs),
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """:return: the config as plain JSON types (what ``config.json`` holds)."""
+        data = {
+            "env": self.env,
+            "env_kwargs": self.env_kwargs,
+            "sampler": self.sampler,
+            "sampler_kwargs": self.sampler_kwargs,
+            "maml_kwargs": self.maml_kwargs,
+            "seed": self.seed,
+            "iterations": self.iterations,
+            "evaluation": None if self.evaluation is None else dict(self.evaluation.__dict__),
+            "checkpoint_freq": self.checkpoint_freq,
+            "name": self.name,
+        }
+        return json.loads(json.dumps(data))
+
+    @classmethod
+    def from_dict(cls, data: Any, source: str = "<config>") -> RunConfig:
+        """
+        Read and check a run config.
+
+        :param data: the mapping (from YAML/JSON)
+        :param source: where it came from, for error messages (a file name)
+        :raises ConfigError: naming ``source`` and the key, for anything that cannot run
+        """
+        _expect(source, "<top level>", data, dict, "a mapping of run settings")
+        known = set(cls.__dataclass_fields__)
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise _fail(source, unknown[0], f"unknown key (known: {', '.join(sorted(known))})")
+        values = {**cls().__dict__, **copy.deepcopy(data)}
+        _expect(source, "env", values["env"], str, "an env id string")
+        for key in ("env_kwargs", "sampler_kwargs", "maml_kwargs"):
+            if values[key] is None:
+                values[key] = {}
+            _expect(source, key, values[key], dict, "a mapping")
+        for key in ("seed", "iterations", "checkpoint_freq"):
+            _expect(source, key, values[key], int, "an integer")
+        if values["iterations"] < 1:
+            raise _fail(source, "iterations", f"must be at least 1, got {values['iterations']}")
+        if values["checkpoint_freq"] < 1:
+            raise _fail(source, "checkpoint_freq", f"must be at least 1, got {values['checkpoint_freq']}")
+        if values["name"] is not None:
+            _expect(source, "name", values["name"], str, "a string")
+        _apply_preset(values, data)
+        env = _check_env(source, values["env"], values["env_kwargs"])
+        task_dim = int(np.prod(get_task_env(env).task_space.shape))
+        _check_sampler(source, values["sampler"], values["sampler_kwargs"], env)
+        _check_maml_kwargs(source, values["maml_kwargs"], env)
+        env.close()
+        if values["evaluation"] is not None and not isinstance(values["evaluation"], EvaluationConfig):
+            values["evaluation"] = EvaluationConfig.from_dict(values["evaluation"], source, task_dim)
+        return cls(**values)
+
+
+def _check_env(source: str, env_id: str, env_kwargs: dict[str, Any]) -> gym.Env:
+    if ":" not in env_id and env_id not in gym.registry:
+        suggestions = [name for name in gym.registry if name.startswith("sb3_meta/")]
+        raise _fail(source, "env", f"unknown env id {env_id!r} (registered task envs: {', '.join(sorted(suggestions))})")
+    try:
+        env = gym.make(env_id, **env_kwargs)
+    except TypeError as error:
+        raise _fail(source, "env_kwargs", f"{env_id} does not take these kwargs: {error}") from None
+    except ValueError as error:
+        raise _fail(source, "env_kwargs", str(error)) from None
+    except (gym.error.Error, ModuleNotFoundError, ImportError) as error:
+        raise _fail(source, "env", f"cannot make {env_id!r}: {error}") from None
+    try:
+        get_task_env(env)
+    except ValueError:
+        raise _fail(source, "env", f"{env_id!r} is not a task env (it needs task_space, set_task and get_task)") from None
+    return env
+
+
+def _unknown_kwargs(factory: Callable[..., Any], kwargs: dict[str, Any]) -> tuple[list[str], list[str]]:
+    parameters = inspect.signature(factory).parameters
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters.values()):
+        return [], sorted(parameters)
+    known = sorted(name for name in parameters if name != "self")
+    return sorted(set(kwargs) - set(known)), known
+
+
+def _check_sampler(source: str, name: str, kwargs: dict[str, Any], env: gym.Env) -> None:
+    factories = sampler_factories()
+    _expect(source, "sampler", name, str, f"a sampler name ({', '.join(factories)})")
+    if name not in factories:
+        raise _fail(source, "sampler", f"unknown sampler {name!r} (known: {', '.join(factories)})")
+    unknown, known = _unknown_kwargs(factories[name], kwargs)
+    if unknown:
+        raise _fail(source, "sampler_kwargs", f"unknown key {unknown[0]!r} for sampler {name!r} (known: {', '.join(known)})")
+    try:
+        sampler = factories[name](**copy.deepcopy(kwargs))
+        sampler.bind(get_task_env(env).task_space)
+    except (TypeError, ValueError) as error:
+        raise _fail(source, "sampler_kwargs", str(error)) from None
+
+
+def _check_maml_kwargs(source: str, kwargs: dict[str, Any], env: gym.Env) -> None:
+    unknown = sorted(set(kwargs) - set(MAML_KWARGS))
+    if unknown:
+        raise _fail(source, "maml_kwargs", f"unknown key {unknown[0]!r} (known: {', '.join(MAML_KWARGS)})")
+    try:
+        MAML("MlpPolicy", env, _init_setup_model=False, **_maml_objects(kwargs)).env.close()  # type: ignore[union-attr]
+    except (TypeError, ValueError) as error:
+        raise _fail(source, "maml_kwargs", str(error)) from None
+
+
+def load_run_config(path: str | pathlib.Path) -> RunConfig:
+    """
+    Read a run config from a ``.yaml``/``.yml`` or ``.json`` file.
+
+    :raises ConfigError: for a missing or unreadable file or a config that cannot run (naming the file and key)
+    """
+    return RunConfig.from_dict(read_config_file(path), source=str(path))
+
+
+def read_config_file(path: str | pathlib.Path) -> Any:
+    """:return: the parsed content of a YAML or JSON config file."""
+    path = pathlib.Path(path)
+    if not path.is_file():
+        raise ConfigError(str(path), "", "no such config file")
+    text = path.read_text()
+    try:
+        if path.suffix in (".yaml", ".yml"):
+            import yaml
+
+            return yaml.safe_load(text)
+        return json.loads(text)
+    except Exception as error:
+        kind = "YAML" if path.suffix in (".yaml", ".yml") else "JSON"
+        raise ConfigError(str(path), "", f"not valid {kind}: {error}") from None

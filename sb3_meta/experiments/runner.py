@@ -1,0 +1,187 @@
+"""Train one run into one folder, resumable: started again on its folder, a run continues from its last checkpoint.
+
+Folder layout: ``config.json`` (the resolved config), ``progress.csv`` (logger, one row per meta-iteration),
+``checkpoints/`` (exact resume points), ``model.zip``, ``curriculum.csv``/``.png`` (samplers that record proposals),
+``evaluation.csv``/``.json`` and a heatmap or curve figure (when the config has an evaluation), and last
+``summary.json``: its presence means the run is finished.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import pathlib
+import time
+from typing import Any
+
+from stable_baselines3.common.logger import CSVOutputFormat, Logger, make_output_format
+
+from sb3_meta.common.callbacks import IterationPrinter, MetaCheckpointCallback, StopTrainingOnMaxIterations, list_checkpoints
+from sb3_meta.common.plotting import plot_curriculum, plot_task_curve, plot_task_heatmap, save_curriculum_csv
+from sb3_meta.envs.task_space import get_task_env
+from sb3_meta.evaluation.adaptation import evaluate_adaptation
+from sb3_meta.experiments.config import RunConfig
+from sb3_meta.maml.maml import MAML
+
+CHECKPOINT_PREFIX = "maml"
+
+
+class ContinuedCSVOutputFormat(CSVOutputFormat):
+    """
+    SB3's CSV output that first rewrites the rows of the iterations a resumed run has already done (up to its
+    checkpoint), so that ``progress.csv`` always holds one row per completed meta-iteration, none twice.
+
+    :param filename: the CSV file
+    :param keep_until_iteration: rows whose ``train/n_updates`` is at most this are kept
+    """
+
+    def __init__(self, filename: str | pathlib.Path, keep_until_iteration: int) -> None:
+        rows: list[dict[str, str]] = []
+        keys: list[str] = []
+        path = pathlib.Path(filename)
+        if keep_until_iteration > 0 and path.exists():
+            with path.open(newline="") as handle:
+                reader = csv.DictReader(handle)
+                keys = list(reader.fieldnames or [])
+                rows = [row for row in reader if float(row.get("train/n_updates") or 0) <= keep_until_iteration]
+        super().__init__(str(path))
+        if keys:
+            self.keys = keys
+            writer = csv.DictWriter(self.file, fieldnames=keys, lineterminator="\n")
+            writer.writeheader()
+            writer.writerows(rows)
+            self.file.flush()
+
+
+def is_finished(run_dir: str | pathlib.Path) -> bool:
+    """:return: whether the run in ``run_dir`` has finished (its ``summary.json`` exists)."""
+    return (pathlib.Path(run_dir) / "summary.json").exists()
+
+
+def _write_json(path: pathlib.Path, data: Any) -> None:
+    """Write atomically: a reader never sees half a file, and a kill leaves the old one."""
+    temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    temporary.write_text(json.dumps(data, indent=2))
+    os.replace(temporary, path)
+
+
+def _check_same_run(run_dir: pathlib.Path, config: RunConfig) -> None:
+    saved_path = run_dir / "config.json"
+    if saved_path.exists():
+        saved = json.loads(saved_path.read_text())
+        saved.pop("version", None)
+        if saved != config.to_dict():
+            raise ValueError(
+                f"{run_dir} holds another run (its config.json differs from this config); choose another run folder "
+                "or delete that one."
+            )
+
+
+def _last_returns(progress_path: pathlib.Path) -> dict[str, float]:
+    if not progress_path.exists():
+        return {}
+    with progress_path.open(newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    if not rows:
+        return {}
+    last = rows[-1]
+    return {f"{phase}_adaptation_return": float(last[f"rollout/{phase}_adaptation_return"]) for phase in ("pre", "post")}
+
+
+def train_run(
+    config: RunConfig,
+    run_dir: str | pathlib.Path,
+    progress_bar: bool = False,
+    verbose: int = 0,
+    print_freq: int = 10,
+    tensorboard: bool = False,
+    device: str = "cpu",
+) -> dict[str, Any]:
+    """
+    Train the run of ``config`` into ``run_dir``, resuming from the folder's last checkpoint if it has one; seeded
+    runs end with the same parameters and evaluation whether or not they were interrupted.
+
+    :param config: the run
+    :param run_dir: its folder (created only once the model is built, so a config that cannot run leaves nothing)
+    :param progress_bar: show a progress bar
+    :param verbose: 0 quiet, 1 one line every ``print_freq`` iterations, 2 also SB3's logger table
+    :param print_freq: iterations between lines at ``verbose=1``
+    :param tensorboard: also log to ``run_dir/tensorboard``
+    :param device: torch device
+    :return: the run summary (also in ``summary.json``): final training returns, evaluation summary, files, times
+    """
+    run_dir = pathlib.Path(run_dir)
+    if is_finished(run_dir):
+        _check_same_run(run_dir, config)
+        summary: dict[str, Any] = json.loads((run_dir / "summary.json").read_text())
+        return {**summary, "skipped": True}
+    _check_same_run(run_dir, config)
+    start = time.perf_counter()
+    checkpoints = list_checkpoints(run_dir / "checkpoints", CHECKPOINT_PREFIX)
+    tensorboard_log = str(run_dir / "tensorboard") if tensorboard else None
+    if checkpoints:
+        model = MAML.load(checkpoints[-1], env=config.make_env(), device=device)
+    else:
+        model = config.make_model(device=device, tensorboard_log=tensorboard_log)
+    resumed_from = model.num_iterations
+    run_dir.mkdir(parents=True, exist_ok=True)
+    _write_json(run_dir / "config.json", config.to_dict())
+
+    formats = [ContinuedCSVOutputFormat(run_dir / "progress.csv", resumed_from)]
+    if verbose >= 2:
+        formats.append(make_output_format("stdout", str(run_dir)))
+    if tensorboard:
+        formats.append(make_output_format("tensorboard", str(run_dir / "tensorboard")))
+    model.set_logger(Logger(str(run_dir), formats))  # type: ignore[arg-type]
+    remaining = config.iterations - model.num_iterations
+    if remaining > 0:
+        callbacks = [
+            StopTrainingOnMaxIterations(remaining),
+            MetaCheckpointCallback(config.checkpoint_freq, run_dir / "checkpoints", CHECKPOINT_PREFIX, keep_last=2),
+        ]
+        if verbose == 1:
+            callbacks.append(IterationPrinter(print_freq, max_iterations=config.iterations))
+        budget = remaining * model.max_timesteps_per_iteration
+        model.learn(budget, callback=callbacks, reset_num_timesteps=resumed_from == 0, progress_bar=progress_bar)
+    model.logger.close()
+    files = ["config.json", "progress.csv", "checkpoints/"]
+    model.save(run_dir / "model.zip")
+    files.append("model.zip")
+    if model.sampler_history:
+        save_curriculum_csv(model, run_dir / "curriculum.csv")
+        plot_curriculum(model, path=run_dir / "curriculum.png")
+        files += ["curriculum.csv", "curriculum.png"]
+    summary = {
+        "name": config.name or config.env.split("/")[-1],
+        "iterations": model.num_iterations,
+        "resumed_from_iteration": resumed_from,
+        **_last_returns(run_dir / "progress.csv"),
+    }
+    if config.evaluation is not None:
+        summary["evaluation"] = _evaluate(model, config, run_dir)
+        files += ["evaluation.csv", "evaluation.json", summary["evaluation"].pop("figure")]
+    summary["files"] = files + ["summary.json"]
+    summary["wall_time_s"] = round(time.perf_counter() - start, 2)
+    _write_json(run_dir / "summary.json", summary)
+    return summary
+
+
+def _evaluate(model: MAML, config: RunConfig, run_dir: pathlib.Path) -> dict[str, Any]:
+    assert config.evaluation is not None
+    env = config.make_env()
+    protocol = config.evaluation
+    tasks = protocol.task_array(int(get_task_env(env).task_space.shape[0]))
+    results = evaluate_adaptation(
+        model, env, tasks, n_episodes=protocol.n_episodes, num_steps=protocol.num_steps, seed=protocol.seed
+    )
+    env.close()
+    results.save(run_dir / "evaluation.csv")
+    results.save(run_dir / "evaluation.json")
+    if tasks.shape[1] == 2:
+        figure = "evaluation_heatmap.png"
+        plot_task_heatmap(results, titles=[run_dir.name], path=run_dir / figure)
+    else:
+        figure = "evaluation_curve.png"
+        plot_task_curve(results, path=run_dir / figure)
+    return {**results.summary(), "figure": figure}
