@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 from gymnasium.envs.mujoco.ant_v5 import AntEnv
+from gymnasium.spaces import Box
 from gymnasium.utils import EzPickle
 
 from sb3_meta.envs.mujoco.base import MujocoTaskEnv
@@ -79,8 +80,11 @@ class _AntTaskEnv(MujocoTaskEnv, AntEnv):
         self.legacy_observation = bool(legacy_observation)
         if self.legacy_observation:
             self._world_forces = np.zeros(6)
-            self.observation_space = type(self.observation_space)(
-                -np.inf, np.inf, shape=(self.observation_space.shape[0] + 6,), dtype=np.float64
+            self.observation_space = Box(
+                -np.inf,
+                np.inf,
+                shape=(ANT_LEGACY_SIZE,),
+                dtype=np.float64,  # type: ignore[arg-type]
             )
         self._init_task(task_low, task_high, task_shape, max_episode_steps, action_scale)
         self._body_id = self.data.body(self._main_body).id
@@ -96,7 +100,7 @@ class _AntTaskEnv(MujocoTaskEnv, AntEnv):
     def _task_reward(self, xy_position: np.ndarray, xy_velocity: np.ndarray) -> float:
         raise NotImplementedError
 
-    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:  # type: ignore[override]
         action = self._scale_action(action)
         xy_before = self.data.xpos[self._body_id, :2].copy()
         self.do_simulation(action, self.frame_skip)

@@ -70,7 +70,7 @@ class MujocoTaskEnv(TaskEnv):
     ) -> None:
         TaskEnv.__init__(self, task_low, task_high, task_shape)
         self.max_episode_steps = check_horizon(max_episode_steps)
-        self._scale_action = ActionScaling(self.action_space, action_scale)  # type: ignore[attr-defined]
+        self._scale_action = ActionScaling(self.action_space, action_scale)  # type: ignore[attr-defined, arg-type]
         self.action_scale = self._scale_action.scale
         self.action_space = self._scale_action.space
         self._steps = 0
@@ -99,7 +99,7 @@ class MujocoTaskEnv(TaskEnv):
     # gymnasium's MuJoCo envs pickle (and deep-copy) by re-running __init__ with their arguments (EzPickle):
     # carry the task across too.
     def __getstate__(self) -> dict[str, Any]:
-        state = super().__getstate__()  # type: ignore[misc]
+        state: dict[str, Any] = dict(super().__getstate__())  # type: ignore[misc, call-overload]
         state["_sb3_meta_task"] = self._task
         return state
 

@@ -50,7 +50,7 @@ class _HalfCheetahTaskEnv(MujocoTaskEnv, HalfCheetahEnv):
     def _task_reward(self, x_velocity: float) -> float:
         raise NotImplementedError
 
-    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:  # type: ignore[override]
         action = self._scale_action(action)
         x_before = self.data.qpos[0]
         self.do_simulation(action, self.frame_skip)

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 from gymnasium.envs.mujoco.humanoid_v5 import HumanoidEnv, mass_center
+from gymnasium.spaces import Box
 from gymnasium.utils import EzPickle
 
 from sb3_meta.envs.mujoco.base import MujocoTaskEnv
@@ -74,9 +75,7 @@ class HumanoidDirectionEnv(MujocoTaskEnv, HumanoidEnv):
         )
         self.legacy_observation = bool(legacy_observation)
         if self.legacy_observation:
-            self.observation_space = type(self.observation_space)(
-                -np.inf, np.inf, shape=(HUMANOID_LEGACY_SIZE,), dtype=np.float64
-            )
+            self.observation_space = Box(-np.inf, np.inf, shape=(HUMANOID_LEGACY_SIZE,), dtype=np.float64)
             self._zeros = {name: np.zeros(size) for name, size in (("cinert", 10), ("cvel", 6), ("qfrc", 6), ("cfrc", 6))}
         self._init_task(task_low, task_high, (1,), max_episode_steps, action_scale)
         self._dt = self.dt
@@ -103,7 +102,7 @@ class HumanoidDirectionEnv(MujocoTaskEnv, HumanoidEnv):
     def _start_task(self, task: np.ndarray) -> None:
         self._direction = heading(float(task[0]))
 
-    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:  # type: ignore[override]
         action = self._scale_action(action)
         xy_before = mass_center(self.model, self.data)
         self.do_simulation(action, self.frame_skip)

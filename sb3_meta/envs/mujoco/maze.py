@@ -58,7 +58,7 @@ def _resolve_map(maze_map: str | list[list[Any]]) -> list[list[Any]]:
     return rows
 
 
-class _MazeTaskEnv(TaskEnv):
+class _MazeTaskEnv(TaskEnv, EzPickle):
     """A gymnasium-robotics maze env with the goal as the task; subclasses build the maze (:meth:`_make_maze`)."""
 
     metadata: dict[str, Any] = {"render_modes": ["human", "rgb_array", "depth_array"]}
@@ -172,14 +172,14 @@ class _MazeTaskEnv(TaskEnv):
         self._maze.close()
 
     def __getstate__(self) -> dict[str, Any]:
-        state = EzPickle.__getstate__(self)  # type: ignore[arg-type]
+        state = EzPickle.__getstate__(self)
         state["_sb3_meta_task"] = self._task
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         state = dict(state)
         task = state.pop("_sb3_meta_task", None)
-        EzPickle.__setstate__(self, state)  # type: ignore[arg-type]
+        EzPickle.__setstate__(self, state)
         self._task = task
 
 
