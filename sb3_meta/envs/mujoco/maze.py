@@ -123,6 +123,11 @@ class _MazeTaskEnv(TaskEnv, EzPickle):
     def _make_maze(self, layout: list[list[Any]], render_mode: str | None, **kwargs: Any) -> Any:
         raise NotImplementedError
 
+    @property
+    def _agent(self) -> Any:
+        """The agent's MuJoCo env inside the maze: its observation starts with x, y, as the flat observation."""
+        raise NotImplementedError
+
     def _flat_observation(self, observation: dict[str, np.ndarray]) -> np.ndarray:
         return observation["observation"]
 
@@ -150,8 +155,9 @@ class _MazeTaskEnv(TaskEnv, EzPickle):
         return self._flat_observation(observation), info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        observation, _, _, _, _ = self._maze.step(self._scale_action(action))
-        position = observation["achieved_goal"]
+        # The agent's own step: the maze's adds a dict observation and its reward, which are replaced here.
+        observation, _, _, _, _ = self._agent.step(self._scale_action(action))
+        position = observation[:2]
         reward = maze_goal_reward(position, self.goal, self.reward_type)
         self._steps += 1
         truncated = self._steps >= self.max_episode_steps
@@ -163,7 +169,7 @@ class _MazeTaskEnv(TaskEnv, EzPickle):
             "task": self._active_task.copy(),
             "goal": self.goal.copy(),
         }
-        return self._flat_observation(observation), reward, False, truncated, info
+        return observation, reward, False, truncated, info
 
     def render(self) -> Any:
         return self._maze.render()
@@ -204,6 +210,10 @@ class PointMazeTaskEnv(_MazeTaskEnv):
     def _make_maze(self, layout: list[list[Any]], render_mode: str | None, **kwargs: Any) -> Any:
         return PointMazeEnv(maze_map=layout, render_mode=render_mode, continuing_task=True, reset_target=False, **kwargs)
 
+    @property
+    def _agent(self) -> Any:
+        return self._maze.point_env
+
 
 class AntMazeTaskEnv(_MazeTaskEnv):
     """
@@ -214,6 +224,10 @@ class AntMazeTaskEnv(_MazeTaskEnv):
 
     def _make_maze(self, layout: list[list[Any]], render_mode: str | None, **kwargs: Any) -> Any:
         return AntMazeEnv(maze_map=layout, render_mode=render_mode, continuing_task=True, reset_target=False, **kwargs)
+
+    @property
+    def _agent(self) -> Any:
+        return self._maze.ant_env
 
     def _flat_observation(self, observation: dict[str, np.ndarray]) -> np.ndarray:
         return np.concatenate((observation["achieved_goal"], observation["observation"]))
