@@ -62,7 +62,9 @@ def main() -> None:
             raw_rates.append(steps_per_second(raw, args.steps, run))
             task_rates.append(steps_per_second(task, args.steps, run))
         ratios = [t / r for t, r in zip(task_rates, raw_rates)]
-        rows.append([task_id, raw_id, median_range(raw_rates, "{:.0f}"), median_range(task_rates, "{:.0f}"), median_range(ratios)])
+        rows.append(
+            [task_id, raw_id, median_range(raw_rates, "{:.0f}"), median_range(task_rates, "{:.0f}"), median_range(ratios)]
+        )
     print(machine_line())
     print(command_line())
     print_table(["task env", "raw env", "raw steps/s", "task env steps/s", "task / raw"], rows)
