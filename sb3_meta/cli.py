@@ -28,6 +28,7 @@ from sb3_meta.envs.task_space import get_task_env
 from sb3_meta.evaluation import evaluate_adaptation
 from sb3_meta.experiments.config import ConfigError, RunConfig, load_run_config, sampler_factories
 from sb3_meta.experiments.runner import train_run
+from sb3_meta.experiments.sweep_cli import add_sweep_command, run_sweep_command
 
 DEFAULT_ENV = "sb3_meta/Navigation2D-v0"
 PLOT_KINDS = ["heatmap", "curve", "negative-adaptation", "curriculum"]
@@ -126,6 +127,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     plot.add_argument("--vmin", type=float, default=None, help="heatmap colour-scale minimum (lower values share its colour)")
     plot.add_argument("--vmax", type=float, default=None, help="heatmap colour-scale maximum")
+    add_sweep_command(commands)
     return parser
 
 
@@ -271,6 +273,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             argv[index : index + 2] = [f"--grid={argv[index + 1]}"]
             break
     args = build_parser().parse_args(argv)
+    if args.command == "sweep":
+        return run_sweep_command(args)
     try:
         {"train": train, "evaluate": evaluate, "plot": plot}[args.command](args)
     except (ValueError, ImportError) as error:

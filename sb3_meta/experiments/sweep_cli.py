@@ -1,0 +1,86 @@
+"""``sb3-meta sweep``: run an experiment's grid of runs (local pool or Ray Tune), resumable, then its report."""
+
+from __future__ import annotations
+
+import argparse
+import pathlib
+import sys
+from typing import Any
+
+from sb3_meta.experiments.sweep import available_cores, describe_sweeps, load_sweep_config, run_sweep
+
+EPILOG = """examples:
+  sb3-meta sweep --list                                  the paper's experiments, with their size
+  sb3-meta sweep tiny --output runs/tiny                 run a grid (again: resumes, finished runs skipped)
+  sb3-meta sweep navigation-uniform --workers 2
+  sb3-meta sweep navigation-uniform --report             only aggregate the finished runs
+  sb3-meta sweep my_experiment.yaml --ray auto           each run a Ray Tune trial on the running cluster
+"""
+
+
+def add_sweep_command(subparsers: Any) -> argparse.ArgumentParser:
+    """Add ``sweep`` to the ``sb3-meta`` subcommands; :return: its parser."""
+    sweep = subparsers.add_parser(
+        "sweep",
+        help="run an experiment: a grid of runs (distributions x samplers x seeds), resumable, then its report",
+        description="Run every run of an experiment config into OUTPUT/<distribution>/<sampler>/seed<seed>/. Running "
+        "the same command again resumes: finished runs are skipped, interrupted ones continue from their checkpoint.",
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    sweep.add_argument("config", nargs="?", default=None, help="a package experiment name (see --list) or a YAML/JSON file")
+    sweep.add_argument("--list", action="store_true", help="list the package's experiments with their size and exit")
+    sweep.add_argument("--output", type=pathlib.Path, default=None, help="sweep folder (default runs/sweeps/<name>)")
+    sweep.add_argument(
+        "--workers", type=int, default=None, help="runs side by side (default cores / cpus_per_run); threads = cores / workers"
+    )
+    sweep.add_argument(
+        "--ray",
+        nargs="?",
+        const="local",
+        default=None,
+        metavar="ADDRESS",
+        help="run each run as a Ray Tune trial: 'auto' (the running cluster), an address, or no value (a local Ray)",
+    )
+    sweep.add_argument("--report", action="store_true", help="only aggregate the finished runs (tables, figures, claims)")
+    sweep.add_argument("--no-report", action="store_true", help="do not write the report at the end of the sweep")
+    return sweep
+
+
+def _print_list() -> None:
+    rows = describe_sweeps()
+    cores = available_cores()
+    print(f"{'experiment':24s} {'runs':>5s} {'iterations':>10s} {'est. hours':>10s}  env")
+    bases = []
+    for row in rows:
+        hours = "?" if row["hours"] is None else f"{row['hours']:.1f}" if row["hours"] >= 0.1 else "<0.1"
+        print(f"{row['name']:24s} {row['runs']:5d} {row['iterations']:10d} {hours:>10s}  {row['env']}")
+        if row["basis"] not in bases:
+            bases.append(row["basis"])
+    print(f"\nEstimated hours: iterations x seconds per iteration / {cores} cores (one run per core), without evaluation;")
+    for basis in bases:
+        print(f"  {basis}")
+
+
+def run_sweep_command(args: argparse.Namespace) -> int:
+    """Run ``sb3-meta sweep``; :return: the exit code (1 when a run failed, 2 for a bad config or arguments)."""
+    try:
+        if args.list:
+            _print_list()
+            return 0
+        if args.config is None:
+            raise ValueError("name an experiment (sb3-meta sweep --list shows them) or a config file")
+        sweep = load_sweep_config(args.config)
+        if args.report:
+            from sb3_meta.experiments.report import write_report
+
+            write_report(sweep, args.output)
+            return 0
+        outcome = run_sweep(sweep, args.output, workers=args.workers, ray_address=args.ray, report=not args.no_report)
+    except ValueError as error:
+        print(f"sb3-meta sweep: error: {error}", file=sys.stderr)
+        return 2
+    if outcome.failed:
+        print(f"sb3-meta sweep: {len(outcome.failed)} run(s) failed: {', '.join(outcome.failed)}", file=sys.stderr)
+        return 1
+    return 0

@@ -1,0 +1,185 @@
+"""Sweeps of the package's tiny experiment: local pool, resume/skip, kill and restart, failures, bad configs."""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import pathlib
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+import yaml
+
+from sb3_meta.cli import main
+from sb3_meta.experiments.config import ConfigError
+from sb3_meta.experiments.sweep import (
+    ERROR_FILE,
+    FINISHED_FILE,
+    describe_sweeps,
+    list_sweep_configs,
+    load_sweep_config,
+    package_config_dir,
+    run_sweep,
+)
+
+REPORT_FILES = ["summary.csv", "summary.md", "tasks.csv", "claims.md", "report.md", "report.json", "heatmaps.png"]
+REPORT_FILES += ["seeds_uniform.png", "seeds_meta-adr.png", "negative_adaptation_uniform.png", "curriculum_meta-adr.png"]
+
+
+def _tiny() -> dict:
+    return yaml.safe_load((package_config_dir() / "tiny.yaml").read_text())
+
+
+def _write(path: pathlib.Path, data: dict) -> pathlib.Path:
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def _evaluations(output: pathlib.Path) -> dict[str, str]:
+    return {str(p.relative_to(output)): p.read_text() for p in sorted(output.glob("*/*/seed*/evaluation.json"))}
+
+
+@pytest.fixture(scope="module")
+def tiny_sweep(tmp_path_factory):
+    """The tiny sweep run once, uninterrupted, with the CLI: its folder and printed output."""
+    output = tmp_path_factory.mktemp("tiny") / "sweep"
+    stdout = io.StringIO()
+    sys_stdout, sys.stdout = sys.stdout, stdout
+    try:
+        code = main(["sweep", "tiny", "--output", str(output), "--workers", "2"])
+    finally:
+        sys.stdout = sys_stdout
+    return output, code, stdout.getvalue()
+
+
+def test_tiny_sweep_runs_the_grid_and_reports(tiny_sweep):
+    output, code, printed = tiny_sweep
+    assert code == 0, printed
+    sweep = load_sweep_config("tiny")
+    assert len(sweep.runs) == 8
+    for run in sweep.runs:
+        run_dir = output / run.relative_dir
+        assert (run_dir / FINISHED_FILE).exists(), run.label
+        assert json.loads((run_dir / "config.json").read_text())["seed"] == run.seed
+    for name in REPORT_FILES:
+        assert (output / "report" / name).exists(), name
+    # Progress display: runs done/running/left and an ETA.
+    assert "running" in printed and "left" in printed and "ETA" in printed and "8/8 done" in printed
+    summary = (output / "report" / "summary.md").read_text()
+    assert summary.count("\n") == 2 + 4  # header, rule, 2 distributions x 2 samplers
+    report = (output / "report" / "report.md").read_text()
+    assert "Converged:** a seed converged when" in report and "pm0.5: -2.0" in report
+
+
+def test_second_run_does_no_work(tiny_sweep):
+    output, _, _ = tiny_sweep
+    models = {p: p.stat().st_mtime_ns for p in output.glob("*/*/seed*/model.zip")}
+    outcome = run_sweep(load_sweep_config("tiny"), output, workers=2, report=False, stream=io.StringIO())
+    assert outcome.trained == [] and outcome.failed == []
+    assert all(result["status"] == "skipped" for result in outcome.results.values())
+    assert {p: p.stat().st_mtime_ns for p in output.glob("*/*/seed*/model.zip")} == models
+
+
+def test_killed_sweep_restarts_to_identical_results(tiny_sweep, tmp_path):
+    reference, _, _ = tiny_sweep
+    output = tmp_path / "killed"
+    command = [sys.executable, "-m", "sb3_meta.cli", "sweep", "tiny", "--output", str(output), "--no-report"]
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    # Kill the sweep (SIGKILL to the parent) once some run has a checkpoint but has not finished.
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and process.poll() is None:
+        started = [p.parents[1] for p in output.glob("*/*/seed*/checkpoints/*.zip")]
+        if any(not (run_dir / FINISHED_FILE).exists() for run_dir in started):
+            break
+        time.sleep(0.01)
+    assert process.poll() is None, "the sweep ended before it could be killed"
+    os.kill(process.pid, signal.SIGKILL)
+    process.wait()
+    finished_before = len(list(output.glob(f"*/*/seed*/{FINISHED_FILE}")))
+    assert finished_before < 8
+    outcome = run_sweep(load_sweep_config("tiny"), output, workers=2, report=False, stream=io.StringIO())
+    assert outcome.failed == []
+    assert len(outcome.trained) == 8 - finished_before
+    resumed = [json.loads(p.read_text())["resumed_from_iteration"] for p in output.glob(f"*/*/seed*/{FINISHED_FILE}")]
+    assert any(iteration > 0 for iteration in resumed), "no run continued from a checkpoint"
+    assert _evaluations(output) == _evaluations(reference)
+
+
+def test_a_failing_run_is_logged_and_the_others_go_on(tmp_path, capsys):
+    data = _tiny()
+    data["distributions"] = data["distributions"][:1]
+    data["samplers"] = ["uniform"]
+    config = _write(tmp_path / "two.yaml", data)
+    output = tmp_path / "out"
+    # A folder holding another run's config makes train_run refuse that run.
+    (output / "pm0.5" / "uniform" / "seed0").mkdir(parents=True)
+    (output / "pm0.5" / "uniform" / "seed0" / "config.json").write_text(json.dumps({"env": "another"}))
+    code = main(["sweep", str(config), "--output", str(output), "--no-report"])
+    captured = capsys.readouterr()
+    assert code == 1
+    assert "pm0.5/uniform/seed0" in captured.err and "failed" in captured.err
+    assert "holds another run" in (output / "pm0.5" / "uniform" / "seed0" / ERROR_FILE).read_text()
+    assert "Traceback" in (output / "pm0.5" / "uniform" / "seed0" / ERROR_FILE).read_text()
+    assert (output / "pm0.5" / "uniform" / "seed1" / FINISHED_FILE).exists()
+
+
+def _bad(data: dict, *path_and_value) -> dict:
+    *keys, value = path_and_value
+    target = data
+    for key in keys[:-1]:
+        target = target[key]
+    if value is KeyError:
+        del target[keys[-1]]
+    else:
+        target[keys[-1]] = value
+    return data
+
+
+@pytest.mark.parametrize(
+    "change, key",
+    [
+        (("base", "env", "sb3_meta/NoSuchEnv-v0"), "env"),
+        (("samplers", ["no-such-sampler"]), "sampler"),
+        (("colour", "red"), "colour"),
+        (("base", "learning_rate", 0.1), "learning_rate"),
+        (("seeds", ["zero"]), "seeds[0]"),
+        (("base", "iterations", "many"), "iterations"),
+        (("distributions", 0, "env_kwargs", "task_low", 0.5), "distributions[0].env_kwargs"),
+        (("distributions", []), "distributions"),
+        (("seeds", []), "seeds"),
+        (("base", "evaluation", "step", -1.0), "evaluation"),
+        (("report", "converged_threshold", {"pm0.5": -1.0}), "report.converged_threshold"),
+    ],
+)
+def test_bad_configs_fail_before_any_run_naming_file_and_key(tmp_path, capsys, change, key):
+    config = _write(tmp_path / "bad.yaml", _bad(_tiny(), *change))
+    with pytest.raises(ConfigError) as error:
+        load_sweep_config(config)
+    assert str(config) in str(error.value) and key in str(error.value)
+    assert main(["sweep", str(config), "--output", str(tmp_path / "out")]) == 2
+    assert str(config) in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
+def test_list_names_every_experiment_with_its_size(capsys):
+    names = list_sweep_configs()
+    for name in ("tiny", "navigation-uniform", "navigation-meta-adr", "ant-navigation", "ant-velocity", "humanoid-direction"):
+        assert name in names
+    rows = {row["name"]: row for row in describe_sweeps()}
+    assert rows["tiny"]["runs"] == 8 and rows["tiny"]["iterations"] == 24
+    assert rows["navigation-uniform"]["runs"] == 20 and rows["navigation-uniform"]["iterations"] == 4000
+    assert rows["navigation-meta-adr"]["runs"] == 40
+    assert main(["sweep", "--list"]) == 0
+    printed = capsys.readouterr().out
+    assert all(name in printed for name in names) and "s/iteration" in printed
+
+
+def test_report_only_aggregates(tiny_sweep, capsys):
+    output, _, _ = tiny_sweep
+    assert main(["sweep", "tiny", "--output", str(output), "--report"]) == 0
+    printed = capsys.readouterr().out
+    assert "8 runs aggregated" in printed and "converged" in printed
