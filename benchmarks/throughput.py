@@ -30,6 +30,7 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 import sb3_meta
 from sb3_meta.common.callbacks import StopTrainingOnMaxIterations
 from sb3_meta.envs.subproc_task_vec_env import available_cores
+from sb3_meta.presets import preset_for
 
 ENVS = ["sb3_meta/AntVelocity-v0", "sb3_meta/HalfCheetahVelocity-v0", "sb3_meta/HumanoidDirection-v0"]
 
@@ -82,8 +83,10 @@ class IterationTimer(BaseCallback):
 
 def maml_iterations(env_id: str, workers: int, iterations: int, seed: int) -> tuple[list[dict[str, float]], float]:
     """:return: per-iteration measurements and the wall time of the ``learn`` call"""
+    preset = preset_for(env_id)  # the reference settings: 40 tasks x 20 episodes, (64, 64) tanh, action scaling
+    env = gym.make(env_id, **preset["env_kwargs"])
     model = sb3_meta.MAML(
-        "MlpPolicy", env_id, meta_batch_size=40, fast_batch_size=20, n_workers=workers, seed=seed, device="cpu"
+        "MlpPolicy", env, sampler=preset["sampler"], n_workers=workers, seed=seed, device="cpu", **preset["maml_kwargs"]
     )
     timer = IterationTimer()
     start = time.perf_counter()
@@ -136,10 +139,14 @@ def main() -> None:
     print()
     print(machine_line() + f", {cores} usable cores, {args.workers} workers")
     print(command_line())
-    print(f"load average (1, 5, 15 min): before {load_before[0]:.2f} {load_before[1]:.2f} {load_before[2]:.2f}, "
-          f"after {load_after[0]:.2f} {load_after[1]:.2f} {load_after[2]:.2f}")
-    print(f"iterations per env: {args.iterations} (medians over the last {max(1, args.iterations - 1)}), "
-          f"raw rate: {2 * args.raw_repeats} x {args.raw_steps} steps, before and after")
+    print(
+        f"load average (1, 5, 15 min): before {load_before[0]:.2f} {load_before[1]:.2f} {load_before[2]:.2f}, "
+        f"after {load_after[0]:.2f} {load_after[1]:.2f} {load_after[2]:.2f}"
+    )
+    print(
+        f"iterations per env: {args.iterations} (medians over the last {max(1, args.iterations - 1)}), "
+        f"raw rate: {2 * args.raw_repeats} x {args.raw_steps} steps, before and after"
+    )
     print_table(
         [
             "env",
@@ -158,8 +165,9 @@ def main() -> None:
         commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(
-            json.dumps({"command": command_line(), "commit": commit, "load": [load_before, load_after], "results": results},
-                       indent=1)
+            json.dumps(
+                {"command": command_line(), "commit": commit, "load": [load_before, load_after], "results": results}, indent=1
+            )
         )
 
 

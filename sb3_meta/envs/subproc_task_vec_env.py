@@ -244,7 +244,7 @@ class SubprocTaskVecEnv(TaskVecEnv):
                 message = (
                     f"{where} exited with code {code} during {command}, without an answer; its traceback, if any, is "
                     "on stderr. A script that starts workers must guard its top level with "
-                    "`if __name__ == \"__main__\":` (workers import the main module)."
+                    '`if __name__ == "__main__":` (workers import the main module).'
                 )
         self.close()
         raise WorkerError(message + " All workers are closed; the next reset() starts new ones.")
