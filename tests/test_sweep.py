@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import fcntl
 import io
 import json
 import os
@@ -89,16 +90,18 @@ def test_killed_sweep_restarts_to_identical_results(tiny_sweep, tmp_path):
     output = tmp_path / "killed"
     command = [sys.executable, "-m", "sb3_meta.cli", "sweep", "tiny", "--output", str(output), "--no-report"]
     process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    # Kill the sweep (SIGKILL to the parent) once some run has a checkpoint but has not finished.
+    # Kill the sweep (SIGKILL to the parent) once some run is between checkpoints (of iteration 1 or 2 of 3).
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and process.poll() is None:
-        started = [p.parents[1] for p in output.glob("*/*/seed*/checkpoints/*.zip")]
-        if any(not (run_dir / FINISHED_FILE).exists() for run_dir in started):
+        if list(output.glob("*/*/seed*/checkpoints/maml_[12]_iterations.zip")):
             break
         time.sleep(0.01)
     assert process.poll() is None, "the sweep ended before it could be killed"
     os.kill(process.pid, signal.SIGKILL)
     process.wait()
+    for lock in output.glob("*/*/seed*/.lock"):  # the killed sweep's runs exit on their own within a second
+        with open(lock) as handle:
+            fcntl.flock(handle, fcntl.LOCK_EX)
     finished_before = len(list(output.glob(f"*/*/seed*/{FINISHED_FILE}")))
     assert finished_before < 8
     outcome = run_sweep(load_sweep_config("tiny"), output, workers=2, report=False, stream=io.StringIO())
@@ -113,6 +116,7 @@ def test_a_failing_run_is_logged_and_the_others_go_on(tmp_path, capsys):
     data = _tiny()
     data["distributions"] = data["distributions"][:1]
     data["samplers"] = ["uniform"]
+    data["report"] = {}
     config = _write(tmp_path / "two.yaml", data)
     output = tmp_path / "out"
     # A folder holding another run's config makes train_run refuse that run.

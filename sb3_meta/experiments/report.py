@@ -58,7 +58,7 @@ _METRICS = {"in_post_mean", "out_post_mean", "all_post_mean"}
 
 
 def _fail(source: str, key: str, message: str) -> ConfigError:
-    return ConfigError(f"{source}: report.{key}: {message}")
+    return ConfigError(source, f"report.{key}", message)
 
 
 def _is_number(value: Any) -> bool:

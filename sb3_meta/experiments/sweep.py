@@ -167,12 +167,14 @@ def resolve_config(name_or_path: str | pathlib.Path) -> pathlib.Path:
     if packaged.exists():
         return packaged
     raise ConfigError(
-        f"{name_or_path}: neither a config file nor a package experiment config (known: {', '.join(list_sweep_configs())})"
+        str(name_or_path),
+        "",
+        f"neither a config file nor a package experiment config (known: {', '.join(list_sweep_configs())})",
     )
 
 
 def _fail(source: str, key: str, message: str) -> ConfigError:
-    return ConfigError(f"{source}: {key}: {message}")
+    return ConfigError(source, key, message)
 
 
 def _check_label(source: str, key: str, label: Any) -> str:
@@ -362,16 +364,17 @@ def _iterations_done(run_dir: pathlib.Path, iterations: int) -> int:
     return min(max(rows, 0), iterations)
 
 
-def _watch_parent() -> None:
+def _exit_with_parent(parent_alive: Any) -> None:
     """
-    Exit when this process's parent is gone, so that no orphan run goes on writing into its folder after the sweep
-    was killed (a fork server's children lose their parent too, as the server exits with the sweep).
+    Exit when the sweep process is gone (killed), so that no orphan run goes on writing into its folder: the sweep
+    holds the only write end of ``parent_alive``, so reading it ends when the sweep dies. (Watching the parent pid
+    is not enough: a fork server's children have the server as parent, and it lives as long as they do.)
     """
-    parent = os.getppid()
-    while True:
-        if os.getppid() != parent:
-            os._exit(1)
-        time.sleep(0.2)
+    try:
+        parent_alive.recv()
+    except (EOFError, OSError):
+        pass
+    os._exit(1)
 
 
 def _lock_run_dir(run_dir: pathlib.Path, timeout: float = 30.0) -> Any:
@@ -397,7 +400,7 @@ def _lock_run_dir(run_dir: pathlib.Path, timeout: float = 30.0) -> Any:
             time.sleep(0.2)
 
 
-def execute_run(config: dict[str, Any], run_dir: str, threads: int, watch_parent: bool = False) -> dict[str, Any]:
+def execute_run(config: dict[str, Any], run_dir: str, threads: int, parent_alive: Any = None) -> dict[str, Any]:
     """
     Train one run in its folder (resuming or skipping it as ``train_run`` does), in the calling process; every
     error is caught, its traceback written to ``run_dir/error.log``.
@@ -405,11 +408,11 @@ def execute_run(config: dict[str, Any], run_dir: str, threads: int, watch_parent
     :param config: the run config as a dict (:meth:`RunConfig.to_dict`)
     :param run_dir: the run folder
     :param threads: torch threads of the run
-    :param watch_parent: exit as soon as the parent process dies (local pool workers)
+    :param parent_alive: the read end of a pipe whose write end the sweep holds: the process exits when it closes
     :return: ``{"status": "finished" | "skipped" | "failed", "seconds": ..., "error": ...}``
     """
-    if watch_parent:
-        threading.Thread(target=_watch_parent, daemon=True).start()
+    if parent_alive is not None:
+        threading.Thread(target=_exit_with_parent, args=(parent_alive,), daemon=True).start()
     import torch as th
 
     from sb3_meta.experiments.runner import train_run
@@ -439,8 +442,8 @@ def execute_run(config: dict[str, Any], run_dir: str, threads: int, watch_parent
     return {"status": "finished", "seconds": time.perf_counter() - start}
 
 
-def _pool_worker(config: dict[str, Any], run_dir: str, threads: int, result_path: str) -> None:
-    result = execute_run(config, run_dir, threads, watch_parent=True)
+def _pool_worker(config: dict[str, Any], run_dir: str, threads: int, result_path: str, parent_alive: Any) -> None:
+    result = execute_run(config, run_dir, threads, parent_alive=parent_alive)
     tmp = f"{result_path}.tmp"
     pathlib.Path(tmp).write_text(json.dumps(result))
     os.replace(tmp, result_path)
@@ -521,7 +524,7 @@ def _run_local(
     results_dir = output / ".sweep"
     results_dir.mkdir(parents=True, exist_ok=True)
     pending = list(runs)
-    active: dict[str, tuple[Any, pathlib.Path]] = {}
+    active: dict[str, tuple[Any, pathlib.Path, Any]] = {}
     results: dict[str, dict[str, Any]] = {}
     last_print = time.monotonic()
     while pending or active:
@@ -529,20 +532,23 @@ def _run_local(
             run = pending.pop(0)
             result_path = results_dir / (run.label.replace("/", "__") + ".json")
             result_path.unlink(missing_ok=True)
+            parent_alive, alive_writer = context.Pipe(duplex=False)
             process = context.Process(
                 target=_pool_worker,
-                args=(run.config.to_dict(), str(output / run.relative_dir), threads, str(result_path)),
+                args=(run.config.to_dict(), str(output / run.relative_dir), threads, str(result_path), parent_alive),
                 name=f"sweep-{run.label}",
             )
             process.start()
-            active[run.label] = (process, result_path)
+            parent_alive.close()
+            active[run.label] = (process, result_path, alive_writer)
             progress.running.add(run.label)
             progress.update()
         time.sleep(0.05)
-        for label, (process, result_path) in list(active.items()):
+        for label, (process, result_path, alive_writer) in list(active.items()):
             if process.is_alive():
                 continue
             process.join()
+            alive_writer.close()
             if result_path.exists():
                 result = json.loads(result_path.read_text())
             else:
