@@ -50,11 +50,24 @@ ERROR_FILE = "error.log"
 #: the outcome of every run of the latest sweep, in the sweep's folder
 STATUS_FILE = "sweep_status.json"
 
-#: measured seconds per meta-iteration of one run on one torch thread, per env (what ``--list`` estimates from)
+#: seconds per meta-iteration of one run on one torch thread, per env, and where the figure comes from (``--list``)
 SECONDS_PER_ITERATION: dict[str, tuple[float, str]] = {
     "sb3_meta/Navigation2D-v0": (
-        1.4,
-        "benchmarks/speed_iteration.py --threads 1: 20 tasks x 20 episodes x 100 steps, second order, 2-core machine",
+        4.5,
+        "Navigation2D: measured, benchmarks/speed_iteration.py --threads 1 (second order 4.48 s, with Meta-ADR 5.00 s), "
+        "on the 2 cores while other jobs ran (load average 5-7); README's idle 2-thread figure is 0.90 s",
+    ),
+    "sb3_meta/AntVelocity-v0": (
+        73.0,
+        "AntVelocity: lower bound, env steps only: 160,000 steps per iteration / 2,204 steps/s (README step cost)",
+    ),
+    "sb3_meta/AntNavigation-v0": (
+        56.0,
+        "AntNavigation: lower bound, env steps only: 160,000 steps per iteration / 2,873 steps/s (README step cost)",
+    ),
+    "sb3_meta/HumanoidDirection-v0": (
+        71.0,
+        "HumanoidDirection: lower bound, env steps only: 160,000 steps per iteration / 2,244 steps/s (README step cost)",
     ),
 }
 _LABEL = re.compile(r"[A-Za-z0-9][A-Za-z0-9._+-]*")
