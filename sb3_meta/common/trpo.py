@@ -78,6 +78,38 @@ def hessian_vector_product(loss_fn: Callable[[Params], th.Tensor], params: Param
     return product
 
 
+def conjugate_gradient(
+    matrix_vector_product: Callable[[th.Tensor], th.Tensor], b: th.Tensor, max_iter: int = 10, residual_tol: float = 1e-10
+) -> th.Tensor:
+    """
+    Conjugate gradient for ``A x = b`` (``A`` symmetric positive definite) started at ``x = 0``, as
+    pytorch-maml-rl's and rllab's TRPO. sb3-contrib's solver starts at ``1e-4 * randn``: that makes the TRPO
+    step a random function of the data (about 9% of its norm after 100 Navigation2D iterations) and breaks the
+    Galerkin identity ``x^T A x = x^T b`` that the step's scaling relies on; from zero both hold exactly.
+
+    :param matrix_vector_product: ``v -> A v``
+    :param b: right-hand side
+    :param max_iter: iterations (matrix-vector products)
+    :param residual_tol: stop once the squared residual norm is below this
+    :return: the approximate solution
+    """
+    x = th.zeros_like(b)
+    residual = b.clone()
+    direction = b.clone()
+    residual_norm = th.dot(residual, residual)
+    for _ in range(max_iter):
+        if residual_norm < residual_tol:
+            break
+        product = matrix_vector_product(direction)
+        alpha = residual_norm / th.dot(direction, product)
+        x += alpha * direction
+        residual -= alpha * product
+        new_residual_norm = th.dot(residual, residual)
+        direction = residual + (new_residual_norm / residual_norm) * direction
+        residual_norm = new_residual_norm
+    return x
+
+
 @dataclass(frozen=True)
 class LineSearchResult:
     """Outcome of :func:`backtracking_line_search`."""
