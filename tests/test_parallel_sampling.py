@@ -146,7 +146,17 @@ def _learn(n_workers: int) -> tuple[dict[str, th.Tensor], list[int]]:
     return {k: v.detach().clone() for k, v in model.policy.state_dict().items()}, pids
 
 
-def test_maml_same_parameters_with_one_and_two_workers_and_no_process_left():
+@pytest.fixture
+def deterministic_torch():
+    # Without it about one seeded MAML run in four ends with different parameters, with or without workers: some
+    # op of the inner/TRPO step rounds differently from run to run unless torch picks its deterministic kernels.
+    previous = th.are_deterministic_algorithms_enabled()
+    th.use_deterministic_algorithms(True)
+    yield
+    th.use_deterministic_algorithms(previous)
+
+
+def test_maml_same_parameters_with_one_and_two_workers_and_no_process_left(deterministic_torch):
     sequential, _ = _learn(1)
     parallel, pids = _learn(2)
     assert pids

@@ -154,7 +154,7 @@ def simulates_mujoco(env: gym.Env) -> bool:
     return type(getattr(env.unwrapped, "model", None)).__module__.startswith("mujoco")
 
 
-def measure_step_seconds(env: gym.Env, n_steps: int = 10, repeats: int = 3) -> float:
+def measure_step_seconds(env: gym.Env, n_steps: int = 5, repeats: int = 5) -> float:
     """
     Time ``env.step`` on a copy of ``env`` with random actions.
 
