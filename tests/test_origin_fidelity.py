@@ -66,9 +66,6 @@ def test_sb3_contribs_noisy_start_differs_from_the_reference():
     assert not np.allclose(noisy, reference_conjugate_gradient(a, b, 3), rtol=1e-6, atol=1e-9)
 
 
-@pytest.mark.xfail(
-    strict=True, reason="MAML._trpo_step calls sb3-contrib's conjugate_gradient_solver, not trpo.conjugate_gradient"
-)
 def test_trpo_step_is_a_function_of_the_data_only():
     """As in the reference, the meta-update does not depend on the model's random generator."""
     env = Navigation2DEnv(max_episode_steps=5)

@@ -9,7 +9,7 @@ import torch as th
 
 class TorchRNG:
     """
-    Holds the ``torch.Generator`` of action noise and CG initialisation, with ``state_dict`` /
+    Holds the ``torch.Generator`` of action noise and env-reset seeds, with ``state_dict`` /
     ``load_state_dict`` so that ``_get_torch_save_params`` saves it with the model.
 
     :param seed: initial seed; ``None`` draws one from the system

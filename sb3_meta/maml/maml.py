@@ -17,7 +17,6 @@ import gymnasium as gym
 import numpy as np
 import torch as th
 from gymnasium import spaces
-from sb3_contrib.common.utils import conjugate_gradient_solver
 from stable_baselines3.common import logger as sb3_logger
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList, ConvertCallback
@@ -41,6 +40,7 @@ from sb3_meta.common.random import TorchRNG
 from sb3_meta.common.returns import generalized_advantages, normalize_advantages
 from sb3_meta.common.trpo import (
     backtracking_line_search,
+    conjugate_gradient,
     flatten_params,
     gaussian_fisher_product,
     hessian_vector_product,
@@ -688,10 +688,8 @@ class MAML(BaseAlgorithm):
         gradient = flatten_params([meta_grads[name].sum(dim=0) for name in theta])
         hessian_vector_product = self._make_hessian_vector_product(inner_data, adapted, post, jacobians)
 
-        # sb3-contrib's CG starts from noise drawn from torch's global generator: draw it from ours instead.
-        with th.random.fork_rng(devices=[]):
-            th.manual_seed(self.rng.integers())
-            direction = conjugate_gradient_solver(hessian_vector_product, -gradient, max_iter=self.cg_max_steps)
+        # Started at zero as in the reference (sb3-contrib's solver starts from noise): the step depends on the data only.
+        direction = conjugate_gradient(hessian_vector_product, -gradient, max_iter=self.cg_max_steps)
         # CG's iterate satisfies d^T H d = d^T b (Galerkin condition), saving one Hessian-vector product.
         curvature = float(th.dot(direction, -gradient))
         old_loss = float(loss.detach())
