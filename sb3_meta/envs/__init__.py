@@ -1,6 +1,6 @@
 from sb3_meta.envs.navigation import BatchedNavigation2D, Navigation2DEnv
-from sb3_meta.envs.task_space import TaskEnv, check_task, check_tasks, get_task, get_task_env, is_task_env, set_task
 from sb3_meta.envs.subproc_task_vec_env import SubprocTaskVecEnv, WorkerError
+from sb3_meta.envs.task_space import TaskEnv, check_task, check_tasks, get_task, get_task_env, is_task_env, set_task
 from sb3_meta.envs.vec_task_env import SequentialTaskVecEnv, TaskVecEnv, find_horizon, make_task_vec_env
 
 __all__ = [

@@ -201,7 +201,7 @@ class SubprocTaskVecEnv(TaskVecEnv):
         answers: dict[int, Any] = {}
         started = time.monotonic()
         while pending:
-            waiting_for = [*pending, *(worker.process.sentinel for worker in pending.values())]
+            waiting_for: list[Any] = [*pending, *(worker.process.sentinel for worker in pending.values())]
             ready = set(wait(waiting_for, timeout=_POLL_S))
             for conn, worker in list(pending.items()):
                 # A worker that died has a ready sentinel; read its pipe first in case it answered before.

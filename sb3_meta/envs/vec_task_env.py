@@ -220,7 +220,7 @@ def make_task_vec_env(
     if vec_env_cls is not None:
         if n_workers is not None and issubclass(vec_env_cls, SubprocTaskVecEnv):
             kwargs.setdefault("n_workers", n_workers)
-        return vec_env_cls(env, horizon, **kwargs)
+        return vec_env_cls(env, horizon, **kwargs)  # type: ignore[call-arg]  # the documented constructor signature
     current = env
     transparent = True
     while isinstance(current, gym.Wrapper):
