@@ -180,8 +180,11 @@ class RunConfig:
         """:return: a new, untrained instance of the run's sampler."""
         return sampler_factories()[self.sampler](**copy.deepcopy(self.sampler_kwargs))
 
-    def make_model(self, device: str = "cpu", tensorboard_log: str | None = None) -> MAML:
-        """:return: a new MAML model of this run."""
+    def make_model(self, device: str = "cpu", tensorboard_log: str | None = None, n_workers: int | None = None) -> MAML:
+        """
+        :param n_workers: collection worker processes when the config does not set them (results do not depend on it)
+        :return: a new MAML model of this run
+        """
         return MAML(
             "MlpPolicy",
             self.make_env(),
@@ -189,7 +192,7 @@ class RunConfig:
             seed=self.seed,
             device=device,
             tensorboard_log=tensorboard_log,
-            **_maml_objects(self.maml_kwargs),
+            **{"n_workers": n_workers, **_maml_objects(self.maml_kwargs)},
         )
 
     def to_dict(self) -> dict[str, Any]:

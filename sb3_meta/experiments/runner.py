@@ -97,6 +97,7 @@ def train_run(
     print_freq: int = 10,
     tensorboard: bool = False,
     device: str = "cpu",
+    n_workers: int | None = None,
 ) -> dict[str, Any]:
     """
     Train the run of ``config`` into ``run_dir``, resuming from the folder's last checkpoint if it has one; seeded
@@ -109,6 +110,8 @@ def train_run(
     :param print_freq: iterations between lines at ``verbose=1``
     :param tensorboard: also log to ``run_dir/tensorboard``
     :param device: torch device
+    :param n_workers: collection worker processes when the config does not set them (``None``: automatic); seeded
+        results are the same for any number, so a sweep sets it to its share of the cores
     :return: the run summary (also in ``summary.json``): final training returns, evaluation summary, files, times
     """
     run_dir = pathlib.Path(run_dir)
@@ -120,10 +123,11 @@ def train_run(
     start = time.perf_counter()
     checkpoints = list_checkpoints(run_dir / "checkpoints", CHECKPOINT_PREFIX)
     tensorboard_log = str(run_dir / "tensorboard") if tensorboard else None
+    n_workers = config.maml_kwargs.get("n_workers", n_workers)
     if checkpoints:
-        model = MAML.load(checkpoints[-1], env=config.make_env(), device=device)
+        model = MAML.load(checkpoints[-1], env=config.make_env(), device=device, n_workers=n_workers)
     else:
-        model = config.make_model(device=device, tensorboard_log=tensorboard_log)
+        model = config.make_model(device=device, tensorboard_log=tensorboard_log, n_workers=n_workers)
     resumed_from = model.num_iterations
     run_dir.mkdir(parents=True, exist_ok=True)
     _write_json(run_dir / "config.json", config.to_dict())

@@ -441,7 +441,8 @@ def execute_run(config: dict[str, Any], run_dir: str, threads: int, parent_alive
         try:
             if (path / FINISHED_FILE).exists():  # finished by another sweep while we waited for the lock
                 return {"status": "skipped", "seconds": 0.0}
-            train_run(RunConfig.from_dict(config, source=str(path / "config.json")), path)
+            # The run's share of the cores steps its sub-envs too (1: in its own process, no oversubscription).
+            train_run(RunConfig.from_dict(config, source=str(path / "config.json")), path, n_workers=threads)
         finally:
             if lock is not None:
                 lock.close()
