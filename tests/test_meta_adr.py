@@ -60,7 +60,8 @@ def _deterministic(svpg, direction):
 
 
 def test_task_mdp_normalises_steps_clips_and_resets_at_the_horizon():
-    svpg = SVPG(2, 2, rollout_length=3, horizon=4, max_step_length=0.05, seed=0)
+    svpg = SVPG.adr_defaults(2, 2, rollout_length=3, horizon=4, max_step_length=0.05, seed=0)
+    assert svpg.action_type == "continuous" and svpg.lr == 3e-4 and svpg.gamma == 0.99 and svpg.baseline == "critic"
     _deterministic(svpg, [3.0, 4.0])
     svpg.states[:] = [[0.5, 0.5], [0.99, 0.5]]
     proposals = svpg.propose()
@@ -77,12 +78,56 @@ def test_task_mdp_normalises_steps_clips_and_resets_at_the_horizon():
 
 
 def test_particle_stuck_on_a_bound_is_reset():
-    svpg = SVPG(2, 2, rollout_length=1, seed=0)
+    svpg = SVPG.adr_defaults(2, 2, rollout_length=1, seed=0)
     _deterministic(svpg, [1.0, 1.0])
     svpg.states[:] = [[1.0, 1.0], [0.2, 0.2]]
     proposals = svpg.propose()
     np.testing.assert_allclose(proposals[0], [1.0, 1.0])
     assert not np.allclose(svpg.states[0], [1.0, 1.0]) and svpg.episode_steps[0] == 0
+
+
+def _always(svpg, up):
+    """Make every discrete particle choose ``up`` (booleans per dimension) with certainty."""
+    with th.no_grad():
+        for actor in svpg.actors:
+            for param in actor.logits.parameters():
+                param.zero_()
+            actor.logits[-1].bias.copy_(th.where(th.as_tensor(up), 50.0, -50.0))
+
+
+def test_discrete_task_mdp_steps_each_dimension_up_or_down_and_clips():
+    svpg = SVPG(2, 2, rollout_length=2, max_step_length=0.05, seed=0)
+    assert svpg.action_type == "discrete" and svpg.baseline == "previous_reward"
+    _always(svpg, [True, False])
+    svpg.states[:] = [[0.5, 0.5], [0.99, 0.02]]
+    proposals = svpg.propose()
+    np.testing.assert_allclose(proposals[:2], [[0.55, 0.45], [0.6, 0.4]])
+    np.testing.assert_allclose(proposals[2:], [[1.0, 0.0], [1.0, 0.0]])  # clipped; the second step is stuck: reset
+    assert svpg.episode_steps[1] == 0 and svpg._rollout[1]["dones"].tolist() == [False, True]
+
+
+def test_previous_reward_baseline_credits_each_step_with_its_change_of_reward():
+    svpg = SVPG(2, 1, rollout_length=3, normalize_advantage=False, seed=0)
+    svpg.states[:] = 0.5  # no bound within reach: no reset
+    svpg.propose()
+    advantages, _ = svpg._critic_step(np.array([1.0, 3.0, 2.0, 5.0, 5.0, 4.0], dtype=np.float32))
+    # First states have no reward yet (advantage 0); then r_t - r_{t-1}.
+    th.testing.assert_close(advantages[0], th.tensor([0.0, 2.0, -1.0]))
+    th.testing.assert_close(advantages[1], th.tensor([0.0, 0.0, -1.0]))
+    np.testing.assert_allclose(svpg.state_rewards, [2.0, 4.0])
+    svpg.propose([1, 1])
+    advantages, _ = svpg._critic_step(np.array([2.5, 3.0], dtype=np.float32))
+    th.testing.assert_close(th.cat(advantages), th.tensor([0.5, -1.0]))
+
+
+def test_adr_defaults_presets_keep_the_adr_configuration():
+    sampler = MetaADR.adr_defaults(n_particles=4, svpg_lr=1e-3)
+    assert sampler.n_particles == 4 and sampler.svpg_lr == 1e-3
+    assert (sampler.horizon, sampler.temperature, sampler.svpg_gamma, sampler.action_type) == (25, 10.0, 0.99, "continuous")
+    sampler.bind(small_env().task_space)
+    sampler.seed(0)
+    assert sampler.svpg.baseline == "critic" and sampler.svpg.hidden_sizes == (100, 100)
+    assert MetaADR().action_type == "discrete" and SVPG(2, 1).action_type == "discrete"
 
 
 def test_toy_curriculum_finds_the_best_task_and_keeps_particles_distinct():
@@ -116,7 +161,7 @@ def test_discriminator_separates_different_transitions_and_not_identical_ones():
 
 
 def test_proposals_cover_exactly_the_requested_tasks():
-    sampler = MetaADR(n_particles=10, rollout_length=5)
+    sampler = MetaADR.adr_defaults(n_particles=10, rollout_length=5)  # continuous steps: no proposal repeats
     sampler.bind(small_env().task_space)
     sampler.seed(0)
     assert sampler.steps_per_particle(20) == [2] * 10

@@ -5,13 +5,13 @@ from __future__ import annotations
 import copy
 import warnings
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
 from sb3_meta.samplers.base import TaskSampler
 from sb3_meta.samplers.discriminator import TransitionDiscriminator
-from sb3_meta.samplers.svpg import SVPG, check_svpg_arguments
+from sb3_meta.samplers.svpg import SVPG, check_svpg_arguments, check_svpg_options
 
 if TYPE_CHECKING:
     from sb3_meta.common.episodes import EpisodeBatch
@@ -30,6 +30,13 @@ class MetaADR(TaskSampler):
     proposal is evaluated on ``n // P`` or one more tasks (several episode batches per proposal), its reward being
     their mean. Nothing is dropped.
 
+    Particles: the defaults are this package's configuration (see :class:`~sb3_meta.samplers.svpg.SVPG`), chosen
+    on the teacher benchmark (``benchmarks/teacher.py``): one up/down choice of 0.1 per dimension, each step credited
+    with the change of reward it brought, advantages normalised, Adam at 1e-2, (32, 32) networks, horizon 200.
+    :meth:`adr_defaults` builds the ADR code's configuration (:attr:`ADR_DEFAULTS`: Gaussian unit-length steps of
+    0.05, A2C with ``gamma=0.99``, lr 3e-4, (100, 100) networks, temperature 10, horizon 25), whose particles learn
+    little in a run of a few hundred meta-iterations.
+
     Paper: https://arxiv.org/abs/2002.07956
     Code: SVPG and discriminator after https://github.com/montrealrobotics/active-domainrand (with its Stein-update
     and minibatch bugs fixed, see :mod:`sb3_meta.samplers.svpg` and :mod:`sb3_meta.samplers.discriminator`)
@@ -42,6 +49,12 @@ class MetaADR(TaskSampler):
     :param svpg_lr: Adam learning rate of the particles
     :param svpg_gamma: discount factor of the task MDP
     :param hidden_sizes: hidden layers of the particles' actors and critics
+    :param action_type: ``"discrete"`` (``+-max_step_length`` per dimension) or ``"continuous"`` (ADR's Gaussian
+        unit-length steps)
+    :param svpg_critic_lr: Adam learning rate of the particles' critics (``None``: ``svpg_lr``)
+    :param normalize_advantage: normalise the advantages over all particles' steps
+    :param svpg_baseline: ``"previous_reward"`` (advantage = change of reward along the step) or ``"critic"`` (A2C)
+    :param svpg_epochs: Stein steps of the particles per meta-iteration, on the same rollout
     :param discriminator_hidden_sizes: hidden layers of the discriminator
     :param discriminator_lr: Adam learning rate of the discriminator
     :param discriminator_batch_size: transitions per class in a discriminator minibatch
@@ -51,16 +64,37 @@ class MetaADR(TaskSampler):
     :param high: upper bound, likewise
     """
 
+    #: the particles' configuration in the ADR code (https://github.com/montrealrobotics/active-domainrand)
+    ADR_DEFAULTS: ClassVar[dict[str, Any]] = {
+        "rollout_length": 5,
+        "horizon": 25,
+        "max_step_length": 0.05,
+        "temperature": 10.0,
+        "svpg_lr": 3e-4,
+        "svpg_gamma": 0.99,
+        "hidden_sizes": (100, 100),
+        "action_type": "continuous",
+        "svpg_critic_lr": None,
+        "normalize_advantage": False,
+        "svpg_baseline": "critic",
+        "svpg_epochs": 1,
+    }
+
     def __init__(
         self,
         n_particles: int = 10,
         rollout_length: int = 5,
-        horizon: int = 25,
-        max_step_length: float = 0.05,
+        horizon: int = 200,
+        max_step_length: float = 0.1,
         temperature: float = 10.0,
-        svpg_lr: float = 3e-4,
-        svpg_gamma: float = 0.99,
-        hidden_sizes: Sequence[int] = (100, 100),
+        svpg_lr: float = 1e-2,
+        svpg_gamma: float = 0.0,
+        hidden_sizes: Sequence[int] = (32, 32),
+        action_type: str = "discrete",
+        svpg_critic_lr: float | None = None,
+        normalize_advantage: bool = True,
+        svpg_baseline: str = "previous_reward",
+        svpg_epochs: int = 1,
         discriminator_hidden_sizes: Sequence[int] = (128, 128),
         discriminator_lr: float = 3e-3,
         discriminator_batch_size: int = 320,
@@ -71,6 +105,7 @@ class MetaADR(TaskSampler):
     ) -> None:
         super().__init__(low, high)
         check_svpg_arguments(n_particles, rollout_length, horizon, max_step_length, temperature, svpg_lr, svpg_gamma)
+        check_svpg_options(action_type, svpg_critic_lr, svpg_baseline, svpg_epochs)
         if not (np.isfinite(discriminator_lr) and discriminator_lr > 0):
             raise ValueError(f"discriminator_lr must be a finite number > 0, got {discriminator_lr!r}.")
         if discriminator_batch_size < 1 or discriminator_updates < 1:
@@ -88,6 +123,11 @@ class MetaADR(TaskSampler):
         self.svpg_lr = svpg_lr
         self.svpg_gamma = svpg_gamma
         self.hidden_sizes = tuple(hidden_sizes)
+        self.action_type = action_type
+        self.svpg_critic_lr = svpg_critic_lr
+        self.normalize_advantage = normalize_advantage
+        self.svpg_baseline = svpg_baseline
+        self.svpg_epochs = svpg_epochs
         self.discriminator_hidden_sizes = tuple(discriminator_hidden_sizes)
         self.discriminator_lr = discriminator_lr
         self.discriminator_batch_size = discriminator_batch_size
@@ -100,6 +140,12 @@ class MetaADR(TaskSampler):
         self.history: list[np.ndarray] = []
         self._assignment: np.ndarray | None = None
         self._n_proposals = 0
+
+    @classmethod
+    def adr_defaults(cls, **overrides: Any) -> MetaADR:
+        """:return: a MetaADR whose particles have the ADR code's configuration (:attr:`ADR_DEFAULTS`), updated with
+        ``overrides`` (any constructor argument)."""
+        return cls(**{**cls.ADR_DEFAULTS, **overrides})
 
     def _setup(self) -> None:
         assert self.task_space is not None
@@ -119,6 +165,11 @@ class MetaADR(TaskSampler):
             lr=self.svpg_lr,
             gamma=self.svpg_gamma,
             hidden_sizes=self.hidden_sizes,
+            action_type=self.action_type,
+            critic_lr=self.svpg_critic_lr,
+            normalize_advantage=self.normalize_advantage,
+            baseline=self.svpg_baseline,
+            n_epochs=self.svpg_epochs,
             seed=int(self.rng.integers(2**31 - 1)),
         )
         self.discriminator = None

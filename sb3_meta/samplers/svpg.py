@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import torch as th
@@ -52,22 +52,34 @@ def rbf_kernel(points: th.Tensor, bandwidth: float | None = None) -> tuple[th.Te
     return th.exp(-squared / h), h
 
 
-def stein_direction(points: th.Tensor, gradients: th.Tensor, temperature: float, bandwidth: float | None = None) -> th.Tensor:
+def stein_terms(
+    points: th.Tensor, gradients: th.Tensor, temperature: float, bandwidth: float | None = None
+) -> tuple[th.Tensor, th.Tensor]:
     """
-    Stein variational ascent direction (Liu et al., 2017):
+    The two terms of the Stein variational ascent direction (Liu et al., 2017),
     ``phi_i = (1/n) sum_j [K_ij g_j / temperature + grad_{x_j} K(x_j, x_i)]``, with
     ``grad_{x_j} K(x_j, x_i) = (2 / h) K_ij (x_i - x_j)``, the term that pushes particles apart.
 
     :param points: ``[n, p]`` particle parameters
     :param gradients: ``[n, p]`` gradients of each particle's objective (ascent)
     :param temperature: ``alpha``; larger values weigh the repulsion more
-    :return: ``[n, p]`` directions to add to the parameters (times a step size)
+    :return: ``[n, p]`` driving term ``(1/n) sum_j K_ij g_j / temperature`` and ``[n, p]`` repulsive term
     """
     kernel, h = rbf_kernel(points, bandwidth)
     n = points.shape[0]
     driving = kernel @ gradients / temperature
     repulsive = (2.0 / h) * (kernel.sum(dim=1, keepdim=True) * points - kernel @ points)
-    return (driving + repulsive) / n
+    return driving / n, repulsive / n
+
+
+def stein_direction(points: th.Tensor, gradients: th.Tensor, temperature: float, bandwidth: float | None = None) -> th.Tensor:
+    """
+    Stein variational ascent direction: the sum of the two :func:`stein_terms`.
+
+    :return: ``[n, p]`` directions to add to the parameters (times a step size)
+    """
+    driving, repulsive = stein_terms(points, gradients, temperature, bandwidth)
+    return driving + repulsive
 
 
 def _mlp(in_dim: int, out_dim: int, hidden_sizes: Sequence[int]) -> nn.Sequential:
@@ -90,37 +102,104 @@ class ParticleActor(nn.Module):
     def distribution(self, states: th.Tensor) -> th.distributions.Normal:
         return th.distributions.Normal(self.mean(states), self.log_std.exp())
 
+    def sample(self, state: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """:return: an action for one state, its noise drawn from ``rng``."""
+        with th.no_grad():
+            mean = self.mean(th.as_tensor(state, dtype=th.float32)).numpy()
+            std = self.log_std.exp().numpy()
+        return mean + std * rng.standard_normal(mean.shape[-1])
+
+
+class DiscreteParticleActor(nn.Module):
+    """One up/down choice per task dimension: independent ``Bernoulli(sigmoid(MLP(x)))``, 1 meaning up."""
+
+    def __init__(self, task_dim: int, hidden_sizes: Sequence[int]) -> None:
+        super().__init__()
+        self.logits = _mlp(task_dim, task_dim, hidden_sizes)
+
+    def distribution(self, states: th.Tensor) -> th.distributions.Bernoulli:
+        return th.distributions.Bernoulli(logits=self.logits(states))
+
+    def sample(self, state: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """:return: ``0.0`` (down) or ``1.0`` (up) per dimension, drawn with ``rng``."""
+        with th.no_grad():
+            up = th.sigmoid(self.logits(th.as_tensor(state, dtype=th.float32))).numpy()
+        return (rng.uniform(size=up.shape) < up).astype(np.float64)
+
 
 class SVPG:
     """
     ``n_particles`` actor-critic particles in the task MDP, updated with the Stein variational policy gradient.
 
+    The defaults are this package's configuration, chosen on the teacher benchmark (``benchmarks/teacher.py``,
+    README "What the Meta-ADR curriculum learns"): one up/down choice of ``0.1`` per dimension, a myopic return
+    (``gamma=0``) compared with the reward of the state the step started from (``baseline="previous_reward"``:
+    each step is credited with the change of reward it brought, with no critic to lag behind), advantages
+    normalised over all particles' steps (the reward's scale then does not matter), Adam at 1e-2, small (32, 32)
+    networks, episodes of 200 steps, temperature 10. :meth:`adr_defaults` builds the configuration of the ADR code
+    (:attr:`ADR_DEFAULTS`: Gaussian unit-length directions of 0.05, ``gamma=0.99`` with a bootstrapped critic,
+    lr 3e-4, (100, 100) networks, temperature 10, horizon 25), under which the particles learn little in a few
+    hundred updates.
+
     :param n_particles: number of particles (at least 2, for the kernel to mean anything)
     :param task_dim: dimension of the task box
     :param rollout_length: steps each particle takes per :meth:`propose` by default
     :param horizon: steps after which a particle's episode ends and its state is reset to ``U[0, 1]^d``
-    :param max_step_length: length of a step in normalised task units
+    :param max_step_length: length of a step in normalised task units (per dimension for discrete actions)
     :param temperature: SVPG temperature ``alpha`` (the weight of the repulsion relative to the policy gradient)
-    :param lr: Adam learning rate of actors and critics
+    :param lr: Adam learning rate of the actors
     :param gamma: discount factor of the task MDP
     :param hidden_sizes: hidden layers of actors and critics (tanh)
+    :param action_type: ``"discrete"``: each dimension steps ``+-max_step_length`` (a Bernoulli choice each);
+        ``"continuous"``: a Gaussian action (log-std a free parameter starting at 0), normalised to unit length for
+        ``d > 1`` and clipped to ``[-1, 1]`` for ``d = 1``, times ``max_step_length`` (the ADR code)
+    :param critic_lr: Adam learning rate of the critics (``None``: ``lr``)
+    :param normalize_advantage: divide the advantages of all particles' steps by their standard deviation and
+        centre them, before the policy gradient
+    :param baseline: what the return of a step is compared with: ``"critic"``, the particle's critic ``V(x_t)``
+        (A2C, the ADR code); ``"previous_reward"``, the reward of the state the step started from (the particle's
+        previous proposal), so that the advantage is the measured change of reward along the step; a step from a
+        state with no reward yet (the first state, or one after a reset) then gets advantage 0
+    :param n_epochs: Stein steps of the actors on each rollout (the advantages computed once, before the first)
     :param seed: seed of initialisation, action noise and resets
     """
+
+    #: the configuration of the ADR code (https://github.com/montrealrobotics/active-domainrand)
+    ADR_DEFAULTS: ClassVar[dict[str, Any]] = {
+        "rollout_length": 5,
+        "horizon": 25,
+        "max_step_length": 0.05,
+        "temperature": 10.0,
+        "lr": 3e-4,
+        "gamma": 0.99,
+        "hidden_sizes": (100, 100),
+        "action_type": "continuous",
+        "critic_lr": None,
+        "normalize_advantage": False,
+        "baseline": "critic",
+        "n_epochs": 1,
+    }
 
     def __init__(
         self,
         n_particles: int,
         task_dim: int,
         rollout_length: int = 5,
-        horizon: int = 25,
-        max_step_length: float = 0.05,
+        horizon: int = 200,
+        max_step_length: float = 0.1,
         temperature: float = 10.0,
-        lr: float = 3e-4,
-        gamma: float = 0.99,
-        hidden_sizes: Sequence[int] = (100, 100),
+        lr: float = 1e-2,
+        gamma: float = 0.0,
+        hidden_sizes: Sequence[int] = (32, 32),
+        action_type: str = "discrete",
+        critic_lr: float | None = None,
+        normalize_advantage: bool = True,
+        baseline: str = "previous_reward",
+        n_epochs: int = 1,
         seed: int | None = None,
     ) -> None:
         check_svpg_arguments(n_particles, rollout_length, horizon, max_step_length, temperature, lr, gamma)
+        check_svpg_options(action_type, critic_lr, baseline, n_epochs)
         if task_dim < 1:
             raise ValueError(f"task_dim must be at least 1, got {task_dim}.")
         self.n_particles = n_particles
@@ -132,26 +211,44 @@ class SVPG:
         self.lr = lr
         self.gamma = gamma
         self.hidden_sizes = tuple(hidden_sizes)
+        self.action_type = action_type
+        self.critic_lr = lr if critic_lr is None else critic_lr
+        self.normalize_advantage = normalize_advantage
+        self.baseline = baseline
+        self.n_epochs = n_epochs
         self.rng = np.random.default_rng(seed)
         self._build(int(self.rng.integers(2**31 - 1)))
         self.states = self.rng.uniform(size=(n_particles, task_dim))
         self.episode_steps = np.zeros(n_particles, dtype=np.int64)
         self._rollout: list[dict[str, np.ndarray]] | None = None
+        #: reward of each particle's current state (its last proposal), NaN when unknown (a fresh or reset state)
+        self.state_rewards = np.full(n_particles, np.nan)
+
+    @classmethod
+    def adr_defaults(cls, n_particles: int, task_dim: int, **overrides: Any) -> SVPG:
+        """:return: an SVPG with the ADR code's configuration (:attr:`ADR_DEFAULTS`), updated with ``overrides``."""
+        return cls(n_particles, task_dim, **{**cls.ADR_DEFAULTS, **overrides})
 
     def _build(self, torch_seed: int) -> None:
+        actor_class = DiscreteParticleActor if self.action_type == "discrete" else ParticleActor
         with th.random.fork_rng(devices=[]):
             th.manual_seed(torch_seed)
-            self.actors = nn.ModuleList(ParticleActor(self.task_dim, self.hidden_sizes) for _ in range(self.n_particles))
+            self.actors = nn.ModuleList(actor_class(self.task_dim, self.hidden_sizes) for _ in range(self.n_particles))
             self.critics = nn.ModuleList(_mlp(self.task_dim, 1, self.hidden_sizes) for _ in range(self.n_particles))
         self.actor_optimizer = th.optim.Adam(self.actors.parameters(), lr=self.lr, foreach=True)
-        self.critic_optimizer = th.optim.Adam(self.critics.parameters(), lr=self.lr, foreach=True)
+        self.critic_optimizer = th.optim.Adam(self.critics.parameters(), lr=self.critic_lr, foreach=True)
 
-    def actor(self, index: int) -> ParticleActor:
+    def actor(self, index: int) -> ParticleActor | DiscreteParticleActor:
         """:return: particle ``index``'s actor."""
         return self.actors[index]  # type: ignore[return-value]
 
     def _step_direction(self, actions: np.ndarray) -> np.ndarray:
-        """Unit-length steps for ``d > 1`` (as ADR); for ``d = 1`` the action is clipped to ``[-1, 1]``."""
+        """
+        Discrete: ``+-1`` per dimension. Continuous: unit-length steps for ``d > 1`` (as ADR); for ``d = 1`` the
+        action is clipped to ``[-1, 1]``.
+        """
+        if self.action_type == "discrete":
+            return 2.0 * actions - 1.0
         if self.task_dim == 1:
             return np.clip(actions, -1.0, 1.0)
         norms = np.linalg.norm(actions, axis=-1, keepdims=True)
@@ -173,10 +270,7 @@ class SVPG:
             states, actions, dones = [], [], []
             for _ in range(n_steps):
                 state = self.states[index].copy()
-                with th.no_grad():
-                    mean = actor.mean(th.as_tensor(state, dtype=th.float32)).numpy()
-                    std = actor.log_std.exp().numpy()
-                action = mean + std * self.rng.standard_normal(self.task_dim)
+                action = actor.sample(state, self.rng)
                 new_state = np.clip(state + self.max_step_length * self._step_direction(action), 0.0, 1.0)
                 self.episode_steps[index] += 1
                 stuck = np.allclose(new_state, state)
@@ -204,7 +298,9 @@ class SVPG:
         A2C critic step per particle, then the Stein variational step of all actors.
 
         :param rewards: one reward per proposal of the last :meth:`propose`, in its order
-        :return: statistics (actor parameter spread, mean critic loss)
+        :return: statistics: ``parameter_spread`` (mean distance between the actors' parameter vectors),
+            ``critic_loss`` (mean over particles), ``driving_to_repulsion`` (norm of the Stein direction's
+            policy-gradient term over that of its repulsive term)
         """
         if self._rollout is None:
             raise RuntimeError("SVPG.update needs a propose() first.")
@@ -212,48 +308,88 @@ class SVPG:
         expected = sum(len(r["dones"]) for r in self._rollout)
         if rewards.shape[0] != expected:
             raise ValueError(f"SVPG.update expects {expected} rewards (one per proposal), got {rewards.shape[0]}.")
-        gradients, critic_losses, offset = [], [], 0
-        self.critic_optimizer.zero_grad()
+        advantages, critic_losses = self._critic_step(rewards)
+        if self.normalize_advantage:
+            steps = th.cat(advantages)
+            if steps.numel() > 1:
+                # Centred on all particles' steps, so a particle is pushed toward its better-than-average moves.
+                advantages = [(a - steps.mean()) / (steps.std() + 1e-8) for a in advantages]
+        spread = float(pairwise_squared_distances(self._actor_points()).sqrt().mean())
+        ratios = [self._stein_step(advantages) for _ in range(self.n_epochs)]
+        self._rollout = None
+        return {
+            "parameter_spread": spread,
+            "critic_loss": float(np.mean(critic_losses)) if critic_losses else 0.0,
+            "driving_to_repulsion": float(np.mean(ratios)),
+        }
+
+    def _actor_points(self) -> th.Tensor:
+        """:return: ``[n_particles, p]`` the actors' parameter vectors."""
+        return th.stack([parameters_to_vector(actor.parameters()).detach() for actor in self.actors])
+
+    def _stein_step(self, advantages: list[th.Tensor]) -> float:
+        """
+        One Adam step of all actors along the Stein direction of the policy gradients of the last rollout.
+
+        :return: norm of the direction's driving term over that of its repulsive term
+        """
+        assert self._rollout is not None
+        gradients = []
         for index, rollout in enumerate(self._rollout):
-            n_steps = len(rollout["dones"])
-            particle_rewards = th.as_tensor(rewards[offset : offset + n_steps])
-            offset += n_steps
             actor = self.actor(index)
-            if n_steps == 0:
+            if len(rollout["dones"]) == 0:
                 gradients.append(th.zeros_like(parameters_to_vector(actor.parameters())))
                 continue
-            states = th.as_tensor(rollout["states"])
-            values = self.critics[index](states).squeeze(-1)
-            with th.no_grad():
-                bootstrap = self.critics[index](th.as_tensor(rollout["next_state"])).squeeze(-1)
-            returns = discounted_returns_with_bootstrap(
-                particle_rewards, th.as_tensor(rollout["dones"]), bootstrap, self.gamma
-            )
-            advantages = returns - values
-            critic_loss = 0.5 * advantages.pow(2).mean()
-            critic_loss.backward()
-            critic_losses.append(float(critic_loss.detach()))
-            log_probs = actor.distribution(states).log_prob(th.as_tensor(rollout["actions"])).sum(-1)
-            objective = (log_probs * advantages.detach()).sum()
-            actor_grads = th.autograd.grad(objective, list(actor.parameters()))
-            gradients.append(parameters_to_vector(actor_grads))
-        self.critic_optimizer.step()
-
-        points = th.stack([parameters_to_vector(actor.parameters()).detach() for actor in self.actors])
-        direction = stein_direction(points, th.stack(gradients), self.temperature)
+            log_probs = actor.distribution(th.as_tensor(rollout["states"])).log_prob(th.as_tensor(rollout["actions"])).sum(-1)
+            objective = (log_probs * advantages[index]).sum()
+            gradients.append(parameters_to_vector(th.autograd.grad(objective, list(actor.parameters()))))
+        driving, repulsive = stein_terms(self._actor_points(), th.stack(gradients), self.temperature)
         self.actor_optimizer.zero_grad()
-        for particle, particle_direction in zip(self.actors, direction):
+        for particle, particle_direction in zip(self.actors, driving + repulsive):
             # Adam minimises: the gradient it takes is minus the ascent direction.
             grads = [th.empty_like(p) for p in particle.parameters()]
             vector_to_parameters(-particle_direction, grads)  # type: ignore[arg-type]
             for param, grad in zip(particle.parameters(), grads):
                 param.grad = grad
         self.actor_optimizer.step()
-        self._rollout = None
-        return {
-            "parameter_spread": float(pairwise_squared_distances(points).sqrt().mean()),
-            "critic_loss": float(np.mean(critic_losses)) if critic_losses else 0.0,
-        }
+        return float(driving.norm() / max(float(repulsive.norm()), 1e-12))
+
+    def _critic_step(self, rewards: np.ndarray) -> tuple[list[th.Tensor], list[float]]:
+        """
+        One Adam step of every critic on ``0.5 (R_t - V(x_t))^2``; records the reward of each particle's state.
+
+        :return: the advantages of each particle's steps, ``R_t - V(x_t)`` (before the critic step) or ``R_t`` less
+            the previous reward (see ``baseline``), detached; and the critic losses
+        """
+        assert self._rollout is not None
+        advantages, critic_losses, offset = [], [], 0
+        self.critic_optimizer.zero_grad()
+        for index, rollout in enumerate(self._rollout):
+            n_steps = len(rollout["dones"])
+            particle_rewards = th.as_tensor(rewards[offset : offset + n_steps])
+            offset += n_steps
+            if n_steps == 0:
+                advantages.append(th.zeros(0))
+                continue
+            values = self.critics[index](th.as_tensor(rollout["states"])).squeeze(-1)
+            with th.no_grad():
+                bootstrap = self.critics[index](th.as_tensor(rollout["next_state"])).squeeze(-1)
+            returns = discounted_returns_with_bootstrap(
+                particle_rewards, th.as_tensor(rollout["dones"]), bootstrap, self.gamma
+            )
+            critic_loss = 0.5 * (returns - values).pow(2).mean()
+            critic_loss.backward()
+            critic_losses.append(float(critic_loss.detach()))
+            if self.baseline == "critic":
+                advantages.append((returns - values).detach())
+            else:
+                # Step t starts from proposal t - 1 unless that one ended the episode (the state was then reset).
+                previous = th.cat([th.tensor([self.state_rewards[index]], dtype=th.float32), particle_rewards[:-1]])
+                previous[1:][th.as_tensor(rollout["dones"][:-1])] = float("nan")
+                advantages.append(th.nan_to_num(returns.detach() - previous, nan=0.0))
+            self.state_rewards[index] = np.nan if rollout["dones"][-1] else float(particle_rewards[-1])
+        self.critic_optimizer.step()
+        return advantages, critic_losses
 
     def __getstate__(self) -> dict[str, Any]:
         # Networks and optimisers travel as state dicts (MAML's _get_torch_save_params); rebuilt on unpickling.
@@ -281,6 +417,18 @@ def discounted_returns_with_bootstrap(rewards: th.Tensor, dones: th.Tensor, boot
         running = rewards[t] + gamma * (1.0 - dones[t].float()) * running
         returns[t] = running
     return returns
+
+
+def check_svpg_options(action_type: str, critic_lr: float | None, baseline: str, n_epochs: int) -> None:
+    """Raise ``ValueError`` naming a bad ``action_type``, ``critic_lr``, ``baseline`` or ``n_epochs``."""
+    if isinstance(n_epochs, bool) or not isinstance(n_epochs, (int, np.integer)) or n_epochs < 1:
+        raise ValueError(f"n_epochs must be an integer >= 1, got {n_epochs!r}.")
+    if baseline not in ("critic", "previous_reward"):
+        raise ValueError(f"baseline must be 'critic' or 'previous_reward', got {baseline!r}.")
+    if action_type not in ("discrete", "continuous"):
+        raise ValueError(f"action_type must be 'discrete' or 'continuous', got {action_type!r}.")
+    if critic_lr is not None and not (isinstance(critic_lr, (int, float)) and np.isfinite(critic_lr) and critic_lr > 0):
+        raise ValueError(f"critic_lr must be a finite number > 0 or None (the actors' lr), got {critic_lr!r}.")
 
 
 def check_svpg_arguments(
