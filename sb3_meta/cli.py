@@ -76,7 +76,7 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--config", type=pathlib.Path, default=None, help="a run config (.yaml/.json) instead of the run flags")
     train.add_argument("--env", default=None, help=f"task env id, or module:EnvId (default {DEFAULT_ENV})")
     train.add_argument("--env-kwargs", type=_parse_json_dict, default=None, help="JSON object of env constructor kwargs")
-    train.add_argument("--sampler", choices=sorted(sampler_factories()), default=None, help="training-task sampler (uniform)")
+    train.add_argument("--sampler", choices=list(sampler_factories()), default=None, help="training-task sampler (uniform)")
     train.add_argument("--sampler-kwargs", type=_parse_json_dict, default=None, help="JSON object of sampler kwargs")
     train.add_argument("--iterations", type=int, default=None, help="meta-iterations (100; the reference trains 500)")
     train.add_argument("--seed", type=int, default=None, help="seed (0)")

@@ -33,7 +33,7 @@ MAML_KWARGS = [name for name in inspect.signature(MAML.__init__).parameters if n
 
 def sampler_factories() -> dict[str, Callable[..., TaskSampler]]:
     """:return: the samplers a run config can name, name -> factory taking the config's ``sampler_kwargs``."""
-    return {"uniform": Uniform, "meta-adr": MetaADR, "choice": Choice}
+    return {"uniform": Uniform, "meta-adr": MetaADR, "meta-adr-adr-defaults": MetaADR.adr_defaults, "choice": Choice}
 
 
 def _apply_preset(values: dict[str, Any], given: dict[str, Any]) -> None:
@@ -271,6 +271,9 @@ def _check_env(source: str, env_id: str, env_kwargs: dict[str, Any]) -> gym.Env:
 
 def _unknown_kwargs(factory: Callable[..., Any], kwargs: dict[str, Any]) -> tuple[list[str], list[str]]:
     parameters = inspect.signature(factory).parameters
+    owner = getattr(factory, "__self__", None)  # a classmethod preset such as MetaADR.adr_defaults(**overrides)
+    if isinstance(owner, type) and any(p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters.values()):
+        parameters = inspect.signature(owner).parameters
     if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters.values()):
         return [], sorted(parameters)
     known = sorted(name for name in parameters if name != "self")
