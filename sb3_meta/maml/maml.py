@@ -572,6 +572,11 @@ class MAML(BaseAlgorithm):
         """
         Meta-train until ``total_timesteps`` environment steps (pre- and post-adaptation) have been collected.
 
+        Episodes that end early make meta-iterations shorter than :attr:`max_timesteps_per_iteration`, so to train
+        exactly ``n`` meta-iterations use ``learn(n * model.max_timesteps_per_iteration,
+        callback=StopTrainingOnMaxIterations(n))``. A callback may stop at any step: the interrupted iteration is
+        rolled back, so training resumed later goes on exactly as if never stopped.
+
         :param total_timesteps: environment steps to train for (one meta-iteration collects
             ``meta_batch_size * fast_batch_size * horizon * (num_inner_steps + 1)`` at most)
         :param callback: SB3 callback(s), called at every vectorised env step
