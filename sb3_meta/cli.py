@@ -131,15 +131,8 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-_RUN_FLAGS = {
-    "env": "env",
-    "env_kwargs": "env_kwargs",
-    "sampler": "sampler",
-    "sampler_kwargs": "sampler_kwargs",
-    "iterations": "iterations",
-    "seed": "seed",
-    "checkpoint_freq": "checkpoint_freq",
-}
+#: run-config keys that are also ``train`` flags of the same name
+_RUN_FLAGS = ("env", "env_kwargs", "sampler", "sampler_kwargs", "iterations", "seed", "checkpoint_freq")
 _MAML_FLAGS = {
     "meta_batch_size": "meta_batch_size",
     "fast_batch_size": "fast_batch_size",
@@ -159,7 +152,7 @@ def run_config_from_args(args: argparse.Namespace) -> RunConfig:
             flags = ", ".join(f"--{flag.replace('_', '-')}" for flag in sorted(given))
             raise ValueError(f"give the run settings in {args.config} or as flags, not both ({flags})")
         return load_run_config(args.config)
-    data: dict[str, Any] = {key: getattr(args, flag) for flag, key in _RUN_FLAGS.items() if getattr(args, flag) is not None}
+    data: dict[str, Any] = {key: getattr(args, key) for key in _RUN_FLAGS if getattr(args, key) is not None}
     data["maml_kwargs"] = {key: getattr(args, flag) for flag, key in _MAML_FLAGS.items() if getattr(args, flag) is not None}
     try:
         return RunConfig.from_dict(data, source="flags")
