@@ -2,9 +2,11 @@
 ``env.step`` rate of the same env measured in the same run, on the reference batch sizes (40 tasks x 20 episodes
 x 100 steps, pre- and post-adaptation: 160k steps per meta-iteration).
 
-Columns: ``raw`` is one env's ``env.step`` rate in this process (random actions, reset when an episode ends);
-``sampling`` is MAML's collection rate (env steps, policy forward and bookkeeping, all sub-envs of one vectorised
-step at once); ``x raw`` divides the two (bar: >= 1.7 with 2 workers on 2 cores); ``iteration`` is one whole
+Columns: ``raw`` is one env's ``env.step`` rate in this process (random actions, reset when an episode ends), for
+the task env (``task``) and for the gymnasium env it is built on (``base``: Ant-v5, HalfCheetah-v5, Humanoid-v5,
+the same physics; the same actions); the faster of the two is the raw rate the bars compare with. ``sampling`` is
+MAML's collection rate (env steps, policy forward and bookkeeping, all sub-envs of one vectorised step at once);
+``x raw`` divides it by the raw rate (bar: >= 1.7 with 2 workers on 2 cores); ``iteration`` is one whole
 meta-iteration (sampling, inner steps, TRPO step) and ``/ ideal`` divides it by the time its steps would take at
 the raw rate on every core (bar: <= 1.25). The first iteration also starts the workers; it is left out of the
 medians and its extra time is the ``start-up`` column.
@@ -33,13 +35,26 @@ from sb3_meta.envs.subproc_task_vec_env import available_cores
 from sb3_meta.presets import preset_for
 
 ENVS = ["sb3_meta/AntVelocity-v0", "sb3_meta/HalfCheetahVelocity-v0", "sb3_meta/HumanoidDirection-v0"]
+#: the gymnasium env each task env steps (the same model and frame skip)
+BASE_ENVS = {
+    "sb3_meta/AntVelocity-v0": "Ant-v5",
+    "sb3_meta/AntDirection-v0": "Ant-v5",
+    "sb3_meta/AntNavigation-v0": "Ant-v5",
+    "sb3_meta/HalfCheetahVelocity-v0": "HalfCheetah-v5",
+    "sb3_meta/HalfCheetahDirection-v0": "HalfCheetah-v5",
+    "sb3_meta/HumanoidDirection-v0": "Humanoid-v5",
+}
 
 
-def raw_step_rate(env_id: str, n_steps: int, repeats: int, seed: int) -> list[float]:
-    """:return: ``env.step`` calls per second of one env in this process, one value per repeat"""
+def raw_step_rate(env_id: str, n_steps: int, repeats: int, seed: int, actions_of: str | None = None) -> list[float]:
+    """
+    :param actions_of: draw the random actions from this env's action space (default: ``env_id``'s)
+    :return: ``env.step`` calls per second of one env in this process, one value per repeat
+    """
     env = gym.make(env_id)
-    env.action_space.seed(seed)
-    actions = [env.action_space.sample() for _ in range(n_steps)]
+    space = gym.make(actions_of).action_space if actions_of else env.action_space
+    space.seed(seed)
+    actions = [space.sample() for _ in range(n_steps)]
     rates = []
     for repeat in range(repeats):
         env.reset(seed=seed + repeat)
@@ -111,10 +126,18 @@ def main() -> None:
     load_before = os.getloadavg()
     rows, results = [], {}
     for env_id in args.envs:
-        raw_before = raw_step_rate(env_id, args.raw_steps, args.raw_repeats, args.seed)
+        base_id = BASE_ENVS.get(env_id)
+
+        def raw_rates(base_id: str | None = base_id, env_id: str = env_id) -> tuple[list[float], list[float]]:
+            task = raw_step_rate(env_id, args.raw_steps, args.raw_repeats, args.seed)
+            base = raw_step_rate(base_id, args.raw_steps, args.raw_repeats, args.seed, env_id) if base_id else []
+            return task, base
+
+        task_before, base_before = raw_rates()
         measured, wall = maml_iterations(env_id, args.workers, args.iterations, args.seed)
-        raw_after = raw_step_rate(env_id, args.raw_steps, args.raw_repeats, args.seed)
-        raw = statistics.median(raw_before + raw_after)
+        task_after, base_after = raw_rates()
+        raw_task, raw_base = task_before + task_after, base_before + base_after
+        raw = max(statistics.median(raw_task), statistics.median(raw_base) if raw_base else 0.0)
         steady = measured[1:] or measured
         sampling = [m["steps"] / m["sampling"] for m in steady]
         ideal = [m["steps"] / (raw * min(cores, args.workers)) for m in steady]
@@ -123,7 +146,8 @@ def main() -> None:
         rows.append(
             [
                 env_id.split("/")[-1],
-                median_range(raw_before + raw_after, "{:.0f}"),
+                median_range(raw_task, "{:.0f}"),
+                f"{base_id}: " + median_range(raw_base, "{:.0f}") if raw_base else "-",
                 median_range(sampling, "{:.0f}"),
                 median_range([s / raw for s in sampling], "{:.2f}"),
                 median_range([m["steps"] for m in steady], "{:.0f}"),
@@ -133,7 +157,13 @@ def main() -> None:
                 f"{startup:.1f}",
             ]
         )
-        results[env_id] = {"raw_rates": raw_before + raw_after, "iterations": measured, "learn_wall_s": wall}
+        results[env_id] = {
+            "raw_rates": raw_task,
+            "base_env": base_id,
+            "base_raw_rates": raw_base,
+            "iterations": measured,
+            "learn_wall_s": wall,
+        }
         print(f"{env_id}: done ({wall:.0f} s)", flush=True)
     load_after = os.getloadavg()
     print()
@@ -145,12 +175,13 @@ def main() -> None:
     )
     print(
         f"iterations per env: {args.iterations} (medians over the last {max(1, args.iterations - 1)}), "
-        f"raw rate: {2 * args.raw_repeats} x {args.raw_steps} steps, before and after"
+        f"raw rates: {2 * args.raw_repeats} x {args.raw_steps} steps, before and after; x raw and / ideal use the faster"
     )
     print_table(
         [
             "env",
-            "raw steps/s",
+            "raw task env.step/s",
+            "raw base env.step/s",
             "sampling steps/s",
             "x raw",
             "steps/iter",

@@ -13,7 +13,13 @@ from gymnasium.utils.env_checker import check_env
 import sb3_meta
 from sb3_meta import MAML, Choice, evaluate_adaptation, task_grid
 from sb3_meta.common.plotting import plot_task_curve, plot_task_heatmap
-from sb3_meta.envs import find_horizon
+from sb3_meta.envs import (
+    BatchStepTaskVecEnv,
+    SequentialTaskVecEnv,
+    SubprocTaskVecEnv,
+    find_horizon,
+    make_task_vec_env,
+)
 from sb3_meta.envs.registration import MUJOCO_TASK_ENVS
 
 pytest.importorskip("mujoco")
@@ -147,6 +153,74 @@ def test_goal_in_a_wall_moves_to_the_nearest_free_point():
     np.testing.assert_allclose(env.project_goal([9.0, 0.0]), [1.5, 0.0])
     np.testing.assert_allclose(env.project_goal([0.7, 0.1]), [0.7, 0.1])
     np.testing.assert_allclose(env._maze.model.site_pos[env._maze.target_site_id][:2], [-1.0, 0.5])
+
+
+BATCHED = {
+    "sb3_meta/HalfCheetahVelocity-v0": "HalfCheetah-v5",
+    "sb3_meta/HalfCheetahDirection-v0": "HalfCheetah-v5",
+    "sb3_meta/AntVelocity-v0": "Ant-v5",
+    "sb3_meta/AntDirection-v0": "Ant-v5",
+    "sb3_meta/AntNavigation-v0": "Ant-v5",
+    "sb3_meta/HumanoidDirection-v0": "Humanoid-v5",
+}
+
+
+@pytest.mark.parametrize("env_id", sorted(BATCHED))
+def test_physics_and_observations_are_gymnasiums(env_id):
+    ours, base = make(env_id), gym.make(BATCHED[env_id]).unwrapped
+    ours.reset(seed=4)
+    base.reset(seed=4)
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        action = rng.uniform(-1, 1, size=base.action_space.shape) * base.action_space.high
+        obs, _, terminated, _, _ = ours.step(action)
+        base_obs, _, base_terminated, _, _ = base.step(action)
+        np.testing.assert_array_equal(obs, base_obs)
+        assert terminated == base_terminated
+
+
+def _episodes(vec_env, tasks, actions):
+    out = [vec_env.reset(tasks, seed=7)]
+    for action in actions:
+        out.extend(vec_env.step(action))
+    return out
+
+
+@pytest.mark.parametrize("env_id", sorted(BATCHED))
+def test_batched_steps_equal_one_env_steps(env_id):
+    # A narrow healthy range makes the Ant episodes end early, at different steps.
+    kwargs = {"healthy_z_range": (0.45, 1.0)} if "Ant" in env_id else {}
+    env = gym.make(env_id, max_episode_steps=30, **kwargs)
+    tasks = np.array([env.unwrapped.task_space.sample() for _ in range(6)])
+    actions = np.random.default_rng(1).uniform(-1, 1, size=(30, 6, *env.action_space.shape))
+    assert isinstance(make_task_vec_env(env, n_workers=1), BatchStepTaskVecEnv)
+    batched = _episodes(BatchStepTaskVecEnv(env, 30), tasks, actions)
+    one_by_one = _episodes(SequentialTaskVecEnv(env, 30), tasks, actions)
+    for got, expected in zip(batched, one_by_one):
+        np.testing.assert_array_equal(got, expected)
+    terminated = np.array(batched[3::4])
+    if "Ant" in env_id:
+        assert 0 < terminated.sum() < 6
+    parallel = SubprocTaskVecEnv(env, 30, n_workers=2)
+    try:
+        for got, expected in zip(_episodes(parallel, tasks, actions), batched):
+            np.testing.assert_array_equal(got, expected)
+    finally:
+        parallel.close()
+
+
+def test_batch_stepping_needs_transparent_wrappers_and_checks_shapes():
+    env = gym.make("sb3_meta/AntVelocity-v0")
+    wrapped = gym.wrappers.TransformReward(env, lambda reward: 2 * reward)
+    assert isinstance(make_task_vec_env(wrapped, n_workers=1), SequentialTaskVecEnv)
+    with pytest.raises(ValueError, match="cannot be stepped in batches"):
+        BatchStepTaskVecEnv(wrapped, 100)
+    single = env.unwrapped
+    single.reset(seed=0)
+    with pytest.raises(ValueError, match=r"expects \(8,\)"):
+        single.step(np.zeros(3))
+    with pytest.raises(ValueError, match=r"shape \(2, 8\)"):
+        type(single).step_batch([single, copy.deepcopy(single)], np.zeros((3, 8)))
 
 
 @pytest.mark.parametrize(

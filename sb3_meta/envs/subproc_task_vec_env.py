@@ -1,8 +1,9 @@
 """Parallel sampling: the sub-envs of a :class:`~sb3_meta.envs.vec_task_env.TaskVecEnv` spread over worker processes.
 
-Each worker holds a contiguous slice of the sub-envs (a :class:`~sb3_meta.envs.vec_task_env.SequentialTaskVecEnv`
-over copies of the env) and answers one message per vectorised step: the main process sends each worker its
-slice of the actions and receives the slice's observations, rewards and end flags. The policy forward stays in
+Each worker holds a contiguous slice of the sub-envs (copies of the env, stepped in batches where the env can,
+see :func:`~sb3_meta.envs.vec_task_env.make_in_process_vec_env`) and answers one message per vectorised step:
+the main process sends each worker its slice of the actions and receives the slice's observations, rewards and
+end flags. The policy forward stays in
 the main process, batched over all sub-envs.
 
 Workers are built from a cloudpickle copy of the env, as SB3's ``SubprocVecEnv`` builds them from pickled env
@@ -29,7 +30,7 @@ import gymnasium as gym
 import numpy as np
 
 from sb3_meta.envs.task_space import check_tasks, get_task_env
-from sb3_meta.envs.vec_task_env import SequentialTaskVecEnv, TaskVecEnv
+from sb3_meta.envs.vec_task_env import TaskVecEnv, make_in_process_vec_env
 
 # How often a waiting main process re-checks that its workers are alive (a dead worker's sentinel usually
 # wakes it at once; this bounds the delay when it does not).
@@ -54,9 +55,9 @@ def _worker(conn: Connection, env_bytes: bytes, horizon: int) -> None:
     """Serve ``reset``/``step``/``close`` requests for one slice of sub-envs until told to close."""
     # Ctrl-C goes to the whole foreground process group; only the main process should react (and close us).
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    vec_env: SequentialTaskVecEnv | None = None
+    vec_env: TaskVecEnv | None = None
     try:
-        vec_env = SequentialTaskVecEnv(cloudpickle.loads(env_bytes), horizon)
+        vec_env = make_in_process_vec_env(cloudpickle.loads(env_bytes), horizon)
         while True:
             command, data = conn.recv()
             if command == "step":

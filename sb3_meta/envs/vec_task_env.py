@@ -1,9 +1,16 @@
 """Vectorised task environments: many sub-envs, each holding its own task, stepped together.
 
 MAML collects every episode of a meta-iteration through this interface, so an env family only has to provide
-either a fast batched implementation (``unwrapped.make_vec_env()``, as the navigation env does) or nothing, in
-which case copies of the env are stepped one by one (:class:`SequentialTaskVecEnv`) or spread over worker
-processes (:class:`~sb3_meta.envs.subproc_task_vec_env.SubprocTaskVecEnv`); :func:`make_task_vec_env` picks.
+one of
+
+- a fast batched implementation (``unwrapped.make_vec_env()``, as the navigation env does), which replaces
+  worker processes;
+- a class method stepping many copies at once (``step_batch``, as the MuJoCo task envs have): copies are
+  stepped by :class:`BatchStepTaskVecEnv`, in this process or in each worker process;
+- nothing: copies are stepped one by one (:class:`SequentialTaskVecEnv`), in this process or in each worker
+  process (:class:`~sb3_meta.envs.subproc_task_vec_env.SubprocTaskVecEnv`).
+
+:func:`make_task_vec_env` picks.
 """
 
 from __future__ import annotations
@@ -114,8 +121,76 @@ class SequentialTaskVecEnv(TaskVecEnv):
         self._envs = []
 
 
+class BatchStepTaskVecEnv(SequentialTaskVecEnv):
+    """
+    Copies of a task env whose class steps many copies in one call (``type(env.unwrapped).step_batch(envs,
+    actions)``, see :class:`~sb3_meta.envs.mujoco.base.BatchSteppedTaskEnv`): the episodes of
+    :class:`SequentialTaskVecEnv`, value for value, at about the cost of the physics alone. Copies are of the
+    unwrapped env, so its wrappers must be transparent (:func:`steps_in_batches`); the horizon truncates here.
+
+    :param env: the task env to copy
+    :param horizon: maximum episode length
+    """
+
+    def __init__(self, env: gym.Env, horizon: int) -> None:
+        if not steps_in_batches(env):
+            raise ValueError(
+                f"{env!r} cannot be stepped in batches: its unwrapped class needs a `step_batch` class method and "
+                "its wrappers must leave steps unchanged; use SequentialTaskVecEnv."
+            )
+        super().__init__(env.unwrapped, horizon)
+        self._step_batch = type(env.unwrapped).step_batch
+        self._steps = np.zeros(0, dtype=np.int64)
+
+    def reset(self, tasks: np.ndarray, seed: int | None = None) -> np.ndarray:
+        observations = super().reset(tasks, seed)
+        self._steps = np.zeros(self._n, dtype=np.int64)
+        return observations
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        rewards = np.zeros(self._n)
+        terminated = np.zeros(self._n, dtype=bool)
+        truncated = np.zeros(self._n, dtype=bool)
+        active = np.flatnonzero(~self._done)
+        if len(active):
+            result = self._step_batch([self._envs[index] for index in active], np.asarray(actions)[active])
+            self._last_obs[active] = result.observations
+            rewards[active] = result.rewards
+            terminated[active] = result.terminated
+            self._steps[active] += 1
+            truncated[active] = ~result.terminated & (self._steps[active] >= self.horizon)
+        self._done |= terminated | truncated
+        return self._last_obs.copy(), rewards, terminated, truncated
+
+
 # Wrappers that change nothing a batched implementation would have to reproduce.
 _TRANSPARENT_WRAPPERS: tuple[type, ...] = (OrderEnforcing, PassiveEnvChecker, Monitor)
+
+
+def wrappers_are_transparent(env: gym.Env) -> bool:
+    """:return: whether every wrapper of ``env`` leaves the unwrapped env's steps as they are (a batched
+    implementation of the unwrapped env then reproduces the wrapped env's episodes)"""
+    current = env
+    while isinstance(current, gym.Wrapper):
+        known = isinstance(current, (*_TRANSPARENT_WRAPPERS, TimeLimit))
+        if not (known or getattr(current, "is_task_sampler_wrapper", False)):
+            return False
+        current = current.env
+    return True
+
+
+def steps_in_batches(env: gym.Env) -> bool:
+    """:return: whether :class:`BatchStepTaskVecEnv` can step copies of ``env``: its unwrapped class has
+    ``step_batch`` and its wrappers are transparent"""
+    return callable(getattr(type(env.unwrapped), "step_batch", None)) and wrappers_are_transparent(env)
+
+
+def make_in_process_vec_env(env: gym.Env, horizon: int) -> TaskVecEnv:
+    """:return: copies of ``env`` stepped in this process: in batches where the env can (:func:`steps_in_batches`),
+    one by one otherwise. Worker processes step their slice of the sub-envs with it too."""
+    if steps_in_batches(env):
+        return BatchStepTaskVecEnv(env, horizon)
+    return SequentialTaskVecEnv(env, horizon)
 
 
 def find_horizon(env: gym.Env) -> int:
@@ -196,8 +271,10 @@ def make_task_vec_env(
       :class:`~sb3_meta.envs.subproc_task_vec_env.SubprocTaskVecEnv` that does not set it);
     - else the env's own batched implementation when its wrappers change nothing (see ``_TRANSPARENT_WRAPPERS``),
       whatever ``n_workers`` says: it is faster than any number of processes;
-    - else ``n_workers=1``: :class:`SequentialTaskVecEnv`, copies stepped one by one in this process;
-    - else ``n_workers > 1``: a :class:`~sb3_meta.envs.subproc_task_vec_env.SubprocTaskVecEnv` with that many workers;
+    - else ``n_workers=1``: copies stepped in this process (:func:`make_in_process_vec_env`: in batches with
+      :class:`BatchStepTaskVecEnv` where the env has ``step_batch``, else one by one);
+    - else ``n_workers > 1``: a :class:`~sb3_meta.envs.subproc_task_vec_env.SubprocTaskVecEnv` with that many
+      workers, each stepping its slice as ``n_workers=1`` would;
     - else (``n_workers=None``): one worker per available core if there are several and the env is expensive:
       it steps a MuJoCo model (:func:`simulates_mujoco`) or one ``env.step`` (timed on a copy with
       :func:`measure_step_seconds`) takes at least ``PARALLEL_MIN_STEP_S``; sequential otherwise. The choice
@@ -221,14 +298,8 @@ def make_task_vec_env(
         if n_workers is not None and issubclass(vec_env_cls, SubprocTaskVecEnv):
             kwargs.setdefault("n_workers", n_workers)
         return vec_env_cls(env, horizon, **kwargs)  # type: ignore[call-arg]  # the documented constructor signature
-    current = env
-    transparent = True
-    while isinstance(current, gym.Wrapper):
-        known = isinstance(current, (*_TRANSPARENT_WRAPPERS, TimeLimit))
-        transparent = transparent and (known or getattr(current, "is_task_sampler_wrapper", False))
-        current = current.env
     make_batched = getattr(task_env, "make_vec_env", None)
-    if transparent and callable(make_batched):
+    if callable(make_batched) and wrappers_are_transparent(env):
         vec_env: TaskVecEnv = make_batched(horizon=horizon)
         return vec_env
     if n_workers is None:
@@ -236,5 +307,5 @@ def make_task_vec_env(
         expensive = simulates_mujoco(env) or measure_step_seconds(env) >= PARALLEL_MIN_STEP_S
         n_workers = cores if cores > 1 and expensive else 1
     if n_workers == 1:
-        return SequentialTaskVecEnv(env, horizon)
+        return make_in_process_vec_env(env, horizon)
     return SubprocTaskVecEnv(env, horizon, n_workers=n_workers, **kwargs)

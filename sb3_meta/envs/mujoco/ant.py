@@ -17,6 +17,7 @@ Observation: Ant-v5's 105 values (qpos without x, y; qvel; clipped ``cfrc_ext`` 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -24,7 +25,7 @@ from gymnasium.envs.mujoco.ant_v5 import AntEnv
 from gymnasium.spaces import Box
 from gymnasium.utils import EzPickle
 
-from sb3_meta.envs.mujoco.base import MujocoTaskEnv
+from sb3_meta.envs.mujoco.base import BatchStep, BatchSteppedTaskEnv
 from sb3_meta.envs.mujoco.rewards import (
     clipped_contact_cost,
     control_cost,
@@ -42,8 +43,8 @@ ANT_LEGACY_INSERT_INDEX = 27
 ANT_LEGACY_SIZE = 111
 
 
-class _AntTaskEnv(MujocoTaskEnv, AntEnv):
-    """Ant with a task term; subclasses define :meth:`_task_reward` and :attr:`task_info_key`."""
+class _AntTaskEnv(BatchSteppedTaskEnv, AntEnv):
+    """Ant with a task term; subclasses define :meth:`_task_terms` and :attr:`task_info_key`."""
 
     task_info_key = "reward_forward"
 
@@ -97,39 +98,46 @@ class _AntTaskEnv(MujocoTaskEnv, AntEnv):
         index = ANT_LEGACY_INSERT_INDEX
         return np.concatenate((observation[:index], self._world_forces, observation[index:]))
 
-    def _task_reward(self, xy_position: np.ndarray, xy_velocity: np.ndarray) -> float:
+    @classmethod
+    def _task_terms(cls, envs: Sequence[Any], xy_position: np.ndarray, xy_velocity: np.ndarray) -> np.ndarray:
+        """:return: ``[n]`` the task term of each env, from the torso's ``[n, 2]`` position and velocity"""
         raise NotImplementedError
 
-    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:  # type: ignore[override]
-        action = self._scale_action(action)
-        xy_before = self.data.xpos[self._body_id, :2].copy()
-        self.do_simulation(action, self.frame_skip)
-        xy_after = self.data.xpos[self._body_id, :2].copy()
-        xy_velocity = (xy_after - xy_before) / self._dt
-        task_term = self._task_reward(xy_after, xy_velocity)
-        ctrl = control_cost(action, self._ctrl_cost_weight)
-        low, high = self._contact_force_range
-        contact = clipped_contact_cost(self.data.cfrc_ext, self._contact_cost_weight, low, high)
-        survive = self._healthy_reward
-        terminated = bool(self._terminate_when_unhealthy and not self.is_healthy)
-        observation = self._get_obs()
-        truncated = self._count_step(terminated)
-        qpos = self.data.qpos
-        info = {
-            "x_position": qpos[0],
-            "y_position": qpos[1],
-            "distance_from_origin": np.sqrt(qpos[0] ** 2 + qpos[1] ** 2),
-            "x_velocity": xy_velocity[0],
-            "y_velocity": xy_velocity[1],
-            self.task_info_key: task_term,
-            "reward_ctrl": -ctrl,
-            "reward_contact": -contact,
-            "reward_survive": survive,
-            "task": self._active_task.copy(),
-        }
-        if self.render_mode == "human":
-            self.render()
-        return observation, task_term - ctrl - contact + survive, terminated, truncated, info
+    @classmethod
+    def _batch_position(cls, envs: Sequence[Any]) -> np.ndarray:
+        return np.array([env.data.xpos[env._body_id, :2] for env in envs])
+
+    @classmethod
+    def _batch_outcome(
+        cls, envs: Sequence[Any], env_actions: np.ndarray, before: np.ndarray, after: np.ndarray, with_info: bool
+    ) -> BatchStep:
+        env = envs[0]
+        xy_velocity = (after - before) / env._dt
+        task_term = cls._task_terms(envs, after, xy_velocity)
+        ctrl = control_cost(env_actions, env._ctrl_cost_weight)
+        low, high = env._contact_force_range
+        contact = clipped_contact_cost(np.array([e.data.cfrc_ext for e in envs]), env._contact_cost_weight, low, high)
+        survive = env._healthy_reward
+        qpos = np.array([e.data.qpos for e in envs])
+        qvel = np.array([e.data.qvel for e in envs])
+        min_z, max_z = env._healthy_z_range
+        healthy = np.isfinite(qpos).all(axis=1) & np.isfinite(qvel).all(axis=1) & (min_z <= qpos[:, 2]) & (qpos[:, 2] <= max_z)
+        terminated = ~healthy if env._terminate_when_unhealthy else np.zeros(len(envs), dtype=bool)
+        info = None
+        if with_info:
+            info = {
+                "x_position": qpos[:, 0],
+                "y_position": qpos[:, 1],
+                "distance_from_origin": np.sqrt(qpos[:, 0] ** 2 + qpos[:, 1] ** 2),
+                "x_velocity": xy_velocity[:, 0],
+                "y_velocity": xy_velocity[:, 1],
+                cls.task_info_key: task_term,
+                "reward_ctrl": -ctrl,
+                "reward_contact": -contact,
+                "reward_survive": np.full(len(envs), survive),
+            }
+        observations = np.array([e._get_obs() for e in envs])
+        return BatchStep(observations, task_term - ctrl - contact + survive, terminated, info)
 
 
 class AntVelocityEnv(_AntTaskEnv):
@@ -160,8 +168,10 @@ class AntVelocityEnv(_AntTaskEnv):
     def _start_task(self, task: np.ndarray) -> None:
         self._target_velocity = float(task[0])
 
-    def _task_reward(self, xy_position: np.ndarray, xy_velocity: np.ndarray) -> float:
-        return velocity_tracking_reward(float(xy_velocity[0]), self._target_velocity) + 1.0
+    @classmethod
+    def _task_terms(cls, envs: Sequence[Any], xy_position: np.ndarray, xy_velocity: np.ndarray) -> np.ndarray:
+        targets = np.array([env._target_velocity for env in envs])
+        return velocity_tracking_reward(xy_velocity[:, 0], targets) + 1.0
 
 
 class AntDirectionEnv(_AntTaskEnv):
@@ -193,8 +203,10 @@ class AntDirectionEnv(_AntTaskEnv):
     def _start_task(self, task: np.ndarray) -> None:
         self._direction = float(task[0])
 
-    def _task_reward(self, xy_position: np.ndarray, xy_velocity: np.ndarray) -> float:
-        return direction_reward(float(xy_velocity[0]), self._direction)
+    @classmethod
+    def _task_terms(cls, envs: Sequence[Any], xy_position: np.ndarray, xy_velocity: np.ndarray) -> np.ndarray:
+        directions = np.array([[env._direction] for env in envs])
+        return direction_reward(xy_velocity[:, :1], directions)
 
 
 class AntNavigationEnv(_AntTaskEnv):
@@ -227,5 +239,6 @@ class AntNavigationEnv(_AntTaskEnv):
     def _start_task(self, task: np.ndarray) -> None:
         self._goal = task.copy()
 
-    def _task_reward(self, xy_position: np.ndarray, xy_velocity: np.ndarray) -> float:
-        return goal_l1_reward(xy_position, self._goal) + 4.0
+    @classmethod
+    def _task_terms(cls, envs: Sequence[Any], xy_position: np.ndarray, xy_velocity: np.ndarray) -> np.ndarray:
+        return goal_l1_reward(xy_position, np.array([env._goal for env in envs])) + 4.0

@@ -1,7 +1,10 @@
-"""What every MuJoCo task env shares: action clipping and scaling, the horizon, the task at reset, pickling."""
+"""What every MuJoCo task env shares: action clipping and scaling, the horizon, the task at reset, pickling, and
+stepping many copies at once."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -108,3 +111,76 @@ class MujocoTaskEnv(TaskEnv):
         task = state.pop("_sb3_meta_task", None)
         super().__setstate__(state)  # type: ignore[misc]
         self._task = task
+
+
+@dataclass(frozen=True)
+class BatchStep:
+    """The outcome of one step of ``n`` copies of an env (:meth:`BatchSteppedTaskEnv.step_batch`)."""
+
+    observations: np.ndarray  #: ``[n, *obs_shape]``
+    rewards: np.ndarray  #: ``[n]``
+    terminated: np.ndarray  #: ``[n]`` bool
+    info: dict[str, np.ndarray] | None  #: each ``info`` key of ``step`` with a leading ``[n]``, when asked for
+
+
+class BatchSteppedTaskEnv(MujocoTaskEnv):
+    """
+    A MuJoCo task env whose class steps many copies of it in one call, :meth:`step_batch`: one ``mj_step`` per copy
+    in a plain loop, everything else (action scaling, reward terms, termination) in numpy over all of them. One
+    env's ``step`` is the batch of one, so a copy stepped alone and in a batch give the same values, bit for bit.
+
+    Per step of a copy this costs its physics and a few microseconds (gymnasium's ``env.step`` adds its wrappers,
+    the ``info`` dict and a dozen small numpy calls: about a third more than the physics for Ant, as much again for
+    HalfCheetah). :class:`~sb3_meta.envs.vec_task_env.BatchStepTaskVecEnv` uses it, in this process or in each
+    worker of a :class:`~sb3_meta.envs.subproc_task_vec_env.SubprocTaskVecEnv`.
+
+    A subclass implements :meth:`_batch_position` (what the velocity is measured on) and :meth:`_batch_outcome`.
+    """
+
+    @classmethod
+    def step_batch(cls, envs: Sequence[Any], actions: np.ndarray, with_info: bool = False) -> BatchStep:
+        """
+        Step each env with its action.
+
+        :param envs: copies of one env (the same class and constructor arguments), each reset
+        :param actions: ``[n, *action_shape]`` policy actions, one row per env
+        :param with_info: also return the per-step terms that ``step`` puts in ``info``
+        :return: the observations, rewards and termination flags
+        """
+        template = envs[0]
+        actions = np.asarray(actions)
+        if actions.shape != (len(envs), *template.action_space.shape):
+            raise ValueError(
+                f"{cls.__name__}.step_batch expects actions of shape {(len(envs), *template.action_space.shape)} "
+                f"for {len(envs)} envs, got {actions.shape}."
+            )
+        env_actions = template._scale_action(actions)
+        before = cls._batch_position(envs)
+        for env, ctrl in zip(envs, env_actions):
+            env._step_mujoco_simulation(ctrl, env.frame_skip)
+        return cls._batch_outcome(envs, env_actions, before, cls._batch_position(envs), with_info)
+
+    @classmethod
+    def _batch_position(cls, envs: Sequence[Any]) -> np.ndarray:
+        """:return: ``[n, ...]`` the position whose change over a step over ``dt`` is the velocity of the reward"""
+        raise NotImplementedError
+
+    @classmethod
+    def _batch_outcome(
+        cls, envs: Sequence[Any], env_actions: np.ndarray, before: np.ndarray, after: np.ndarray, with_info: bool
+    ) -> BatchStep:
+        """:return: the step's outcome from the state after the physics, given the env-range actions"""
+        raise NotImplementedError
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        action = np.asarray(action)
+        if action.shape != self.action_space.shape:  # type: ignore[attr-defined]
+            raise ValueError(f"Action of shape {action.shape}; this env expects {self.action_space.shape}.")  # type: ignore[attr-defined]
+        result = type(self).step_batch([self], action[None], with_info=True)
+        assert result.info is not None
+        terminated = bool(result.terminated[0])
+        info = {key: value[0] for key, value in result.info.items()}
+        info["task"] = self._active_task.copy()
+        if self.render_mode == "human":  # type: ignore[attr-defined]
+            self.render()  # type: ignore[attr-defined]
+        return result.observations[0], float(result.rewards[0]), terminated, self._count_step(terminated), info

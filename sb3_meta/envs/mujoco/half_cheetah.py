@@ -8,21 +8,22 @@ The observation is HalfCheetah-v5's 17 values, which is also the paper-era (v2) 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 from gymnasium.envs.mujoco.half_cheetah_v5 import HalfCheetahEnv
 from gymnasium.utils import EzPickle
 
-from sb3_meta.envs.mujoco.base import MujocoTaskEnv
+from sb3_meta.envs.mujoco.base import BatchStep, BatchSteppedTaskEnv
 from sb3_meta.envs.mujoco.rewards import control_cost, direction_reward, velocity_tracking_reward
 
 #: pytorch-maml-rl's ``0.5 * 1e-1``
 HALF_CHEETAH_CTRL_COST_WEIGHT = 0.05
 
 
-class _HalfCheetahTaskEnv(MujocoTaskEnv, HalfCheetahEnv):
-    """HalfCheetah with a task term; subclasses define :meth:`_task_reward`."""
+class _HalfCheetahTaskEnv(BatchSteppedTaskEnv, HalfCheetahEnv):
+    """HalfCheetah with a task term; subclasses define :meth:`_task_terms`."""
 
     def __init__(
         self,
@@ -47,29 +48,28 @@ class _HalfCheetahTaskEnv(MujocoTaskEnv, HalfCheetahEnv):
         self._init_task(task_low, task_high, (1,), max_episode_steps, action_scale)
         self._dt = self.dt
 
-    def _task_reward(self, x_velocity: float) -> float:
+    @classmethod
+    def _task_terms(cls, envs: Sequence[Any], x_velocity: np.ndarray) -> np.ndarray:
+        """:return: ``[n]`` the task term of each env from its ``[n]`` forward velocity"""
         raise NotImplementedError
 
-    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:  # type: ignore[override]
-        action = self._scale_action(action)
-        x_before = self.data.qpos[0]
-        self.do_simulation(action, self.frame_skip)
-        x_after = self.data.qpos[0]
-        x_velocity = (x_after - x_before) / self._dt
-        forward = self._task_reward(x_velocity)
-        ctrl = control_cost(action, self._ctrl_cost_weight)
-        observation = self._get_obs()
-        truncated = self._count_step(False)
-        info = {
-            "x_position": x_after,
-            "x_velocity": x_velocity,
-            "reward_forward": forward,
-            "reward_ctrl": -ctrl,
-            "task": self._active_task.copy(),
-        }
-        if self.render_mode == "human":
-            self.render()
-        return observation, forward - ctrl, False, truncated, info
+    @classmethod
+    def _batch_position(cls, envs: Sequence[Any]) -> np.ndarray:
+        return np.array([env.data.qpos[0] for env in envs])
+
+    @classmethod
+    def _batch_outcome(
+        cls, envs: Sequence[Any], env_actions: np.ndarray, before: np.ndarray, after: np.ndarray, with_info: bool
+    ) -> BatchStep:
+        env = envs[0]
+        x_velocity = (after - before) / env._dt
+        forward = cls._task_terms(envs, x_velocity)
+        ctrl = control_cost(env_actions, env._ctrl_cost_weight)
+        info = None
+        if with_info:
+            info = {"x_position": after, "x_velocity": x_velocity, "reward_forward": forward, "reward_ctrl": -ctrl}
+        observations = np.array([e._get_obs() for e in envs])
+        return BatchStep(observations, forward - ctrl, np.zeros(len(envs), dtype=bool), info)
 
 
 class HalfCheetahVelocityEnv(_HalfCheetahTaskEnv):
@@ -100,8 +100,9 @@ class HalfCheetahVelocityEnv(_HalfCheetahTaskEnv):
     def _start_task(self, task: np.ndarray) -> None:
         self._target_velocity = float(task[0])
 
-    def _task_reward(self, x_velocity: float) -> float:
-        return velocity_tracking_reward(x_velocity, self._target_velocity)
+    @classmethod
+    def _task_terms(cls, envs: Sequence[Any], x_velocity: np.ndarray) -> np.ndarray:
+        return velocity_tracking_reward(x_velocity, np.array([env._target_velocity for env in envs]))
 
 
 class HalfCheetahDirectionEnv(_HalfCheetahTaskEnv):
@@ -133,5 +134,6 @@ class HalfCheetahDirectionEnv(_HalfCheetahTaskEnv):
     def _start_task(self, task: np.ndarray) -> None:
         self._direction = float(task[0])
 
-    def _task_reward(self, x_velocity: float) -> float:
-        return direction_reward(x_velocity, self._direction)
+    @classmethod
+    def _task_terms(cls, envs: Sequence[Any], x_velocity: np.ndarray) -> np.ndarray:
+        return direction_reward(x_velocity[:, None], np.array([[env._direction] for env in envs]))

@@ -17,15 +17,16 @@ free joint's ``qfrc_actuator`` (6).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from gymnasium.envs.mujoco.humanoid_v5 import HumanoidEnv, mass_center
+from gymnasium.envs.mujoco.humanoid_v5 import HumanoidEnv
 from gymnasium.spaces import Box
 from gymnasium.utils import EzPickle
 
-from sb3_meta.envs.mujoco.base import MujocoTaskEnv
-from sb3_meta.envs.mujoco.rewards import control_cost, direction_reward, heading, impact_cost
+from sb3_meta.envs.mujoco.base import BatchStep, BatchSteppedTaskEnv
+from sb3_meta.envs.mujoco.rewards import control_cost, direction_reward, heading, impact_cost, mass_center_xy
 
 HUMANOID_LEGACY_SIZE = 376
 _LEGACY_OPTIONS = (
@@ -37,7 +38,7 @@ _LEGACY_OPTIONS = (
 )
 
 
-class HumanoidDirectionEnv(MujocoTaskEnv, HumanoidEnv):
+class HumanoidDirectionEnv(BatchSteppedTaskEnv, HumanoidEnv):
     """
     Humanoid-Direction-2D: walk along the heading ``(cos theta, sin theta)``; the task is ``theta`` (shape (1,)).
     Reward terms and termination in :mod:`sb3_meta.envs.mujoco.humanoid`; ``info["reward_forward"]`` is the
@@ -102,34 +103,39 @@ class HumanoidDirectionEnv(MujocoTaskEnv, HumanoidEnv):
     def _start_task(self, task: np.ndarray) -> None:
         self._direction = heading(float(task[0]))
 
-    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:  # type: ignore[override]
-        action = self._scale_action(action)
-        xy_before = mass_center(self.model, self.data)
-        self.do_simulation(action, self.frame_skip)
-        xy_after = mass_center(self.model, self.data)
-        xy_velocity = (xy_after - xy_before) / self._dt
-        forward = self._forward_reward_weight * direction_reward(xy_velocity, self._direction)
-        ctrl = control_cost(action, self._ctrl_cost_weight)
-        contact = impact_cost(self.data.cfrc_ext, self._contact_cost_weight, self._contact_cost_range[1])
-        survive = self._healthy_reward
-        terminated = bool(self._terminate_when_unhealthy and not self.is_healthy)
-        observation = self._get_obs()
-        truncated = self._count_step(terminated)
-        qpos = self.data.qpos
-        info = {
-            "x_position": qpos[0],
-            "y_position": qpos[1],
-            "tendon_length": self.data.ten_length.copy(),
-            "tendon_velocity": self.data.ten_velocity.copy(),
-            "distance_from_origin": np.sqrt(qpos[0] ** 2 + qpos[1] ** 2),
-            "x_velocity": xy_velocity[0],
-            "y_velocity": xy_velocity[1],
-            "reward_survive": survive,
-            "reward_forward": forward,
-            "reward_ctrl": -ctrl,
-            "reward_contact": -contact,
-            "task": self._active_task.copy(),
-        }
-        if self.render_mode == "human":
-            self.render()
-        return observation, forward - ctrl - contact + survive, terminated, truncated, info
+    @classmethod
+    def _batch_position(cls, envs: Sequence[Any]) -> np.ndarray:
+        return mass_center_xy(envs[0].model.body_mass, np.array([env.data.xipos for env in envs]))
+
+    @classmethod
+    def _batch_outcome(
+        cls, envs: Sequence[Any], env_actions: np.ndarray, before: np.ndarray, after: np.ndarray, with_info: bool
+    ) -> BatchStep:
+        env = envs[0]
+        xy_velocity = (after - before) / env._dt
+        forward = env._forward_reward_weight * direction_reward(xy_velocity, np.array([e._direction for e in envs]))
+        ctrl = control_cost(env_actions, env._ctrl_cost_weight)
+        cfrc_ext = np.array([e.data.cfrc_ext for e in envs])
+        contact = impact_cost(cfrc_ext, env._contact_cost_weight, env._contact_cost_range[1])
+        survive = env._healthy_reward
+        qpos = np.array([e.data.qpos for e in envs])
+        min_z, max_z = env._healthy_z_range
+        healthy = (min_z < qpos[:, 2]) & (qpos[:, 2] < max_z)
+        terminated = ~healthy if env._terminate_when_unhealthy else np.zeros(len(envs), dtype=bool)
+        info = None
+        if with_info:
+            info = {
+                "x_position": qpos[:, 0],
+                "y_position": qpos[:, 1],
+                "tendon_length": np.array([e.data.ten_length for e in envs]),
+                "tendon_velocity": np.array([e.data.ten_velocity for e in envs]),
+                "distance_from_origin": np.sqrt(qpos[:, 0] ** 2 + qpos[:, 1] ** 2),
+                "x_velocity": xy_velocity[:, 0],
+                "y_velocity": xy_velocity[:, 1],
+                "reward_survive": np.full(len(envs), survive),
+                "reward_forward": forward,
+                "reward_ctrl": -ctrl,
+                "reward_contact": -contact,
+            }
+        observations = np.array([e._get_obs() for e in envs])
+        return BatchStep(observations, forward - ctrl - contact + survive, terminated, info)

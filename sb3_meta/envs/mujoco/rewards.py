@@ -1,7 +1,9 @@
 """Reward terms of the MuJoCo task families, as pure functions of the MuJoCo state (numpy only).
 
 They follow pytorch-maml-rl (HalfCheetah and Ant, after rllab and ProMP) and ProMP's Humanoid-Direc-2D; each
-env adds them up in its ``step`` and reports each term under gymnasium's ``info`` key.
+env adds them up in its ``step_batch`` and reports each term under gymnasium's ``info`` key. Every function takes
+a batch of sub-envs along its leading axis (``[n, ...]``) and returns one value per sub-env (``[n]``), so that one
+env's ``step`` (a batch of one) and a batch of many compute each value with the same operations, bit for bit.
 """
 
 from __future__ import annotations
@@ -9,37 +11,37 @@ from __future__ import annotations
 import numpy as np
 
 
-def velocity_tracking_reward(velocity: float, target_velocity: float) -> float:
+def velocity_tracking_reward(velocity: np.ndarray, target_velocity: np.ndarray) -> np.ndarray:
     """
     Velocity task term: ``-|v - v*|``.
 
-    :param velocity: forward (x) velocity of the torso, its x displacement over one env step divided by ``dt``
-    :param target_velocity: the task ``v*``
-    :return: the reward term
+    :param velocity: ``[n]`` forward (x) velocity of the torso, its x displacement over one env step divided by ``dt``
+    :param target_velocity: ``[n]`` the tasks ``v*``
+    :return: ``[n]`` the reward term
     """
-    return -abs(velocity - target_velocity)
+    return -np.abs(velocity - target_velocity)
 
 
-def direction_reward(velocity: float | np.ndarray, direction: float | np.ndarray) -> float:
+def direction_reward(velocity: np.ndarray, direction: np.ndarray) -> np.ndarray:
     """
     Direction task term: ``d . v`` (``d * v_x`` in 1D, ``d . v_xy`` for a 2D unit heading ``d``).
 
-    :param velocity: the torso (or centre-of-mass) velocity, scalar or ``(2,)``
-    :param direction: the direction ``d``, of the same shape
-    :return: the reward term
+    :param velocity: ``[n, k]`` the torso (or centre-of-mass) velocity, ``k`` = 1 or 2
+    :param direction: ``[n, k]`` the directions ``d``
+    :return: ``[n]`` the reward term
     """
-    return float(np.dot(direction, velocity))
+    return np.sum(direction * velocity, axis=-1)
 
 
-def goal_l1_reward(position: np.ndarray, goal: np.ndarray) -> float:
+def goal_l1_reward(position: np.ndarray, goal: np.ndarray) -> np.ndarray:
     """
     Ant-Navigation task term: ``-||xy - goal||_1`` (the env adds the constant 4.0 of the reference).
 
-    :param position: ``(2,)`` torso position after the step
-    :param goal: ``(2,)`` the task
-    :return: the reward term
+    :param position: ``[n, 2]`` torso position after the step
+    :param goal: ``[n, 2]`` the tasks
+    :return: ``[n]`` the reward term
     """
-    return -float(np.abs(position - goal).sum())
+    return -np.sum(np.abs(position - goal), axis=-1)
 
 
 def maze_goal_reward(position: np.ndarray, goal: np.ndarray, reward_type: str = "dense") -> float:
@@ -56,41 +58,53 @@ def maze_goal_reward(position: np.ndarray, goal: np.ndarray, reward_type: str = 
     return float(np.exp(-distance)) if reward_type == "dense" else -distance
 
 
-def control_cost(action: np.ndarray, weight: float) -> float:
+def control_cost(action: np.ndarray, weight: float) -> np.ndarray:
     """
     Quadratic control cost: ``weight * ||a||^2`` of the action sent to MuJoCo (after clipping and scaling).
 
-    :param action: the env-range action
+    :param action: ``[n, n_actuators]`` the env-range actions
     :param weight: 0.05 for HalfCheetah, 0.005 for Ant, 0.1 for Humanoid
-    :return: the cost (subtracted from the reward)
+    :return: ``[n]`` the cost (subtracted from the reward)
     """
-    return weight * float(np.dot(action, action))
+    return weight * np.sum(action * action, axis=-1)
 
 
-def clipped_contact_cost(cfrc_ext: np.ndarray, weight: float, low: float = -1.0, high: float = 1.0) -> float:
+def clipped_contact_cost(cfrc_ext: np.ndarray, weight: float, low: float = -1.0, high: float = 1.0) -> np.ndarray:
     """
     Ant contact cost: ``weight * ||clip(cfrc_ext, low, high)||^2`` over every body's external force.
 
-    :param cfrc_ext: ``[n_bodies, 6]`` MuJoCo ``data.cfrc_ext`` (filled by ``mj_rnePostConstraint``)
+    :param cfrc_ext: ``[n, n_bodies, 6]`` MuJoCo ``data.cfrc_ext`` (filled by ``mj_rnePostConstraint``)
     :param weight: 5e-4 for Ant
     :param low: lower clip bound
     :param high: upper clip bound
-    :return: the cost (subtracted from the reward)
+    :return: ``[n]`` the cost (subtracted from the reward)
     """
-    clipped = np.clip(cfrc_ext, low, high)
-    return weight * float(np.sum(clipped * clipped))
+    clipped = np.clip(cfrc_ext, low, high).reshape(len(cfrc_ext), -1)
+    return weight * np.sum(clipped * clipped, axis=-1)
 
 
-def impact_cost(cfrc_ext: np.ndarray, weight: float, max_cost: float = 10.0) -> float:
+def impact_cost(cfrc_ext: np.ndarray, weight: float, max_cost: float = 10.0) -> np.ndarray:
     """
     Humanoid impact cost: ``min(weight * ||cfrc_ext||^2, max_cost)``.
 
-    :param cfrc_ext: ``[n_bodies, 6]`` MuJoCo ``data.cfrc_ext``
+    :param cfrc_ext: ``[n, n_bodies, 6]`` MuJoCo ``data.cfrc_ext``
     :param weight: 5e-7 for Humanoid
     :param max_cost: upper bound of the cost
-    :return: the cost (subtracted from the reward)
+    :return: ``[n]`` the cost (subtracted from the reward)
     """
-    return min(weight * float(np.sum(cfrc_ext * cfrc_ext)), max_cost)
+    flat = cfrc_ext.reshape(len(cfrc_ext), -1)
+    return np.minimum(weight * np.sum(flat * flat, axis=-1), max_cost)
+
+
+def mass_center_xy(body_mass: np.ndarray, xipos: np.ndarray) -> np.ndarray:
+    """
+    Centre of mass in the ground plane (gymnasium's ``mass_center`` for a batch).
+
+    :param body_mass: ``[n_bodies]`` MuJoCo ``model.body_mass``
+    :param xipos: ``[n, n_bodies, 3]`` MuJoCo ``data.xipos`` (each body's centre of mass)
+    :return: ``[n, 2]`` the x, y of the centre of mass
+    """
+    return (np.sum(body_mass[:, None] * xipos, axis=-2) / np.sum(body_mass))[:, :2]
 
 
 def heading(angle: float) -> np.ndarray:
