@@ -118,6 +118,7 @@ PRESETS: dict[str, Preset] = {
         _mujoco("half-cheetah-direction", "sb3_meta/HalfCheetahDirection-v0", **_DIRECTIONS),
         _mujoco("ant-velocity", "sb3_meta/AntVelocity-v0"),
         _mujoco("ant-direction", "sb3_meta/AntDirection-v0", **_DIRECTIONS),
+        _mujoco("ant-direction-2d", "sb3_meta/AntDirection2D-v0"),
         _mujoco("ant-navigation", "sb3_meta/AntNavigation-v0"),
         _mujoco("humanoid-direction", "sb3_meta/HumanoidDirection-v0"),
         # No reference exists for the mazes: the MuJoCo settings, without action scaling (the maze agents are

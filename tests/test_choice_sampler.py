@@ -52,7 +52,9 @@ def test_shape_mismatch_and_bad_n():
         sampler.bind(make_task_space(-1, 1, (2,)))
     with pytest.raises(ValueError, match="Box"):
         sampler.bind(spaces.Discrete(2))
-    sampler.bind(make_task_space(-1, 1, (1,)))
+    with pytest.raises(ValueError, match=r"Choice task \[2.0\] lies outside the env's task space"):
+        sampler.bind(make_task_space(-1, 1, (1,)))
+    sampler.bind(make_task_space(-2, 2, (1,)))
     with pytest.raises(ValueError, match="at least 1"):
         sampler.sample_tasks(0)
 

@@ -31,6 +31,7 @@ TASKS = {
     "sb3_meta/HalfCheetahDirection-v0": [-1.0],
     "sb3_meta/AntVelocity-v0": [2.0],
     "sb3_meta/AntDirection-v0": [-1.0],
+    "sb3_meta/AntDirection2D-v0": [2.5],
     "sb3_meta/AntNavigation-v0": [1.0, -2.0],
     "sb3_meta/HumanoidDirection-v0": [2.0],
     "sb3_meta/PointMaze-v0": [1.0, -1.0],
@@ -78,7 +79,10 @@ def test_half_cheetah_reward(env_id):
     assert reward == pytest.approx(forward - ctrl) and not terminated
 
 
-@pytest.mark.parametrize("env_id", ["sb3_meta/AntVelocity-v0", "sb3_meta/AntDirection-v0", "sb3_meta/AntNavigation-v0"])
+@pytest.mark.parametrize(
+    "env_id",
+    ["sb3_meta/AntVelocity-v0", "sb3_meta/AntDirection-v0", "sb3_meta/AntDirection2D-v0", "sb3_meta/AntNavigation-v0"],
+)
 def test_ant_reward(env_id):
     env = make(env_id, action_scale=10.0)
     env.set_task(TASKS[env_id])
@@ -90,7 +94,10 @@ def test_ant_reward(env_id):
     applied = action / 10.0
     velocity = (torso.xpos[0] - xy_before[0]) / env.dt
     task = np.array(TASKS[env_id])
-    if "Velocity" in env_id:
+    if "Direction2D" in env_id:
+        y_velocity = (torso.xpos[1] - xy_before[1]) / env.dt
+        term, key = np.cos(task[0]) * velocity + np.sin(task[0]) * y_velocity, "reward_forward"
+    elif "Velocity" in env_id:
         term, key = -abs(velocity - task[0]) + 1.0, "reward_forward"
     elif "Direction" in env_id:
         term, key = task[0] * velocity, "reward_forward"
@@ -160,6 +167,7 @@ BATCHED = {
     "sb3_meta/HalfCheetahDirection-v0": "HalfCheetah-v5",
     "sb3_meta/AntVelocity-v0": "Ant-v5",
     "sb3_meta/AntDirection-v0": "Ant-v5",
+    "sb3_meta/AntDirection2D-v0": "Ant-v5",
     "sb3_meta/AntNavigation-v0": "Ant-v5",
     "sb3_meta/HumanoidDirection-v0": "Humanoid-v5",
 }
@@ -274,6 +282,19 @@ def test_direction_encoding_and_out_of_range_actions():
     env.reset(seed=0, options={"task": [-1.0]})
     _, _, _, _, backward = env.step(np.full(8, 5.0))
     assert backward["reward_forward"] == pytest.approx(-backward["x_velocity"])
+    planar = make("sb3_meta/AntDirection2D-v0")
+    assert planar.planar and planar.task_space.low[0] == 0.0 and planar.task_space.high[0] == pytest.approx(2 * np.pi)
+    for theta, expected in (
+        (0.0, lambda i: i["x_velocity"]),
+        (np.pi, lambda i: -i["x_velocity"]),
+        (np.pi / 2, lambda i: i["y_velocity"]),
+    ):
+        planar.reset(seed=0, options={"task": [theta]})
+        info = planar.step(np.full(8, 0.5))[4]
+        assert info["reward_forward"] == pytest.approx(expected(info), abs=1e-12)
+    assert pickle.loads(pickle.dumps(planar)).planar
+    with pytest.raises(ValueError, match="outside the env's task space"):
+        MAML("MlpPolicy", gym.make("sb3_meta/AntDirection2D-v0"), sampler=Choice([[-1.0], [1.0]]))
     scaled = make("sb3_meta/AntDirection-v0", action_scale=10.0)
     scaled.reset(seed=0)
     scaled.step(np.full(8, 50.0))

@@ -1,10 +1,11 @@
 """Parallel sampling: the sub-envs of a :class:`~sb3_meta.envs.vec_task_env.TaskVecEnv` spread over worker processes.
 
-Each worker holds a contiguous slice of the sub-envs (copies of the env, stepped in batches where the env can,
-see :func:`~sb3_meta.envs.vec_task_env.make_in_process_vec_env`) and answers one message per vectorised step:
-the main process sends each worker its slice of the actions and receives the slice's observations, rewards and
-end flags. The policy forward stays in
-the main process, batched over all sub-envs.
+Each worker holds every ``n_workers``-th sub-env (copies of the env, stepped in batches where the env can, see
+:func:`~sb3_meta.envs.vec_task_env.make_in_process_vec_env`): interleaved rather than contiguous, so that each
+worker holds episodes of every task and early-ending episodes leave the workers about equally busy. It answers
+one message per vectorised step: the main process sends each worker its slice of the actions and receives the
+slice's observations, rewards and end flags. The policy forward stays in the main process, batched over all
+sub-envs.
 
 Workers are built from a cloudpickle copy of the env, as SB3's ``SubprocVecEnv`` builds them from pickled env
 factories. Pickling keeps every wrapper the user added (re-making the env from its spec would drop them) and
@@ -20,6 +21,7 @@ import os
 import signal
 import time
 import traceback
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from multiprocessing.connection import Connection, wait
 from multiprocessing.process import BaseProcess
@@ -30,7 +32,7 @@ import gymnasium as gym
 import numpy as np
 
 from sb3_meta.envs.task_space import check_tasks, get_task_env
-from sb3_meta.envs.vec_task_env import TaskVecEnv, make_in_process_vec_env
+from sb3_meta.envs.vec_task_env import TaskVecEnv, make_in_process_vec_env, sub_env_seeds
 
 # How often a waiting main process re-checks that its workers are alive (a dead worker's sentinel usually
 # wakes it at once; this bounds the delay when it does not).
@@ -165,17 +167,25 @@ class SubprocTaskVecEnv(TaskVecEnv):
             child_conn.close()
             self._workers.append(_Worker(process, conn))
 
-    def reset(self, tasks: np.ndarray, seed: int | None = None) -> np.ndarray:
+    def reset(self, tasks: np.ndarray, seed: int | Sequence[int] | None = None) -> np.ndarray:
         tasks = check_tasks(tasks, self.task_space)
         self._n = len(tasks)
         n_used = min(self.n_workers, self._n)
         self._start_workers(n_used)
         self._active = self._workers[:n_used]
-        bounds = np.linspace(0, self._n, n_used + 1).round().astype(int)
-        for worker, start, stop in zip(self._active, bounds[:-1], bounds[1:]):
-            worker.sub_envs = slice(int(start), int(stop))
-            self._send(worker, "reset", (tasks[worker.sub_envs], None if seed is None else seed + int(start)))
-        return np.concatenate(self._gather("reset"))
+        seeds = sub_env_seeds(seed, self._n)
+        for index, worker in enumerate(self._active):
+            worker.sub_envs = slice(index, None, n_used)
+            worker_seeds = None if seed is None else seeds[worker.sub_envs]
+            self._send(worker, "reset", (tasks[worker.sub_envs], worker_seeds))
+        return self._assemble(self._gather("reset"))
+
+    def _assemble(self, parts: list[np.ndarray]) -> np.ndarray:
+        """:return: the workers' arrays, one per worker, put back in sub-env order"""
+        out = np.empty((self._n, *parts[0].shape[1:]), dtype=parts[0].dtype)
+        for worker, part in zip(self._active, parts):
+            out[worker.sub_envs] = part
+        return out
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         actions = np.asarray(actions)
@@ -186,7 +196,7 @@ class SubprocTaskVecEnv(TaskVecEnv):
         for worker in self._active:
             self._send(worker, "step", actions[worker.sub_envs])
         results = self._gather("step")
-        obs, rewards, terminated, truncated = (np.concatenate(parts) for parts in zip(*results))
+        obs, rewards, terminated, truncated = (self._assemble(list(parts)) for parts in zip(*results))
         return obs, rewards, terminated, truncated
 
     def _send(self, worker: _Worker, command: str, data: Any) -> None:
@@ -227,7 +237,7 @@ class SubprocTaskVecEnv(TaskVecEnv):
         index = self._workers.index(worker)
         where = (
             f"Worker {index} of {len(self._workers)} (pid {worker.process.pid}, sub-envs "
-            f"{worker.sub_envs.start}-{worker.sub_envs.stop - 1})"
+            f"{worker.sub_envs.start}, {worker.sub_envs.start + (worker.sub_envs.step or 1)}, ...)"
         )
         if worker_traceback is not None:
             message = f"{where} raised during {command}:\n{worker_traceback}"

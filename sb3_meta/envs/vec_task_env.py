@@ -18,6 +18,7 @@ from __future__ import annotations
 import copy
 import time
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 from typing import Any
 
 import gymnasium as gym
@@ -27,6 +28,22 @@ from gymnasium.wrappers import OrderEnforcing, PassiveEnvChecker, TimeLimit
 from stable_baselines3.common.monitor import Monitor
 
 from sb3_meta.envs.task_space import check_tasks, get_task_env
+
+
+def sub_env_seeds(seed: int | Sequence[int] | None, n: int) -> list[int | None]:
+    """
+    :param seed: ``None``, a base seed (sub-env ``i`` gets ``seed + i``) or one seed per sub-env
+    :param n: number of sub-envs
+    :return: the reset seed of each sub-env
+    """
+    if seed is None:
+        return [None] * n
+    if isinstance(seed, (int, np.integer)):
+        return [int(seed) + index for index in range(n)]
+    seeds = [int(value) for value in seed]
+    if len(seeds) != n:
+        raise ValueError(f"Got {len(seeds)} seeds for {n} sub-envs; give one per sub-env or a single base seed.")
+    return seeds  # type: ignore[return-value]
 
 
 class TaskVecEnv(ABC):
@@ -89,15 +106,21 @@ class SequentialTaskVecEnv(TaskVecEnv):
                 "a batched `make_vec_env(horizon)` or make it deep-copyable."
             ) from None
 
-    def reset(self, tasks: np.ndarray, seed: int | None = None) -> np.ndarray:
+    def reset(self, tasks: np.ndarray, seed: int | Sequence[int] | None = None) -> np.ndarray:
+        """
+        :param tasks: ``[n, *task_shape]``, one task per sub-env
+        :param seed: sub-env ``i`` is reset with ``seed + i``; or one seed per sub-env (a sequence of ``n`` ints)
+        :return: first observations ``[n, *obs_shape]``
+        """
         tasks = check_tasks(tasks, self.task_space)
+        seeds = sub_env_seeds(seed, len(tasks))
         while len(self._envs) < len(tasks):
             self._envs.append(self._make_copy())
         observations = []
         for index, task in enumerate(tasks):
             env = self._envs[index]
             get_task_env(env).set_task(task)
-            obs, _ = env.reset(seed=None if seed is None else seed + index)
+            obs, _ = env.reset(seed=seeds[index])
             observations.append(obs)
         self._n = len(tasks)
         self._done = np.zeros(self._n, dtype=bool)
@@ -142,7 +165,7 @@ class BatchStepTaskVecEnv(SequentialTaskVecEnv):
         self._step_batch = type(env.unwrapped).step_batch
         self._steps = np.zeros(0, dtype=np.int64)
 
-    def reset(self, tasks: np.ndarray, seed: int | None = None) -> np.ndarray:
+    def reset(self, tasks: np.ndarray, seed: int | Sequence[int] | None = None) -> np.ndarray:
         observations = super().reset(tasks, seed)
         self._steps = np.zeros(self._n, dtype=np.int64)
         return observations

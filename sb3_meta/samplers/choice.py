@@ -51,6 +51,13 @@ class Choice(TaskSampler):
                 f"This Choice holds tasks of shape {self.tasks.shape[1:]}, but the env's tasks have shape "
                 f"{env_task_space.shape}."
             )
+        outside = ~np.all((self.tasks >= env_task_space.low) & (self.tasks <= env_task_space.high), axis=1)
+        if outside.any():
+            raise ValueError(
+                f"Choice task {self.tasks[outside][0].tolist()} lies outside the env's task space "
+                f"[{env_task_space.low.tolist()}, {env_task_space.high.tolist()}]: choose tasks inside it, or widen the "
+                "env's task_low/task_high."
+            )
         if self.task_space is None:
             self.task_space = spaces.Box(self.tasks.min(axis=0), self.tasks.max(axis=0), dtype=np.float64)
 

@@ -31,6 +31,7 @@ from sb3_meta.envs.mujoco.rewards import (
     control_cost,
     direction_reward,
     goal_l1_reward,
+    heading,
     velocity_tracking_reward,
 )
 
@@ -176,37 +177,57 @@ class AntVelocityEnv(_AntTaskEnv):
 
 class AntDirectionEnv(_AntTaskEnv):
     """
-    Ant-Direction: walk forward or backward. The task is a signed direction weight ``d`` (shape (1,)): task term
-    ``d * v`` (``info["reward_forward"]``), so ``d = +1`` is forward and ``d = -1`` backward as in the
-    reference, which samples ``d`` from {-1, +1} (``sb3_meta.samplers.Choice([[-1.0], [1.0]])``). A box sampler
-    over the default ``[-1, 1]`` also gives intermediate tasks: ``|d|`` scales the reward for speed.
+    Ant-Direction: walk in a direction.
 
-    :param task_low: lower bound of the task box
-    :param task_high: upper bound of the task box
+    - Default: the task is a signed direction weight ``d`` (shape (1,)), task term ``d * v_x``
+      (``info["reward_forward"]``), so ``d = +1`` is forward and ``d = -1`` backward as in the reference, which
+      samples ``d`` from {-1, +1} (``sb3_meta.samplers.Choice([[-1.0], [1.0]])``). A box sampler over the default
+      ``[-1, 1]`` also gives intermediate tasks: ``|d|`` scales the reward for speed.
+    - ``planar=True``: the task is a heading angle ``theta`` (shape (1,), radians, default box ``[0, 2 pi]``) and the
+      task term ``(cos theta, sin theta) . v_xy``, as Humanoid-Direction-2D; ``theta = 0`` is forward and
+      ``theta = pi`` backward, the 1D case (``Choice([[0.0], [np.pi]])``).
+
+    :param task_low: lower bound of the task box (``None``: -1, or 0 with ``planar``)
+    :param task_high: upper bound of the task box (``None``: 1, or ``2 pi`` with ``planar``)
     :param max_episode_steps: horizon
     :param action_scale: see :class:`AntVelocityEnv`
     :param legacy_observation: the paper's 111-value observation instead of Ant-v5's 105
+    :param planar: the task is a heading in the plane instead of a signed weight along x
     :param kwargs: arguments of gymnasium's ``AntEnv``
     """
 
     def __init__(
         self,
-        task_low: float | np.ndarray = -1.0,
-        task_high: float | np.ndarray = 1.0,
+        task_low: float | np.ndarray | None = None,
+        task_high: float | np.ndarray | None = None,
         max_episode_steps: int = 100,
         action_scale: float | None = None,
         legacy_observation: bool = False,
+        planar: bool = False,
         **kwargs: Any,
     ) -> None:
-        super().__init__(task_low, task_high, (1,), max_episode_steps, action_scale, legacy_observation, **kwargs)
+        self.planar = bool(planar)
+        low = (0.0 if self.planar else -1.0) if task_low is None else task_low
+        high = (2 * np.pi if self.planar else 1.0) if task_high is None else task_high
+        super().__init__(low, high, (1,), max_episode_steps, action_scale, legacy_observation, **kwargs)
+        EzPickle.__init__(
+            self,
+            task_low=task_low,
+            task_high=task_high,
+            max_episode_steps=max_episode_steps,
+            action_scale=action_scale,
+            legacy_observation=legacy_observation,
+            planar=planar,
+            **kwargs,
+        )
 
     def _start_task(self, task: np.ndarray) -> None:
-        self._direction = float(task[0])
+        self._direction = heading(float(task[0])) if self.planar else np.array([float(task[0])])
 
     @classmethod
     def _task_terms(cls, envs: Sequence[Any], xy_position: np.ndarray, xy_velocity: np.ndarray) -> np.ndarray:
-        directions = np.array([[env._direction] for env in envs])
-        return direction_reward(xy_velocity[:, :1], directions)
+        directions = np.array([env._direction for env in envs])
+        return direction_reward(xy_velocity[:, : directions.shape[1]], directions)
 
 
 class AntNavigationEnv(_AntTaskEnv):
