@@ -33,3 +33,23 @@ def print_table(headers: list[str], rows: list[list[str]]) -> None:
     print("-+-".join("-" * w for w in widths))
     for row in rows:
         print(" | ".join(c.ljust(w) for c, w in zip(row, widths)))
+
+
+def cpu_times() -> list[int]:
+    """:return: the machine's cumulative CPU times (``/proc/stat``: user, nice, system, idle, iowait, irq, softirq,
+    steal), empty where there is no ``/proc/stat``"""
+    try:
+        with open("/proc/stat") as stat:
+            return [int(value) for value in stat.readline().split()[1:9]]
+    except OSError:
+        return []
+
+
+def busy_and_stolen(before: list[int], after: list[int]) -> str:
+    """:return: how busy the machine's cores were between two :func:`cpu_times`, and what share the host stole"""
+    if not before or not after:
+        return "cpu times: not available"
+    delta = [b - a for a, b in zip(before, after)]
+    total = max(sum(delta), 1)
+    busy = total - delta[3] - delta[4]
+    return f"cores busy {100 * busy / total:.0f}% of the time, stolen by the host {100 * delta[7] / total:.1f}%"

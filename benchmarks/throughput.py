@@ -26,7 +26,7 @@ import time
 
 import gymnasium as gym
 import torch as th
-from bench_utils import command_line, machine_line, median_range, print_table
+from bench_utils import busy_and_stolen, command_line, cpu_times, machine_line, median_range, print_table
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
 import sb3_meta
@@ -124,6 +124,7 @@ def main() -> None:
     th.set_num_threads(args.threads)
     cores = available_cores()
     load_before = os.getloadavg()
+    times_before = cpu_times()
     rows, results = [], {}
     for env_id in args.envs:
         base_id = BASE_ENVS.get(env_id)
@@ -166,12 +167,13 @@ def main() -> None:
         }
         print(f"{env_id}: done ({wall:.0f} s)", flush=True)
     load_after = os.getloadavg()
+    times_after = cpu_times()
     print()
     print(machine_line() + f", {cores} usable cores, {args.workers} workers")
     print(command_line())
     print(
         f"load average (1, 5, 15 min): before {load_before[0]:.2f} {load_before[1]:.2f} {load_before[2]:.2f}, "
-        f"after {load_after[0]:.2f} {load_after[1]:.2f} {load_after[2]:.2f}"
+        f"after {load_after[0]:.2f} {load_after[1]:.2f} {load_after[2]:.2f}; {busy_and_stolen(times_before, times_after)}"
     )
     print(
         f"iterations per env: {args.iterations} (medians over the last {max(1, args.iterations - 1)}), "
@@ -197,7 +199,14 @@ def main() -> None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(
             json.dumps(
-                {"command": command_line(), "commit": commit, "load": [load_before, load_after], "results": results}, indent=1
+                {
+                    "command": command_line(),
+                    "commit": commit,
+                    "load": [load_before, load_after],
+                    "cpu": busy_and_stolen(times_before, times_after),
+                    "results": results,
+                },
+                indent=1,
             )
         )
 

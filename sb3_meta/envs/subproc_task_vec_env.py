@@ -92,7 +92,7 @@ class _Worker:
 
 class SubprocTaskVecEnv(TaskVecEnv):
     """
-    Sub-envs stepped in ``n_workers`` processes, several (a contiguous slice) per process.
+    Sub-envs stepped in ``n_workers`` processes, several per process (every ``n_workers``-th sub-env).
 
     Workers start at the first ``reset()`` and stop at ``close()``; the next ``reset()`` starts them again.
     A worker that dies or raises makes the waiting call raise :class:`WorkerError` (with the worker's traceback
