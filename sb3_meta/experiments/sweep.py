@@ -53,21 +53,23 @@ STATUS_FILE = "sweep_status.json"
 #: seconds per meta-iteration of one run on one torch thread, per env, and where the figure comes from (``--list``)
 SECONDS_PER_ITERATION: dict[str, tuple[float, str]] = {
     "sb3_meta/Navigation2D-v0": (
-        4.5,
-        "Navigation2D: measured, benchmarks/speed_iteration.py --threads 1 (second order 4.48 s, with Meta-ADR 5.00 s), "
-        "on the 2 cores while other jobs ran (load average 5-7); README's idle 2-thread figure is 0.90 s",
+        2.2,
+        "Navigation2D: measured, the navigation-uniform sweep on this 2-core machine, two runs side by side with "
+        "one torch thread each: 383-523 s per run of 200 iterations and the 81-goal evaluation when nothing else ran",
     ),
     "sb3_meta/AntVelocity-v0": (
-        73.0,
-        "AntVelocity: lower bound, env steps only: 160,000 steps per iteration / 2,204 steps/s (README step cost)",
+        45.0,
+        "AntVelocity: estimate for one run per core, twice the whole-machine meta-iteration of benchmarks/throughput.py "
+        "(22.6 s with 2 workers on 2 cores, reference batch sizes); evaluation not counted",
     ),
     "sb3_meta/AntNavigation-v0": (
-        56.0,
-        "AntNavigation: lower bound, env steps only: 160,000 steps per iteration / 2,873 steps/s (README step cost)",
+        45.0,
+        "AntNavigation: as AntVelocity (the same Ant physics and batch sizes); the 841-goal evaluation not counted",
     ),
     "sb3_meta/HumanoidDirection-v0": (
-        71.0,
-        "HumanoidDirection: lower bound, env steps only: 160,000 steps per iteration / 2,244 steps/s (README step cost)",
+        45.0,
+        "HumanoidDirection: estimate for one run per core with full-length episodes: 160,000 steps at the batched "
+        "5,057 steps/s of benchmarks/env_step_rate.py, twice the 2-thread inner+TRPO 5.5 s, two runs sharing the cores",
     ),
 }
 _LABEL = re.compile(r"[A-Za-z0-9][A-Za-z0-9._+-]*")
