@@ -166,6 +166,23 @@ def test_maml_same_parameters_with_one_and_two_workers_and_no_process_left(deter
     assert all(_wait_until(lambda p=p: _gone(p)) for p in pids)
 
 
+def test_mujoco_maml_same_parameters_with_one_and_two_workers(deterministic_torch):
+    # In-process batch stepping (1 worker) against batch stepping inside 2 workers, Ant episodes ending early.
+    pytest.importorskip("mujoco")
+    from sb3_meta.common.callbacks import StopTrainingOnMaxIterations
+
+    def learn(n_workers: int) -> dict[str, th.Tensor]:
+        env = gym.make("sb3_meta/AntVelocity-v0", max_episode_steps=8, healthy_z_range=(0.45, 1.0))
+        model = MAML("MlpPolicy", env, meta_batch_size=3, fast_batch_size=2, n_workers=n_workers, seed=0, device="cpu")
+        model.learn(10**6, callback=StopTrainingOnMaxIterations(2))
+        assert model.num_iterations == 2
+        return {k: v.detach().clone() for k, v in model.policy.state_dict().items()}
+
+    one, two = learn(1), learn(2)
+    for name, value in one.items():
+        th.testing.assert_close(value, two[name], rtol=0, atol=0, msg=name)
+
+
 _CTRL_C_SCRIPT = """
 import sys
 from stable_baselines3.common.callbacks import BaseCallback
