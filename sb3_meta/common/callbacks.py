@@ -5,8 +5,14 @@ from __future__ import annotations
 import pathlib
 import re
 import time
+from typing import Any
 
 from stable_baselines3.common.callbacks import BaseCallback, ProgressBarCallback
+
+
+def _meta_iterations(model: Any) -> int:
+    """:return: the meta-iterations done by ``model`` (a MAML, which ``common/`` must not import)"""
+    return int(model.num_iterations)
 
 
 class MetaProgressBarCallback(ProgressBarCallback):
@@ -29,7 +35,7 @@ class MetaProgressBarCallback(ProgressBarCallback):
         post = self.locals.get("post")
         if post is not None:
             post_return = post.episode_returns().mean().item()
-            self.pbar.set_description(f"iteration {self.model.num_iterations + 1}, post-adaptation {post_return:.2f} ")
+            self.pbar.set_description(f"iteration {_meta_iterations(self.model) + 1}, post-adaptation {post_return:.2f} ")
 
     def _on_training_end(self) -> None:
         self.pbar.update(self.pbar.total - self.pbar.n)
@@ -57,26 +63,30 @@ class IterationPrinter(BaseCallback):
 
     def _on_training_start(self) -> None:
         self._start = time.perf_counter()
-        self._start_iteration = self.model.num_iterations
+        self._start_iteration = _meta_iterations(self.model)
 
     def _on_step(self) -> bool:
         return True
 
     def _on_rollout_end(self) -> None:
         pre, post = self.locals["inner_data"][0].batch, self.locals["post"]
-        self.last = (self.model.num_iterations + 1, pre.episode_returns().mean().item(), post.episode_returns().mean().item())
+        self.last = (
+            _meta_iterations(self.model) + 1,
+            pre.episode_returns().mean().item(),
+            post.episode_returns().mean().item(),
+        )
 
     def _on_rollout_start(self) -> None:
         # The previous iteration is complete (its TRPO step taken) when the next one starts.
-        done = self.model.num_iterations - self._start_iteration
-        if done > 0 and (done % self.print_freq == 0 or self.model.num_iterations == self.max_iterations):
+        done = _meta_iterations(self.model) - self._start_iteration
+        if done > 0 and (done % self.print_freq == 0 or _meta_iterations(self.model) == self.max_iterations):
             self._print_last()
 
     def _on_training_end(self) -> None:
         self._print_last()
 
     def _print_last(self) -> None:
-        if self.last is None or self.last[0] != self.model.num_iterations or self.last[0] == self._printed:
+        if self.last is None or self.last[0] != _meta_iterations(self.model) or self.last[0] == self._printed:
             return
         iteration, pre, post = self.last
         of = f"/{self.max_iterations}" if self.max_iterations is not None else ""
@@ -161,7 +171,7 @@ class MetaCheckpointCallback(BaseCallback):
         self._save_if_due()
 
     def _save_if_due(self) -> None:
-        iterations = self.model.num_iterations
+        iterations = _meta_iterations(self.model)
         if iterations == 0 or iterations % self.save_freq != 0 or iterations == self._last_saved:
             return
         path = self.save_path / f"{self.name_prefix}_{iterations}_iterations.zip"
@@ -183,4 +193,3 @@ def list_checkpoints(save_path: str | pathlib.Path, name_prefix: str = "maml") -
         if match:
             found.append((int(match.group(1)), path))
     return [path for _, path in sorted(found)]
-

@@ -162,7 +162,7 @@ class BatchStepTaskVecEnv(SequentialTaskVecEnv):
                 "its wrappers must leave steps unchanged; use SequentialTaskVecEnv."
             )
         super().__init__(env.unwrapped, horizon)
-        self._step_batch = type(env.unwrapped).step_batch
+        self._step_batch = type(env.unwrapped).step_batch  # type: ignore[attr-defined]
         self._steps = np.zeros(0, dtype=np.int64)
 
     def reset(self, tasks: np.ndarray, seed: int | Sequence[int] | None = None) -> np.ndarray:

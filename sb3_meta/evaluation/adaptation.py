@@ -51,7 +51,7 @@ def evaluate_adaptation(
     if isinstance(env, str):
         env = gym.make(env)
     own_vec_env = env is not None
-    vec_env = model.make_collection_env(env) if own_vec_env else model._require_vec_env()
+    vec_env = model.make_collection_env(env) if env is not None else model._require_vec_env()
     if env is not None:
         get_task_env(env)
     tasks = check_tasks(tasks, vec_env.task_space)

@@ -115,8 +115,8 @@ def run_with_ray(
         )
         grid = tuner.fit()
         results: dict[str, dict[str, Any]] = {}
-        for result in grid:
-            label = labels[result.config["index"]]
+        for result in (grid[index] for index in range(len(grid))):
+            label = labels[(result.config or {})["index"]]
             metrics = result.metrics or {}
             if result.error is not None or "status" not in metrics:
                 results[label] = {"status": "failed", "error": f"the Ray trial failed: {result.error}"}

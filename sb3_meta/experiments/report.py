@@ -381,7 +381,11 @@ def write_figures(cells: list[Cell], folder: pathlib.Path) -> list[pathlib.Path]
             figure = Figure(figsize=(5.0 * n_cols, 4.2 * len(curricula)))
             for i, (cell, files) in enumerate(curricula):
                 training_box = cell.results[0].info.get("training_box")
-                box = spaces.Box(*map(np.asarray, training_box), dtype=np.float64) if training_box else None
+                box = (
+                    spaces.Box(np.asarray(training_box[0]), np.asarray(training_box[1]), dtype=np.float64)
+                    if training_box
+                    else None
+                )
                 for j, (seed, file) in enumerate(zip(cell.seeds, files)):
                     ax = figure.add_subplot(len(curricula), n_cols, i * n_cols + j + 1)
                     plot_curriculum(load_curriculum_csv(file), task_space=box, ax=ax)

@@ -15,7 +15,7 @@ import pathlib
 import time
 from typing import Any
 
-from stable_baselines3.common.logger import CSVOutputFormat, Logger, make_output_format
+from stable_baselines3.common.logger import CSVOutputFormat, KVWriter, Logger, make_output_format
 
 from sb3_meta.common.callbacks import IterationPrinter, MetaCheckpointCallback, StopTrainingOnMaxIterations, list_checkpoints
 from sb3_meta.common.plotting import plot_curriculum, plot_task_curve, plot_task_heatmap, save_curriculum_csv
@@ -132,7 +132,7 @@ def train_run(
     run_dir.mkdir(parents=True, exist_ok=True)
     _write_json(run_dir / "config.json", config.to_dict())
 
-    formats = [ContinuedCSVOutputFormat(run_dir / "progress.csv", resumed_from)]
+    formats: list[KVWriter] = [ContinuedCSVOutputFormat(run_dir / "progress.csv", resumed_from)]
     if verbose >= 2:
         formats.append(make_output_format("stdout", str(run_dir)))
     if tensorboard:

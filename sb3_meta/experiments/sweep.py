@@ -549,7 +549,7 @@ def _run_local(
             result_path = results_dir / (run.label.replace("/", "__") + ".json")
             result_path.unlink(missing_ok=True)
             parent_alive, alive_writer = context.Pipe(duplex=False)
-            process = context.Process(
+            process = context.Process(  # type: ignore[attr-defined]
                 target=_pool_worker,
                 args=(run.config.to_dict(), str(output / run.relative_dir), threads, str(result_path), parent_alive),
                 name=f"sweep-{run.label}",

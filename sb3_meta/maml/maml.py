@@ -617,8 +617,11 @@ class MAML(BaseAlgorithm):
         rng_state, sampler_state = self.rng.state_dict(), self.sampler.sampling_state()
         callback.on_rollout_start()
         tasks = self._task_wrapper.sample_tasks(self.meta_batch_size)
-        meta_locals = {"tasks": tasks, "env_tasks": np.repeat(tasks, self.fast_batch_size, axis=0)}
-        meta_locals["meta_iteration"] = self._n_updates
+        meta_locals: dict[str, Any] = {
+            "tasks": tasks,
+            "env_tasks": np.repeat(tasks, self.fast_batch_size, axis=0),
+            "meta_iteration": self._n_updates,
+        }
 
         def on_step(step_locals: dict[str, Any]) -> bool:
             self.num_timesteps += step_locals["n_transitions"]

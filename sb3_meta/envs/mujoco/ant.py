@@ -44,7 +44,7 @@ ANT_LEGACY_INSERT_INDEX = 27
 ANT_LEGACY_SIZE = 111
 
 
-class _AntTaskEnv(BatchSteppedTaskEnv, AntEnv):
+class _AntTaskEnv(BatchSteppedTaskEnv, AntEnv):  # type: ignore[misc]  # step: a batch of one
     """Ant with a task term; subclasses define :meth:`_task_terms` and :attr:`task_info_key`."""
 
     task_info_key = "reward_forward"

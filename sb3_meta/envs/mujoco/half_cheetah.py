@@ -22,7 +22,7 @@ from sb3_meta.envs.mujoco.rewards import control_cost, direction_reward, velocit
 HALF_CHEETAH_CTRL_COST_WEIGHT = 0.05
 
 
-class _HalfCheetahTaskEnv(BatchSteppedTaskEnv, HalfCheetahEnv):
+class _HalfCheetahTaskEnv(BatchSteppedTaskEnv, HalfCheetahEnv):  # type: ignore[misc]  # step: a batch of one
     """HalfCheetah with a task term; subclasses define :meth:`_task_terms`."""
 
     def __init__(

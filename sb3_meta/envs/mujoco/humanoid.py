@@ -38,7 +38,7 @@ _LEGACY_OPTIONS = (
 )
 
 
-class HumanoidDirectionEnv(BatchSteppedTaskEnv, HumanoidEnv):
+class HumanoidDirectionEnv(BatchSteppedTaskEnv, HumanoidEnv):  # type: ignore[misc]  # step: a batch of one
     """
     Humanoid-Direction-2D: walk along the heading ``(cos theta, sin theta)``; the task is ``theta`` (shape (1,)).
     Reward terms and termination in :mod:`sb3_meta.envs.mujoco.humanoid`; ``info["reward_forward"]`` is the
