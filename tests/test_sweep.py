@@ -17,6 +17,7 @@ import yaml
 
 from sb3_meta.cli import main
 from sb3_meta.experiments.config import ConfigError
+from sb3_meta.experiments.report import judge_claims
 from sb3_meta.experiments.sweep import (
     ERROR_FILE,
     FINISHED_FILE,
@@ -187,3 +188,23 @@ def test_report_only_aggregates(tiny_sweep, capsys):
     assert main(["sweep", "tiny", "--output", str(output), "--report"]) == 0
     printed = capsys.readouterr().out
     assert "8 runs aggregated" in printed and "converged" in printed
+
+
+def test_judge_claims_partial_runs_and_distributions_without_tasks():
+    def row(distribution, sampler, out_post, seeds=5):
+        return {"distribution": distribution, "sampler": sampler, "seeds": seeds, "out_post_mean": out_post}
+
+    claim = {"claim": "better out", "kind": "better", "sampler": "adr", "baseline": "uniform", "metric": "out_post_mean"}
+    rows = [
+        row("a", "uniform", -10.0),
+        row("a", "adr", -5.0),
+        row("b", "uniform", float("nan")),
+        row("b", "adr", float("nan")),
+    ]
+    (judged,) = judge_claims([claim], rows)
+    assert judged["verdict"] == "reproduced" and "b: no evaluation task to compare on" in judged["measured"]
+    (partial,) = judge_claims([claim], [*rows, row("c", "uniform", -3.0), row("c", "adr", -1.0, seeds=0)])
+    assert partial["verdict"] == "reproduced so far (2 of 3 distributions run)"
+    assert "1 distribution(s) not run yet" in partial["measured"]
+    (none,) = judge_claims([claim], rows[2:])
+    assert none["verdict"] == "no evaluation task to compare on"

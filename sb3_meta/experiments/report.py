@@ -406,7 +406,9 @@ def judge_claims(claims: list[dict[str, Any]], rows: list[dict[str, Any]]) -> li
       reproduced);
     - ``lower_seed_std`` (``sampler``, ``baseline``): the same for a lower task seed std (seed-to-seed spread).
 
-    A claim whose runs are not finished is "not run yet".
+    A claim whose runs are not finished is "not run yet", or its verdict says "so far" while some are missing; a
+    distribution with no evaluation task for the metric (no out-of-distribution goal when the box covers the grid)
+    is named and left out.
 
     :return: ``{claim, measured, verdict}`` per claim
     """
@@ -426,24 +428,31 @@ def judge_claims(claims: list[dict[str, Any]], rows: list[dict[str, Any]]) -> li
         metric = claim.get("metric", "all_post_mean") if kind == "better" else "task_seed_std"
         distributions = claim.get("distributions") or list(dict.fromkeys(r["distribution"] for r in rows))
         wins, parts = 0, []
-        compared = 0
+        compared, not_run, no_tasks = 0, 0, []
         for distribution in distributions:
             ours, theirs = by_key.get((distribution, claim["sampler"])), by_key.get((distribution, claim["baseline"]))
             if ours is None or theirs is None or not ours["seeds"] or not theirs["seeds"]:
+                not_run += 1
                 continue
             a, b = ours[metric], theirs[metric]
             if math.isnan(a) or math.isnan(b):
+                no_tasks.append(distribution)  # e.g. no evaluation task lies outside a box that covers the grid
                 continue
             compared += 1
             won = a > b if kind == "better" else a < b
             wins += int(won)
             parts.append(f"{distribution}: {a:.2f} vs {b:.2f}")
         if compared == 0:
-            out.append({"claim": claim["claim"], "measured": "-", "verdict": "not run yet"})
+            verdict = "not run yet" if not_run else "no evaluation task to compare on"
+            out.append({"claim": claim["claim"], "measured": "-", "verdict": verdict})
             continue
-        if compared < len(distributions):
-            parts.append(f"{len(distributions) - compared} distribution(s) not run yet")
+        if not_run:
+            parts.append(f"{not_run} distribution(s) not run yet")
+        if no_tasks:
+            parts.append(f"{', '.join(no_tasks)}: no evaluation task to compare on")
         verdict = "reproduced" if wins == compared else "partly" if wins else "not reproduced"
+        if not_run:
+            verdict += f" so far ({len(distributions) - not_run} of {len(distributions)} distributions run)"
         label = metric.replace("_", " ")
         measured = f"{claim['sampler']} vs {claim['baseline']} ({label}): better on {wins} of {compared}; " + "; ".join(parts)
         out.append({"claim": claim["claim"], "measured": measured, "verdict": verdict})
