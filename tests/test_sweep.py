@@ -113,6 +113,25 @@ def test_killed_sweep_restarts_to_identical_results(tiny_sweep, tmp_path):
     assert _evaluations(output) == _evaluations(reference)
 
 
+def test_ctrl_c_stops_the_runs_at_once(tmp_path):
+    output = tmp_path / "interrupted"
+    command = [sys.executable, "-m", "sb3_meta.cli", "sweep", "tiny", "--output", str(output), "--no-report"]
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and process.poll() is None:
+        if list(output.glob("*/*/seed*/checkpoints/maml_[12]_iterations.zip")):
+            break
+        time.sleep(0.01)
+    assert process.poll() is None, "the sweep ended before it could be interrupted"
+    os.kill(process.pid, signal.SIGINT)  # to the parent only: it must stop its runs itself
+    _, stderr = process.communicate(timeout=30)
+    assert process.returncode == 130 and "interrupted" in stderr and "Traceback" not in stderr
+    for lock in output.glob("*/*/seed*/.lock"):  # no run process holds its folder any more
+        with open(lock) as handle:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    assert len(list(output.glob(f"*/*/seed*/{FINISHED_FILE}"))) < 8
+
+
 def test_a_failing_run_is_logged_and_the_others_go_on(tmp_path, capsys):
     data = _tiny()
     data["distributions"] = data["distributions"][:1]

@@ -49,6 +49,8 @@ FINISHED_FILE = "summary.json"
 ERROR_FILE = "error.log"
 #: the outcome of every run of the latest sweep, in the sweep's folder
 STATUS_FILE = "sweep_status.json"
+#: how long an interrupted sweep lets a run's process end after SIGTERM before killing it
+_STOP_TIMEOUT_S = 10.0
 
 #: seconds per meta-iteration of one run on one torch thread, per env, and where the figure comes from (``--list``)
 SECONDS_PER_ITERATION: dict[str, tuple[float, str]] = {
@@ -543,43 +545,56 @@ def _run_local(
     active: dict[str, tuple[Any, pathlib.Path, Any]] = {}
     results: dict[str, dict[str, Any]] = {}
     last_print = time.monotonic()
-    while pending or active:
-        while pending and len(active) < workers:
-            run = pending.pop(0)
-            result_path = results_dir / (run.label.replace("/", "__") + ".json")
-            result_path.unlink(missing_ok=True)
-            parent_alive, alive_writer = context.Pipe(duplex=False)
-            process = context.Process(  # type: ignore[attr-defined]
-                target=_pool_worker,
-                args=(run.config.to_dict(), str(output / run.relative_dir), threads, str(result_path), parent_alive),
-                name=f"sweep-{run.label}",
-            )
-            process.start()
-            parent_alive.close()
-            active[run.label] = (process, result_path, alive_writer)
-            progress.running.add(run.label)
-            progress.update()
-        time.sleep(0.05)
-        for label, (process, result_path, alive_writer) in list(active.items()):
+    try:
+        while pending or active:
+            while pending and len(active) < workers:
+                run = pending.pop(0)
+                result_path = results_dir / (run.label.replace("/", "__") + ".json")
+                result_path.unlink(missing_ok=True)
+                parent_alive, alive_writer = context.Pipe(duplex=False)
+                process = context.Process(  # type: ignore[attr-defined]
+                    target=_pool_worker,
+                    args=(run.config.to_dict(), str(output / run.relative_dir), threads, str(result_path), parent_alive),
+                    name=f"sweep-{run.label}",
+                )
+                process.start()
+                parent_alive.close()
+                active[run.label] = (process, result_path, alive_writer)
+                progress.running.add(run.label)
+                progress.update()
+            time.sleep(0.05)
+            for label, (process, result_path, alive_writer) in list(active.items()):
+                if process.is_alive():
+                    continue
+                process.join()
+                alive_writer.close()
+                if result_path.exists():
+                    result = json.loads(result_path.read_text())
+                else:
+                    result = {"status": "failed", "error": f"the run's process died (exit code {process.exitcode})"}
+                results[label] = result
+                del active[label]
+                progress.running.discard(label)
+                if result["status"] == "failed":
+                    progress.failed.append(label)
+                else:
+                    progress.done += 1
+                progress.update()
+            if time.monotonic() - last_print > print_every:
+                progress.update(force=True)
+                last_print = time.monotonic()
+    except BaseException:
+        # Ctrl-C (or an error here): stop the runs now, since multiprocessing would wait for them at exit; each
+        # resumes from its last checkpoint when the sweep is started again.
+        for process, _, _ in active.values():
+            process.terminate()
+        for process, _, alive_writer in active.values():
+            process.join(timeout=_STOP_TIMEOUT_S)
             if process.is_alive():
-                continue
-            process.join()
+                process.kill()
+                process.join()
             alive_writer.close()
-            if result_path.exists():
-                result = json.loads(result_path.read_text())
-            else:
-                result = {"status": "failed", "error": f"the run's process died (exit code {process.exitcode})"}
-            results[label] = result
-            del active[label]
-            progress.running.discard(label)
-            if result["status"] == "failed":
-                progress.failed.append(label)
-            else:
-                progress.done += 1
-            progress.update()
-        if time.monotonic() - last_print > print_every:
-            progress.update(force=True)
-            last_print = time.monotonic()
+        raise
     return results
 
 

@@ -80,6 +80,13 @@ def run_sweep_command(args: argparse.Namespace) -> int:
     except ValueError as error:
         print(f"sb3-meta sweep: error: {error}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(
+            "sb3-meta sweep: interrupted; the running runs were stopped. Run the same command again to resume them from "
+            "their checkpoints (finished runs are skipped).",
+            file=sys.stderr,
+        )
+        return 130
     if outcome.failed:
         print(f"sb3-meta sweep: {len(outcome.failed)} run(s) failed: {', '.join(outcome.failed)}", file=sys.stderr)
         return 1
