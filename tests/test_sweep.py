@@ -86,17 +86,22 @@ def test_second_run_does_no_work(tiny_sweep):
     assert {p: p.stat().st_mtime_ns for p in output.glob("*/*/seed*/model.zip")} == models
 
 
+def _wait_for_a_checkpoint(process: subprocess.Popen, output: pathlib.Path, timeout: float = 60.0) -> None:
+    """Wait until some run of the sweep ``process`` is between checkpoints (of iteration 1 or 2 of 3), or it ends."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and process.poll() is None:
+        if list(output.glob("*/*/seed*/checkpoints/maml_[12]_iterations.zip")):
+            return
+        time.sleep(0.01)
+
+
 def test_killed_sweep_restarts_to_identical_results(tiny_sweep, tmp_path):
     reference, _, _ = tiny_sweep
     output = tmp_path / "killed"
     command = [sys.executable, "-m", "sb3_meta.cli", "sweep", "tiny", "--output", str(output), "--no-report"]
     process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    # Kill the sweep (SIGKILL to the parent) once some run is between checkpoints (of iteration 1 or 2 of 3).
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and process.poll() is None:
-        if list(output.glob("*/*/seed*/checkpoints/maml_[12]_iterations.zip")):
-            break
-        time.sleep(0.01)
+    # Kill the sweep (SIGKILL to the parent) once some run is between checkpoints.
+    _wait_for_a_checkpoint(process, output)
     assert process.poll() is None, "the sweep ended before it could be killed"
     os.kill(process.pid, signal.SIGKILL)
     process.wait()
@@ -117,11 +122,7 @@ def test_ctrl_c_stops_the_runs_at_once(tmp_path):
     output = tmp_path / "interrupted"
     command = [sys.executable, "-m", "sb3_meta.cli", "sweep", "tiny", "--output", str(output), "--no-report"]
     process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and process.poll() is None:
-        if list(output.glob("*/*/seed*/checkpoints/maml_[12]_iterations.zip")):
-            break
-        time.sleep(0.01)
+    _wait_for_a_checkpoint(process, output)
     assert process.poll() is None, "the sweep ended before it could be interrupted"
     os.kill(process.pid, signal.SIGINT)  # to the parent only: it must stop its runs itself
     _, stderr = process.communicate(timeout=30)
