@@ -5,6 +5,7 @@ from __future__ import annotations
 import fcntl
 import io
 import json
+import math
 import os
 import pathlib
 import signal
@@ -12,15 +13,19 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 import yaml
 
+from sb3_meta import AdaptationResults, task_grid
 from sb3_meta.cli import main
 from sb3_meta.experiments.config import ConfigError
-from sb3_meta.experiments.report import judge_claims
+from sb3_meta.experiments.report import Cell, judge_claims, summarise
 from sb3_meta.experiments.sweep import (
     ERROR_FILE,
     FINISHED_FILE,
+    SECONDS_PER_ITERATION,
+    Progress,
     describe_sweeps,
     list_sweep_configs,
     load_sweep_config,
@@ -118,15 +123,18 @@ def test_killed_sweep_restarts_to_identical_results(tiny_sweep, tmp_path):
     assert _evaluations(output) == _evaluations(reference)
 
 
-def test_ctrl_c_stops_the_runs_at_once(tmp_path):
+@pytest.mark.parametrize(
+    ("signal_number", "exit_code", "word"), [(signal.SIGINT, 130, "interrupted"), (signal.SIGTERM, 143, "terminated")]
+)
+def test_ctrl_c_or_sigterm_stops_the_runs_at_once(tmp_path, signal_number, exit_code, word):
     output = tmp_path / "interrupted"
     command = [sys.executable, "-m", "sb3_meta.cli", "sweep", "tiny", "--output", str(output), "--no-report"]
     process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     _wait_for_a_checkpoint(process, output)
     assert process.poll() is None, "the sweep ended before it could be interrupted"
-    os.kill(process.pid, signal.SIGINT)  # to the parent only: it must stop its runs itself
+    os.kill(process.pid, signal_number)  # to the parent only: it must stop its runs itself
     _, stderr = process.communicate(timeout=30)
-    assert process.returncode == 130 and "interrupted" in stderr and "Traceback" not in stderr
+    assert process.returncode == exit_code and word in stderr and "Traceback" not in stderr
     for lock in output.glob("*/*/seed*/.lock"):  # no run process holds its folder any more
         with open(lock) as handle:
             fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -203,6 +211,15 @@ def test_list_names_every_experiment_with_its_size(capsys):
     assert all(name in printed for name in names) and "s/iteration" in printed
 
 
+def test_first_eta_counts_every_core_the_runs_use(tmp_path):
+    # Before any iteration the ETA is the config's estimate: one run on two threads as fast as two on one each.
+    sweep = load_sweep_config("navigation-uniform")
+    one_core, two_cores = (Progress(sweep, sweep.runs, tmp_path, cores, io.StringIO()).eta() for cores in (1, 2))
+    seconds = SECONDS_PER_ITERATION["sb3_meta/Navigation2D-v0"][0]
+    assert two_cores == pytest.approx(sweep.iterations * seconds / 2, abs=1.0)
+    assert one_core == pytest.approx(2 * two_cores, abs=2.0)
+
+
 def test_report_only_aggregates(tiny_sweep, capsys):
     output, _, _ = tiny_sweep
     assert main(["sweep", "tiny", "--output", str(output), "--report"]) == 0
@@ -228,3 +245,18 @@ def test_judge_claims_partial_runs_and_distributions_without_tasks():
     assert "1 distribution(s) not run yet" in partial["measured"]
     (none,) = judge_claims([claim], rows[2:])
     assert none["verdict"] == "no evaluation task to compare on"
+
+
+def test_one_seed_has_no_spread_over_seeds():
+    # One seed's std over seeds is undefined: no "± 0.00" in the summary, and no seed-spread verdict.
+    tasks = task_grid(-1.0, 1.0, 1.0)
+    result = AdaptationResults(
+        tasks, np.full(9, -30.0), np.ones(9), np.full(9, -10.0), np.ones(9), np.ones(9, dtype=bool), info={"seed": 0}
+    )
+    row = summarise(Cell("a", "adr", [0], [result], [], []), {})
+    assert row["in_post_mean"] == -10.0 and math.isnan(row["in_post_std"]) and math.isnan(row["task_seed_std"])
+    two = summarise(Cell("a", "uniform", [0, 1], [result, result], [], []), {})
+    assert two["in_post_std"] == 0.0 and two["task_seed_std"] == 0.0
+    claim = {"claim": "less spread", "kind": "lower_seed_std", "sampler": "adr", "baseline": "uniform"}
+    (judged,) = judge_claims([claim], [row, two])
+    assert judged["verdict"] == "needs two seeds or more" and "a: one seed" in judged["measured"]

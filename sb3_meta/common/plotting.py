@@ -176,7 +176,8 @@ def plot_task_heatmap(
         raise ValueError(f"The colour scale needs vmin <= vmax, got vmin={vmin} and vmax={vmax}.")
     below, above = lowest < vmin, highest > vmax
     extend = "both" if below and above else "min" if below else "max" if above else "neither"
-    figure = ax.figure if ax is not None else Figure(figsize=(3.6 * n_cols + 0.8, 3.3 * n_rows))
+    # Constrained layout leaves room for titles of several lines between the rows of panels.
+    figure = ax.figure if ax is not None else Figure(figsize=(3.6 * n_cols + 0.8, 3.3 * n_rows), layout="constrained")
     axes = (
         [[ax]]
         if ax is not None

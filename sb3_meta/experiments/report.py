@@ -201,17 +201,24 @@ def collect_cells(sweep: SweepConfig, output: pathlib.Path) -> list[Cell]:
 
 
 def _merge(results: list[AdaptationResults]) -> AdaptationResults:
-    """:func:`merge_results`, keeping the training box (for the red rectangle of the figures)."""
+    """
+    :func:`merge_results`, keeping the training box (for the red rectangle of the figures); the stds over seeds
+    are ``nan`` for a single seed, which has no spread to show.
+    """
     merged = merge_results(results)
+    if len(results) < 2:
+        merged.pre_std = np.full_like(merged.pre_std, np.nan)
+        merged.post_std = np.full_like(merged.post_std, np.nan)
     if "training_box" in results[0].info:
         merged.info["training_box"] = results[0].info["training_box"]
     return merged
 
 
 def _mean_std(values: list[float]) -> tuple[float, float]:
+    """:return: mean and std over seeds; the std is ``nan`` below two seeds (one seed has no spread to show)."""
     if not values:
         return math.nan, math.nan
-    return float(np.mean(values)), float(np.std(values))
+    return float(np.mean(values)), float(np.std(values)) if len(values) > 1 else math.nan
 
 
 def _fmt(mean: float, std: float | None = None) -> str:
@@ -340,11 +347,12 @@ def write_figures(cells: list[Cell], folder: pathlib.Path) -> list[pathlib.Path]
     complete = [d for d in distributions if all((d, s) in by_key for s in samplers)]
     if task_dim == 2 and complete:
         grid = [[_merge(by_key[(d, s)].results) for s in samplers] for d in complete]
-        titles = [[f"{d}, {s} ({len(by_key[(d, s)].results)} seeds)" for s in samplers] for d in complete]
+        # Two lines: a sampler name beside a distribution label is wider than a panel.
+        titles = [[f"{s}\n{d}, {len(by_key[(d, s)].results)} seeds" for s in samplers] for d in complete]
         paths.append(folder / "heatmaps.png")
         plot_task_heatmap(grid, titles=titles, path=paths[-1])
     elif task_dim == 1:
-        figure = Figure(figsize=(5.5 * len(distributions), 3.8))
+        figure = Figure(figsize=(5.5 * len(distributions), 3.8), layout="constrained")
         for index, distribution in enumerate(distributions):
             present = [s for s in samplers if (distribution, s) in by_key]
             ax = figure.add_subplot(1, len(distributions), index + 1)
@@ -365,7 +373,7 @@ def write_figures(cells: list[Cell], folder: pathlib.Path) -> list[pathlib.Path]
                 path=paths[-1],
             )
         elif task_dim == 1:
-            figure = Figure(figsize=(5.5 * len(rows), 3.8))
+            figure = Figure(figsize=(5.5 * len(rows), 3.8), layout="constrained")
             for index, cell in enumerate(rows):
                 ax = figure.add_subplot(1, len(rows), index + 1)
                 plot_task_curve(cell.results, labels=[f"seed {s}" for s in cell.seeds], ax=ax)
@@ -378,7 +386,7 @@ def write_figures(cells: list[Cell], folder: pathlib.Path) -> list[pathlib.Path]
         curricula = [(c, files) for c, files in curricula if files and all(f.exists() for f in files)]
         if curricula and task_dim <= 2:
             n_cols = max(len(files) for _, files in curricula)
-            figure = Figure(figsize=(5.0 * n_cols, 4.2 * len(curricula)))
+            figure = Figure(figsize=(5.0 * n_cols, 4.2 * len(curricula)), layout="constrained")
             for i, (cell, files) in enumerate(curricula):
                 training_box = cell.results[0].info.get("training_box")
                 box = (
@@ -391,7 +399,8 @@ def write_figures(cells: list[Cell], folder: pathlib.Path) -> list[pathlib.Path]
                     plot_curriculum(load_curriculum_csv(file), task_space=box, ax=ax)
                     ax.set_title(f"{cell.distribution}, seed {seed}")
             paths.append(folder / f"curriculum_{sampler}.png")
-            figure.savefig(paths[-1], bbox_inches="tight", dpi=110)
+            # Thousands of proposals per panel: a lower resolution keeps the file small enough to commit.
+            figure.savefig(paths[-1], bbox_inches="tight", dpi=80)
     return paths
 
 
@@ -428,13 +437,16 @@ def judge_claims(claims: list[dict[str, Any]], rows: list[dict[str, Any]]) -> li
         metric = claim.get("metric", "all_post_mean") if kind == "better" else "task_seed_std"
         distributions = claim.get("distributions") or list(dict.fromkeys(r["distribution"] for r in rows))
         wins, parts = 0, []
-        compared, not_run, no_tasks = 0, 0, []
+        compared, not_run, no_tasks, one_seed = 0, 0, [], []
         for distribution in distributions:
             ours, theirs = by_key.get((distribution, claim["sampler"])), by_key.get((distribution, claim["baseline"]))
             if ours is None or theirs is None or not ours["seeds"] or not theirs["seeds"]:
                 not_run += 1
                 continue
             a, b = ours[metric], theirs[metric]
+            if kind == "lower_seed_std" and min(ours["seeds"], theirs["seeds"]) < 2:
+                one_seed.append(distribution)
+                continue
             if math.isnan(a) or math.isnan(b):
                 no_tasks.append(distribution)  # e.g. no evaluation task lies outside a box that covers the grid
                 continue
@@ -442,14 +454,20 @@ def judge_claims(claims: list[dict[str, Any]], rows: list[dict[str, Any]]) -> li
             won = a > b if kind == "better" else a < b
             wins += int(won)
             parts.append(f"{distribution}: {a:.2f} vs {b:.2f}")
+        single = f"{', '.join(one_seed)}: one seed, no seed-to-seed spread"
         if compared == 0:
-            verdict = "not run yet" if not_run else "no evaluation task to compare on"
-            out.append({"claim": claim["claim"], "measured": "-", "verdict": verdict})
+            if not_run:
+                verdict = "not run yet"
+            else:
+                verdict = "needs two seeds or more" if one_seed else "no evaluation task to compare on"
+            out.append({"claim": claim["claim"], "measured": single if one_seed else "-", "verdict": verdict})
             continue
         if not_run:
             parts.append(f"{not_run} distribution(s) not run yet")
         if no_tasks:
             parts.append(f"{', '.join(no_tasks)}: no evaluation task to compare on")
+        if one_seed:
+            parts.append(single)
         verdict = "reproduced" if wins == compared else "partly" if wins else "not reproduced"
         if not_run:
             verdict += f" so far ({len(distributions) - not_run} of {len(distributions)} distributions run)"

@@ -57,16 +57,19 @@ SECONDS_PER_ITERATION: dict[str, tuple[float, str]] = {
     "sb3_meta/Navigation2D-v0": (
         2.2,
         "Navigation2D: measured, the navigation-uniform sweep on this 2-core machine, two runs side by side with "
-        "one torch thread each: 383-523 s per run of 200 iterations and the 81-goal evaluation when nothing else ran",
+        "one torch thread each: 383-523 s per run of 200 iterations and the 81-goal evaluation when nothing else ran "
+        "(one run alone on two threads: about 1.1 s per iteration, the same throughput)",
     ),
     "sb3_meta/AntVelocity-v0": (
-        45.0,
-        "AntVelocity: estimate for one run per core, twice the whole-machine meta-iteration of benchmarks/throughput.py "
-        "(22.6 s with 2 workers on 2 cores, reference batch sizes); evaluation not counted",
+        42.0,
+        "AntVelocity: measured, the sweep of benchmarks/configs/ant-velocity-short.yaml (4 runs x 10 iterations, "
+        "reference batch sizes), two runs side by side with one torch thread each: 41-44 s per iteration, median 42; "
+        "about 20 s of evaluation per run not counted",
     ),
     "sb3_meta/AntNavigation-v0": (
-        45.0,
-        "AntNavigation: as AntVelocity (the same Ant physics and batch sizes); the 841-goal evaluation not counted",
+        42.0,
+        "AntNavigation: estimate, as AntVelocity measured (the same Ant physics and batch sizes); the 841-goal "
+        "evaluation not counted",
     ),
     "sb3_meta/HumanoidDirection-v0": (
         45.0,
@@ -474,14 +477,13 @@ class Progress:
 
     :param runs: the runs to do (finished ones excluded)
     :param output: the sweep folder
-    :param parallel: runs trained side by side
+    :param cores: cores the sweep's runs use together (runs side by side x torch threads each), for the first ETA
     :param stream: where lines go
     """
 
-    def __init__(self, sweep: SweepConfig, runs: list[SweepRun], output: pathlib.Path, parallel: int, stream: TextIO) -> None:
+    def __init__(self, sweep: SweepConfig, runs: list[SweepRun], output: pathlib.Path, cores: int, stream: TextIO) -> None:
         self.runs = runs
         self.output = output
-        self.parallel = parallel
         self.stream = stream
         self.total = len(runs)
         self.skipped = len(sweep.runs) - len(runs)
@@ -491,7 +493,9 @@ class Progress:
         self.start = time.perf_counter()
         self._start_iterations = self._iterations()
         self._last_line = ""
-        estimate = sweep.estimated_hours(parallel * sweep.cpus_per_run)[0]
+        # SECONDS_PER_ITERATION is per run on one thread; a run on t threads is about t times as fast (measured
+        # for Navigation2D: 2.2 s on one thread with two runs side by side, 1.1 s on two threads alone).
+        estimate = estimate_hours(sweep.runs[0].config.env, sweep.iterations, 1, cores)[0]
         self._prior_seconds = None if estimate is None else estimate * 3600 * self.total / max(len(sweep.runs), 1)
 
     def _iterations(self) -> int:
@@ -656,11 +660,12 @@ def run_sweep(
     results: dict[str, dict[str, Any]] = {
         run.label: {"status": "skipped", "seconds": 0.0} for run in sweep.runs if run not in todo
     }
-    parallel = workers if ray_address is None else max(len(todo), 1)
-    progress = Progress(sweep, todo, output, min(parallel, max(len(todo), 1)), stream)
+    threads = max(cores // workers, 1)
+    cores_used = min(workers, len(todo)) * threads if ray_address is None else len(todo) * sweep.cpus_per_run
+    progress = Progress(sweep, todo, output, max(cores_used, 1), stream)
     print(
         f"[sweep] {sweep.name}: {len(sweep.runs)} runs, {len(todo)} to do, in {output}"
-        + ("" if ray_address else f" ({workers} workers x {max(cores // workers, 1)} torch threads)"),
+        + ("" if ray_address else f" ({workers} worker{'s' if workers > 1 else ''} x {threads} torch threads)"),
         file=stream,
         flush=True,
     )
@@ -671,7 +676,7 @@ def run_sweep(
 
             results.update(run_with_ray(sweep, todo, output, ray_address, progress, workers=workers))
         else:
-            results.update(_run_local(todo, output, min(workers, len(todo)), max(cores // workers, 1), progress))
+            results.update(_run_local(todo, output, min(workers, len(todo)), threads, progress))
     seconds = time.perf_counter() - start
     outcome = SweepOutcome(output, results, seconds)
     _write_status(sweep, outcome)

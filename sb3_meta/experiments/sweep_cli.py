@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import argparse
 import pathlib
+import signal
 import sys
+import threading
 from typing import Any
 
 from sb3_meta.experiments.sweep import available_cores, describe_sweeps, load_sweep_config, run_sweep
@@ -62,8 +64,22 @@ def _print_list() -> None:
         print(f"  {basis}")
 
 
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM (a cluster scheduler, ``kill``): handled as Ctrl-C is, so the runs stop at once and can resume."""
+
+
+def _raise_terminated(signum: int, frame: Any) -> None:
+    raise _Terminated
+
+
 def run_sweep_command(args: argparse.Namespace) -> int:
-    """Run ``sb3-meta sweep``; :return: the exit code (1 when a run failed, 2 for a bad config or arguments)."""
+    """
+    Run ``sb3-meta sweep``.
+
+    :return: the exit code: 1 when a run failed, 2 for a bad config or arguments, 130 after Ctrl-C, 143 after SIGTERM
+    """
+    in_main_thread = threading.current_thread() is threading.main_thread()  # where Python allows signal handlers
+    previous_handler = signal.signal(signal.SIGTERM, _raise_terminated) if in_main_thread else None
     try:
         if args.list:
             _print_list()
@@ -80,13 +96,16 @@ def run_sweep_command(args: argparse.Namespace) -> int:
     except ValueError as error:
         print(f"sb3-meta sweep: error: {error}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as stop:
         print(
-            "sb3-meta sweep: interrupted; the running runs were stopped. Run the same command again to resume them from "
-            "their checkpoints (finished runs are skipped).",
+            f"sb3-meta sweep: {'terminated' if isinstance(stop, _Terminated) else 'interrupted'}; the running runs were "
+            "stopped. Run the same command again to resume them from their checkpoints (finished runs are skipped).",
             file=sys.stderr,
         )
-        return 130
+        return 143 if isinstance(stop, _Terminated) else 130
+    finally:
+        if in_main_thread:
+            signal.signal(signal.SIGTERM, previous_handler)
     if outcome.failed:
         print(f"sb3-meta sweep: {len(outcome.failed)} run(s) failed: {', '.join(outcome.failed)}", file=sys.stderr)
         return 1
