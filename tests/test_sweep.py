@@ -260,3 +260,15 @@ def test_one_seed_has_no_spread_over_seeds():
     claim = {"claim": "less spread", "kind": "lower_seed_std", "sampler": "adr", "baseline": "uniform"}
     (judged,) = judge_claims([claim], [row, two])
     assert judged["verdict"] == "needs two seeds or more" and "a: one seed" in judged["measured"]
+
+
+def test_progress_says_evaluating_once_every_iteration_is_done(tmp_path):
+    sweep = load_sweep_config("tiny")
+    run = sweep.runs[0]
+    stream = io.StringIO()
+    progress = Progress(sweep, [run], tmp_path, 1, stream)
+    (tmp_path / run.relative_dir).mkdir(parents=True)
+    (tmp_path / run.relative_dir / "progress.csv").write_text("iteration\n" + "1\n" * run.config.iterations)
+    progress.running.add(run.label)
+    progress.update(force=True)
+    assert "evaluating the last runs" in stream.getvalue() and "ETA" not in stream.getvalue()

@@ -74,7 +74,9 @@ SECONDS_PER_ITERATION: dict[str, tuple[float, str]] = {
     "sb3_meta/HumanoidDirection-v0": (
         45.0,
         "HumanoidDirection: estimate for one run per core with full-length episodes: 160,000 steps at the batched "
-        "5,057 steps/s of benchmarks/env_step_rate.py, twice the 2-thread inner+TRPO 5.5 s, two runs sharing the cores",
+        "5,057 steps/s of benchmarks/env_step_rate.py, twice the 2-thread inner+TRPO 5.5 s, two runs sharing the cores "
+        "(measured: 35-37 s in the first 3 iterations of benchmarks/configs/humanoid-direction-short.yaml, whose "
+        "falling humanoids end episodes early, 54,000 steps per iteration; standing ones cost more)",
     ),
 }
 _LABEL = re.compile(r"[A-Za-z0-9][A-Za-z0-9._+-]*")
@@ -510,6 +512,14 @@ class Progress:
             return max(total - self._start_iterations - done, 0) * elapsed / done
         return None if self._prior_seconds is None else max(self._prior_seconds - elapsed, 0.0)
 
+    def _eta_text(self, eta: float | None) -> str:
+        if eta is None or self.done + len(self.failed) >= self.total:
+            return ""
+        if eta < 1.0 and self.running:
+            # Every iteration is done; what is left is evaluation, which the iteration rate does not measure.
+            return ", evaluating the last runs"
+        return f", ETA {_duration(eta)}"
+
     def update(self, force: bool = False) -> None:
         left = self.total - self.done - len(self.failed) - len(self.running)
         eta = self.eta()
@@ -518,7 +528,7 @@ class Progress:
             + (f", {len(self.failed)} failed" if self.failed else "")
             + (f" ({self.skipped} finished before)" if self.skipped else "")
             + f", elapsed {_duration(time.perf_counter() - self.start)}"
-            + (f", ETA {_duration(eta)}" if eta is not None and self.done + len(self.failed) < self.total else "")
+            + self._eta_text(eta)
         )
         core = line.split(", elapsed")[0]
         if force or core != self._last_line:
