@@ -15,6 +15,7 @@ import time
 
 import torch as th
 from bench_utils import command_line, machine_line, median_range, print_table
+from speed_iteration import measure
 from torch.utils.flop_counter import FlopCounterMode
 
 import sb3_meta
@@ -47,12 +48,8 @@ def main() -> None:
     with FlopCounterMode(display=False) as counter:
         model.learn(total_timesteps=1, reset_num_timesteps=False)
     gflop = counter.get_total_flops() / 1e9
-    seconds, trpo = [], []
-    for _ in range(args.iterations):
-        start = time.perf_counter()
-        model.learn(total_timesteps=1, reset_num_timesteps=False)
-        seconds.append(time.perf_counter() - start)
-        trpo.append(model.last_timings["trpo_step"])
+    phases = measure(first_order=False, sampler="uniform", iterations=args.iterations, warmup=1, seed=args.seed)
+    seconds, trpo = phases["total"], phases["trpo_step"]
     rates = [gflop / s / args.threads for s in seconds]
     bmm_small, bmm_large = bmm_rates(args.threads, 256), bmm_rates(args.threads, 2000)
     print(f"Matrix FLOPs of a MAML-TRPO meta-iteration on sb3_meta/Navigation2D-v0: median (min-max) of {args.iterations}")
