@@ -19,6 +19,7 @@ import yaml
 
 from sb3_meta import AdaptationResults, task_grid
 from sb3_meta.cli import main
+from sb3_meta.experiments import sweep as sweep_module
 from sb3_meta.experiments.config import ConfigError
 from sb3_meta.experiments.report import Cell, judge_claims, summarise
 from sb3_meta.experiments.sweep import (
@@ -26,6 +27,8 @@ from sb3_meta.experiments.sweep import (
     FINISHED_FILE,
     SECONDS_PER_ITERATION,
     Progress,
+    _pool_worker,
+    core_slots,
     describe_sweeps,
     list_sweep_configs,
     load_sweep_config,
@@ -272,3 +275,28 @@ def test_progress_says_evaluating_once_every_iteration_is_done(tmp_path):
     progress.running.add(run.label)
     progress.update(force=True)
     assert "evaluating the last runs" in stream.getvalue() and "ETA" not in stream.getvalue()
+
+
+def test_core_slots_are_disjoint_and_fit_the_allowed_cores():
+    assert core_slots([0, 1], 2, 1) == [[0], [1]]
+    assert core_slots([4, 5, 6, 7], 2, 2) == [[4, 5], [6, 7]]
+    assert core_slots([0, 1, 2], 1, 2) == [[0, 1]]
+    assert core_slots([0, 1], 2, 2) is None  # more threads than cores: the runs share them, unpinned
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_setaffinity"), reason="core pinning is Linux-only")
+def test_a_pool_worker_runs_on_its_slot(tmp_path, monkeypatch):
+    allowed = sorted(os.sched_getaffinity(0))
+    seen = {}
+
+    def fake_execute_run(config, run_dir, threads, parent_alive=None):
+        seen["cores"] = sorted(os.sched_getaffinity(0))
+        return {"status": "finished", "seconds": 0.0}
+
+    monkeypatch.setattr(sweep_module, "execute_run", fake_execute_run)
+    try:
+        _pool_worker({}, str(tmp_path), 1, str(tmp_path / "result.json"), None, [allowed[-1]])
+    finally:
+        os.sched_setaffinity(0, allowed)
+    assert seen["cores"] == [allowed[-1]]
+    assert json.loads((tmp_path / "result.json").read_text())["status"] == "finished"

@@ -90,6 +90,25 @@ def available_cores() -> int:
     return os.cpu_count() or 1
 
 
+def core_slots(cores: list[int], workers: int, threads: int) -> list[list[int]] | None:
+    """
+    Disjoint sets of ``threads`` cores, one per worker, to pin the sweep's runs to: two runs that share no core
+    keep their caches and do not migrate (a few percent faster on the 2-core reference machine). Pinning changes
+    no result.
+
+    :param cores: the cores this process may use
+    :return: ``None`` when ``workers x threads`` exceeds them (the runs then share all cores, unpinned)
+    """
+    if workers * threads > len(cores):
+        return None
+    return [cores[slot * threads : (slot + 1) * threads] for slot in range(workers)]
+
+
+def _pin_to_cores(cores: list[int] | None) -> None:
+    if cores is not None and hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, cores)
+
+
 @dataclass(frozen=True)
 class SweepRun:
     """
@@ -465,7 +484,10 @@ def execute_run(config: dict[str, Any], run_dir: str, threads: int, parent_alive
     return {"status": "finished", "seconds": time.perf_counter() - start}
 
 
-def _pool_worker(config: dict[str, Any], run_dir: str, threads: int, result_path: str, parent_alive: Any) -> None:
+def _pool_worker(
+    config: dict[str, Any], run_dir: str, threads: int, result_path: str, parent_alive: Any, cores: list[int] | None
+) -> None:
+    _pin_to_cores(cores)
     result = execute_run(config, run_dir, threads, parent_alive=parent_alive)
     tmp = f"{result_path}.tmp"
     pathlib.Path(tmp).write_text(json.dumps(result))
@@ -556,7 +578,9 @@ def _run_local(
     results_dir = output / ".sweep"
     results_dir.mkdir(parents=True, exist_ok=True)
     pending = list(runs)
-    active: dict[str, tuple[Any, pathlib.Path, Any]] = {}
+    slots = core_slots(sorted(os.sched_getaffinity(0)), workers, threads) if hasattr(os, "sched_getaffinity") else None
+    free_slots = list(range(workers))
+    active: dict[str, tuple[Any, pathlib.Path, Any, int]] = {}
     results: dict[str, dict[str, Any]] = {}
     last_print = time.monotonic()
     try:
@@ -566,22 +590,31 @@ def _run_local(
                 result_path = results_dir / (run.label.replace("/", "__") + ".json")
                 result_path.unlink(missing_ok=True)
                 parent_alive, alive_writer = context.Pipe(duplex=False)
+                slot = free_slots.pop(0)
                 process = context.Process(  # type: ignore[attr-defined]
                     target=_pool_worker,
-                    args=(run.config.to_dict(), str(output / run.relative_dir), threads, str(result_path), parent_alive),
+                    args=(
+                        run.config.to_dict(),
+                        str(output / run.relative_dir),
+                        threads,
+                        str(result_path),
+                        parent_alive,
+                        slots[slot] if slots else None,
+                    ),
                     name=f"sweep-{run.label}",
                 )
                 process.start()
                 parent_alive.close()
-                active[run.label] = (process, result_path, alive_writer)
+                active[run.label] = (process, result_path, alive_writer, slot)
                 progress.running.add(run.label)
                 progress.update()
             time.sleep(0.05)
-            for label, (process, result_path, alive_writer) in list(active.items()):
+            for label, (process, result_path, alive_writer, slot) in list(active.items()):
                 if process.is_alive():
                     continue
                 process.join()
                 alive_writer.close()
+                free_slots.append(slot)
                 if result_path.exists():
                     result = json.loads(result_path.read_text())
                 else:
@@ -600,9 +633,9 @@ def _run_local(
     except BaseException:
         # Ctrl-C (or an error here): stop the runs now, since multiprocessing would wait for them at exit; each
         # resumes from its last checkpoint when the sweep is started again.
-        for process, _, _ in active.values():
+        for process, _, _, _ in active.values():
             process.terminate()
-        for process, _, alive_writer in active.values():
+        for process, _, alive_writer, _ in active.values():
             process.join(timeout=_STOP_TIMEOUT_S)
             if process.is_alive():
                 process.kill()

@@ -681,11 +681,12 @@ class MAML(BaseAlgorithm):
     ) -> dict[str, float]:
         """The outer TRPO step on the post-adaptation surrogate; updates the meta-parameters in place."""
         theta = self.policy.meta_parameters()
-        with th.no_grad():
-            old_mean, old_log_std = self.policy.distribution_params(adapted, post.observations, batched=True)
-            old_log_probs = gaussian_log_prob(old_mean, old_log_std, post.actions)
         leaves = {k: v.detach().requires_grad_(True) for k, v in adapted.items()}
         mean, log_std = self.policy.distribution_params(leaves, post.observations, batched=True)
+        # The same kernels with or without autograd: the old policy is this forward pass, detached.
+        old_mean, old_log_std = mean.detach(), log_std.detach()
+        with th.no_grad():
+            old_log_probs = gaussian_log_prob(old_mean, old_log_std, post.actions)
         loss = surrogate_loss(
             gaussian_log_prob(mean, log_std, post.actions), old_log_probs, post_advantages, post.masks
         ).mean()
