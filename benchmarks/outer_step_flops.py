@@ -1,7 +1,9 @@
 """How close a Navigation2D meta-iteration runs to this machine's matrix-multiplication speed: the matrix FLOPs of
 one iteration (counted by torch's FlopCounterMode), the seconds per iteration, the rate they give per core, and
-the rate of a lone ``torch.bmm`` of the hidden layer's shape (20 tasks x N samples x 100 x 100) for comparison.
-It tells whether the outer step is bound by arithmetic (rates close) or by memory and element-wise work.
+the rate of a lone ``torch.bmm`` of the hidden layer's shape (20 tasks x N samples x H x H, H the policy's hidden
+width) for comparison, once on operands that stay in cache and once on operands cycled through more memory than
+the last-level cache holds, as the TRPO step's cached activations are (about 10 MB per tensor). It tells
+whether the outer step is bound by arithmetic, by memory traffic, or by other work.
 
     python benchmarks/outer_step_flops.py --iterations 10 --threads 2
 """
@@ -21,14 +23,19 @@ from torch.utils.flop_counter import FlopCounterMode
 import sb3_meta
 
 
-def bmm_rates(threads: int, samples: int, repeats: int = 30) -> list[float]:
-    """:return: GFLOP/s per core of ``repeats`` timed [20, samples, 100] x [20, 100, 100] products."""
-    left, right = th.randn(20, samples, 100), th.randn(20, 100, 100)
-    flops = 2 * 20 * samples * 100 * 100
-    for _ in range(3):
+def bmm_rates(threads: int, samples: int, hidden: int, cold: bool, repeats: int = 30) -> list[float]:
+    """
+    :param cold: cycle through left operands totalling 256 MB, so that each product reads its operand from memory
+    :return: GFLOP/s per core of ``repeats`` timed [20, samples, hidden] x [20, hidden, hidden] products
+    """
+    n_left = max(1, (256 << 20) // (20 * samples * hidden * 4)) if cold else 1
+    lefts, right = [th.randn(20, samples, hidden) for _ in range(n_left)], th.randn(20, hidden, hidden)
+    flops = 2 * 20 * samples * hidden * hidden
+    for left in lefts[:3]:
         th.bmm(left, right)
     rates = []
-    for _ in range(repeats):
+    for index in range(repeats):
+        left = lefts[(index + 3) % n_left]
         start = time.perf_counter()
         th.bmm(left, right)
         rates.append(flops / (time.perf_counter() - start) / 1e9 / threads)
@@ -51,7 +58,10 @@ def main() -> None:
     phases = measure(first_order=False, sampler="uniform", iterations=args.iterations, warmup=1, seed=args.seed)
     seconds, trpo = phases["total"], phases["trpo_step"]
     rates = [gflop / s / args.threads for s in seconds]
-    bmm_small, bmm_large = bmm_rates(args.threads, 256), bmm_rates(args.threads, 2000)
+    hidden = int(model.policy.net_arch[0])
+    bmm = {
+        (samples, cold): bmm_rates(args.threads, samples, hidden, cold) for samples in (256, 2000) for cold in (False, True)
+    }
     print(f"Matrix FLOPs of a MAML-TRPO meta-iteration on sb3_meta/Navigation2D-v0: median (min-max) of {args.iterations}")
     print(machine_line())
     print(command_line())
@@ -62,14 +72,21 @@ def main() -> None:
             ["seconds per iteration", median_range(seconds)],
             ["TRPO step, seconds", median_range(trpo)],
             ["iteration's matrix GFLOP/s per core", median_range(rates, "{:.1f}")],
-            ["lone bmm [20, 256, 100] x [20, 100, 100], GFLOP/s per core", median_range(bmm_small, "{:.1f}")],
-            ["lone bmm [20, 2000, 100] x [20, 100, 100], GFLOP/s per core", median_range(bmm_large, "{:.1f}")],
+            *(
+                [
+                    f"lone bmm [20, {samples}, {hidden}] x [20, {hidden}, {hidden}], "
+                    f"{'operand from memory' if cold else 'in cache'}, GFLOP/s per core",
+                    median_range(rates, "{:.1f}"),
+                ]
+                for (samples, cold), rates in bmm.items()
+            ),
         ],
     )
     output = args.output or pathlib.Path(__file__).parent / "results" / f"outer_step_flops_{args.threads}.json"
     output.parent.mkdir(parents=True, exist_ok=True)
     payload = {"machine": machine_line(), "command": command_line(), "gflop_per_iteration": gflop, "seconds": seconds}
-    payload.update(trpo_step_seconds=trpo, gflops_per_core=rates, bmm_256_gflops=bmm_small, bmm_2000_gflops=bmm_large)
+    payload.update(trpo_step_seconds=trpo, gflops_per_core=rates, hidden=hidden)
+    payload.update({f"bmm_{samples}_{'memory' if cold else 'cache'}_gflops": v for (samples, cold), v in bmm.items()})
     output.write_text(json.dumps(payload, indent=2))
 
 
