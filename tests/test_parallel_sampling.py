@@ -94,6 +94,33 @@ def test_close_twice_and_restart_after_close():
         np.testing.assert_array_equal(a, b)
 
 
+def test_close_after_a_receive_cut_short_ends_and_leaves_no_process():
+    # Ctrl-C during recv() leaves the rest of the answer in the pipe; a recv() in close() would then read its
+    # middle as a length header and wait forever.
+    vec_env = SubprocTaskVecEnv(PointTaskEnv(max_episode_steps=HORIZON), HORIZON, n_workers=2)
+    vec_env.reset(np.array([[0.5], [-0.5]]), seed=0)
+    worker = vec_env._active[0]
+    vec_env._send(worker, "step", np.zeros((1, 1)))
+    assert worker.conn.poll(10)
+    # The 4-byte length header and the pickle's first 3 bytes: the next 4 (the low bytes of the pickle's frame
+    # length) read as a header announce hundreds of megabytes.
+    assert len(os.read(worker.conn.fileno(), 7)) == 7
+    pids = vec_env.worker_pids
+    errors: list[BaseException] = []
+
+    def close() -> None:
+        try:
+            vec_env.close()
+        except BaseException as error:
+            errors.append(error)
+
+    closer = threading.Thread(target=close, daemon=True)
+    closer.start()
+    closer.join(timeout=20)
+    assert not closer.is_alive() and not errors
+    assert vec_env.worker_pids == [] and all(_wait_until(lambda p=p: _gone(p)) for p in pids)
+
+
 def test_worker_that_raises_gives_its_traceback():
     vec_env = SubprocTaskVecEnv(PointTaskEnv(max_episode_steps=HORIZON), HORIZON, n_workers=2)
     vec_env.reset(np.array([[0.0], [RAISE_AT]]), seed=0)

@@ -39,6 +39,8 @@ from sb3_meta.envs.vec_task_env import TaskVecEnv, make_in_process_vec_env, sub_
 _POLL_S = 0.5
 # How long close() lets a worker finish its current step and exit before terminating it.
 _CLOSE_TIMEOUT_S = 5.0
+# How long close() waits for more of a busy worker's answer before it counts the answer as complete.
+_DRAIN_QUIET_S = 0.05
 
 
 class WorkerError(RuntimeError):
@@ -80,6 +82,18 @@ def _worker(conn: Connection, env_bytes: bytes, horizon: int) -> None:
         if vec_env is not None:
             vec_env.close()
         conn.close()
+
+
+def _drain(conn: Connection, deadline: float) -> None:
+    """
+    Read and drop what a worker sends until it has been quiet for ``_DRAIN_QUIET_S`` (or ``deadline`` passes).
+
+    Raw reads, not ``recv()``: after Ctrl-C interrupted a ``recv()`` halfway, the pipe holds the rest of a message
+    and ``recv()`` would read it as a length header and wait forever for bytes that never come.
+    """
+    while conn.poll(min(_DRAIN_QUIET_S, max(0.0, deadline - time.monotonic()))):
+        if not os.read(conn.fileno(), 1 << 16):
+            return  # the worker closed its end
 
 
 @dataclass(eq=False)
@@ -200,11 +214,11 @@ class SubprocTaskVecEnv(TaskVecEnv):
         return obs, rewards, terminated, truncated
 
     def _send(self, worker: _Worker, command: str, data: Any) -> None:
+        worker.busy = True  # before sending: a send cut short by Ctrl-C also leaves bytes to drain in close()
         try:
             worker.conn.send((command, data))
         except (BrokenPipeError, OSError):
             self._fail(worker, command, None)
-        worker.busy = True
 
     def _gather(self, command: str) -> list[Any]:
         """:return: the active workers' answers, in sub-env order; raises :class:`WorkerError` if one fails"""
@@ -265,9 +279,9 @@ class SubprocTaskVecEnv(TaskVecEnv):
         deadline = time.monotonic() + _CLOSE_TIMEOUT_S
         for worker in workers:
             try:
-                # An unread answer can block the worker in send(); read it so the worker can see "close".
-                if worker.busy and worker.process.is_alive() and worker.conn.poll(max(0.0, deadline - time.monotonic())):
-                    worker.conn.recv()
+                # An unread answer can block the worker in send(); drop it so the worker can see "close".
+                if worker.busy and worker.process.is_alive():
+                    _drain(worker.conn, deadline)
                 worker.conn.send(("close", None))
             except (EOFError, BrokenPipeError, OSError):
                 pass
