@@ -211,6 +211,7 @@ def test_mujoco_maml_same_parameters_with_one_and_two_workers(deterministic_torc
 
 
 _CTRL_C_SCRIPT = """
+import signal
 import sys
 from stable_baselines3.common.callbacks import BaseCallback
 from sb3_meta import MAML
@@ -223,6 +224,8 @@ class Ready(BaseCallback):
         return True
 
 if __name__ == "__main__":
+    # A shell's background job (`cmd &`) inherits SIGINT ignored, and Python then installs no handler: set it.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     env = PointTaskEnv(max_episode_steps=100, step_sleep=0.002)
     MAML("MlpPolicy", env, meta_batch_size=2, fast_batch_size=2, n_workers=2).learn(10**9, callback=Ready())
 """
