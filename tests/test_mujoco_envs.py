@@ -25,6 +25,8 @@ from sb3_meta.envs.registration import MUJOCO_TASK_ENVS
 pytest.importorskip("mujoco")
 pytest.importorskip("gymnasium_robotics")
 
+from sb3_meta.envs.mujoco.batch_vec_env import MujocoBatchTaskVecEnv  # noqa: E402 (needs mujoco)
+
 ENV_IDS = sorted(MUJOCO_TASK_ENVS)
 TASKS = {
     "sb3_meta/HalfCheetahVelocity-v0": [1.5],
@@ -173,18 +175,39 @@ BATCHED = {
 }
 
 
+#: the observation entries that hold contact forces (Ant-v5: after qpos[2:] and qvel; Humanoid-v5: the last 78)
+CONTACT_ENTRIES = {"Ant": slice(27, 105), "Humanoid": slice(270, 348)}
+
+
 @pytest.mark.parametrize("env_id", sorted(BATCHED))
 def test_physics_and_observations_are_gymnasiums(env_id):
-    ours, base = make(env_id), gym.make(BATCHED[env_id]).unwrapped
-    ours.reset(seed=4)
-    base.reset(seed=4)
+    # Gymnasium's contact forces exactly with contact_forces_at="post_step"; the default "in_step" changes those
+    # entries only (and the physics not at all).
+    family = next((name for name in CONTACT_ENTRIES if name in env_id), None)
+    exact = make(env_id, contact_forces_at="post_step") if family else make(env_id)
+    in_step = make(env_id) if family else None
+    base = gym.make(BATCHED[env_id]).unwrapped
+    for env in (exact, in_step, base):
+        if env is not None:
+            env.reset(seed=4)
     rng = np.random.default_rng(0)
+    differs = 0
     for _ in range(20):
         action = rng.uniform(-1, 1, size=base.action_space.shape) * base.action_space.high
-        obs, _, terminated, _, _ = ours.step(action)
+        obs, _, terminated, _, _ = exact.step(action)
         base_obs, _, base_terminated, _, _ = base.step(action)
         np.testing.assert_array_equal(obs, base_obs)
         assert terminated == base_terminated
+        if in_step is not None:
+            in_step_obs, _, in_step_terminated, _, _ = in_step.step(action)
+            contact = np.zeros(len(obs), dtype=bool)
+            contact[CONTACT_ENTRIES[family]] = True
+            np.testing.assert_array_equal(in_step_obs[~contact], base_obs[~contact])
+            np.testing.assert_array_equal(in_step.data.qpos, base.data.qpos)
+            assert in_step_terminated == base_terminated
+            differs += not np.array_equal(in_step_obs[contact], base_obs[contact])
+    if in_step is not None:
+        assert differs > 0
 
 
 def _episodes(vec_env, tasks, actions):
@@ -201,11 +224,15 @@ def test_batched_steps_equal_one_env_steps(env_id):
     env = gym.make(env_id, max_episode_steps=30, **kwargs)
     tasks = np.array([env.unwrapped.task_space.sample() for _ in range(6)])
     actions = np.random.default_rng(1).uniform(-1, 1, size=(30, 6, *env.action_space.shape))
-    assert isinstance(make_task_vec_env(env, n_workers=1), BatchStepTaskVecEnv)
     batched = _episodes(BatchStepTaskVecEnv(env, 30), tasks, actions)
     one_by_one = _episodes(SequentialTaskVecEnv(env, 30), tasks, actions)
     for got, expected in zip(batched, one_by_one):
         np.testing.assert_array_equal(got, expected)
+    for n_threads in (1, 2):
+        engine = make_task_vec_env(env, n_workers=n_threads)
+        assert isinstance(engine, MujocoBatchTaskVecEnv) and engine.n_threads == n_threads
+        for got, expected in zip(_episodes(engine, tasks, actions), one_by_one):
+            np.testing.assert_array_equal(got, expected)
     terminated = np.array(batched[3::4])
     if "Ant" in env_id:
         assert 0 < terminated.sum() < 6

@@ -294,6 +294,9 @@ def make_task_vec_env(
       :class:`~sb3_meta.envs.subproc_task_vec_env.SubprocTaskVecEnv` that does not set it);
     - else the env's own batched implementation when its wrappers change nothing (see ``_TRANSPARENT_WRAPPERS``),
       whatever ``n_workers`` says: it is faster than any number of processes;
+    - else, for sb3-meta's MuJoCo task envs with transparent wrappers, the sub-envs as rows of one
+      ``mujoco.batch.Batch`` on ``n_workers`` C threads
+      (:class:`~sb3_meta.envs.mujoco.batch_vec_env.MujocoBatchTaskVecEnv`; ``None``: one per available core);
     - else ``n_workers=1``: copies stepped in this process (:func:`make_in_process_vec_env`: in batches with
       :class:`BatchStepTaskVecEnv` where the env has ``step_batch``, else one by one);
     - else ``n_workers > 1``: a :class:`~sb3_meta.envs.subproc_task_vec_env.SubprocTaskVecEnv` with that many
@@ -304,7 +307,8 @@ def make_task_vec_env(
       changes only the speed: seeded runs give the same episodes either way.
 
     :param env: a task env, possibly wrapped
-    :param n_workers: worker processes for envs without a batched implementation (``None``: automatic)
+    :param n_workers: the cores sampling uses: C threads for the MuJoCo task envs, worker processes for other envs
+        without a batched implementation (``None``: automatic)
     :param vec_env_cls: a :class:`TaskVecEnv` class built as ``vec_env_cls(env, horizon, **vec_env_kwargs)``
     :param vec_env_kwargs: its extra arguments (also passed to the automatically chosen ``SubprocTaskVecEnv``)
     :return: the vectorised env
@@ -325,6 +329,11 @@ def make_task_vec_env(
     if callable(make_batched) and wrappers_are_transparent(env):
         vec_env: TaskVecEnv = make_batched(horizon=horizon)
         return vec_env
+    if getattr(type(env.unwrapped), "steps_in_mujoco_batch", False) and steps_in_batches(env):
+        # Imported here: mujoco is an optional extra.
+        from sb3_meta.envs.mujoco.batch_vec_env import MujocoBatchTaskVecEnv
+
+        return MujocoBatchTaskVecEnv(env, horizon, n_threads=n_workers)
     if n_workers is None:
         cores = available_cores()
         expensive = simulates_mujoco(env) or measure_step_seconds(env) >= PARALLEL_MIN_STEP_S

@@ -17,7 +17,6 @@ Observation: Ant-v5's 105 values (qpos without x, y; qvel; clipped ``cfrc_ext`` 
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -25,7 +24,7 @@ from gymnasium.envs.mujoco.ant_v5 import AntEnv
 from gymnasium.spaces import Box
 from gymnasium.utils import EzPickle
 
-from sb3_meta.envs.mujoco.base import BatchStep, BatchSteppedTaskEnv
+from sb3_meta.envs.mujoco.base import BatchStep, BatchSteppedTaskEnv, Fields
 from sb3_meta.envs.mujoco.rewards import (
     clipped_contact_cost,
     control_cost,
@@ -57,6 +56,7 @@ class _AntTaskEnv(BatchSteppedTaskEnv, AntEnv):  # type: ignore[misc]  # step: a
         max_episode_steps: int = 100,
         action_scale: float | None = None,
         legacy_observation: bool = False,
+        contact_forces_at: str = "in_step",
         **kwargs: Any,
     ) -> None:
         if legacy_observation and (
@@ -77,8 +77,10 @@ class _AntTaskEnv(BatchSteppedTaskEnv, AntEnv):  # type: ignore[misc]  # step: a
             max_episode_steps=max_episode_steps,
             action_scale=action_scale,
             legacy_observation=legacy_observation,
+            contact_forces_at=contact_forces_at,
             **kwargs,
         )
+        self._init_contact_forces(contact_forces_at)
         self.legacy_observation = bool(legacy_observation)
         if self.legacy_observation:
             self._world_forces = np.zeros(6)
@@ -92,6 +94,9 @@ class _AntTaskEnv(BatchSteppedTaskEnv, AntEnv):  # type: ignore[misc]  # step: a
         self._body_id = self.data.body(self._main_body).id
         self._dt = self.dt
 
+    batch_fields = ("qpos", "qvel", "xpos", "cfrc_ext")
+    uses_contact_forces = True
+
     def _get_obs(self) -> np.ndarray:
         observation = super()._get_obs()
         if not self.legacy_observation:
@@ -100,30 +105,34 @@ class _AntTaskEnv(BatchSteppedTaskEnv, AntEnv):  # type: ignore[misc]  # step: a
         return np.concatenate((observation[:index], self._world_forces, observation[index:]))
 
     @classmethod
-    def _task_terms(cls, envs: Sequence[Any], xy_position: np.ndarray, xy_velocity: np.ndarray) -> np.ndarray:
+    def _task_terms(cls, task_parameters: np.ndarray, xy_position: np.ndarray, xy_velocity: np.ndarray) -> np.ndarray:
         """:return: ``[n]`` the task term of each env, from the torso's ``[n, 2]`` position and velocity"""
         raise NotImplementedError
 
-    @classmethod
-    def _batch_position(cls, envs: Sequence[Any]) -> np.ndarray:
-        return np.array([env.data.xpos[env._body_id, :2] for env in envs])
+    def _batch_position(self, fields: Fields) -> np.ndarray:
+        return fields("xpos")[:, self._body_id, :2]
 
-    @classmethod
     def _batch_outcome(
-        cls, envs: Sequence[Any], env_actions: np.ndarray, before: np.ndarray, after: np.ndarray, with_info: bool
+        self,
+        fields: Fields,
+        task_parameters: np.ndarray,
+        env_actions: np.ndarray,
+        before: np.ndarray,
+        after: np.ndarray,
+        with_info: bool,
     ) -> BatchStep:
-        env = envs[0]
-        xy_velocity = (after - before) / env._dt
-        task_term = cls._task_terms(envs, after, xy_velocity)
-        ctrl = control_cost(env_actions, env._ctrl_cost_weight)
-        low, high = env._contact_force_range
-        contact = clipped_contact_cost(np.array([e.data.cfrc_ext for e in envs]), env._contact_cost_weight, low, high)
-        survive = env._healthy_reward
-        qpos = np.array([e.data.qpos for e in envs])
-        qvel = np.array([e.data.qvel for e in envs])
-        min_z, max_z = env._healthy_z_range
+        n = len(after)
+        xy_velocity = (after - before) / self._dt
+        task_term = self._task_terms(task_parameters, after, xy_velocity)
+        ctrl = control_cost(env_actions, self._ctrl_cost_weight)
+        low, high = self._contact_force_range
+        cfrc_ext = fields("cfrc_ext")
+        contact = clipped_contact_cost(cfrc_ext, self._contact_cost_weight, low, high)
+        survive = self._healthy_reward
+        qpos, qvel = fields("qpos"), fields("qvel")
+        min_z, max_z = self._healthy_z_range
         healthy = np.isfinite(qpos).all(axis=1) & np.isfinite(qvel).all(axis=1) & (min_z <= qpos[:, 2]) & (qpos[:, 2] <= max_z)
-        terminated = ~healthy if env._terminate_when_unhealthy else np.zeros(len(envs), dtype=bool)
+        terminated = ~healthy if self._terminate_when_unhealthy else np.zeros(n, dtype=bool)
         info = None
         if with_info:
             info = {
@@ -132,13 +141,27 @@ class _AntTaskEnv(BatchSteppedTaskEnv, AntEnv):  # type: ignore[misc]  # step: a
                 "distance_from_origin": np.sqrt(qpos[:, 0] ** 2 + qpos[:, 1] ** 2),
                 "x_velocity": xy_velocity[:, 0],
                 "y_velocity": xy_velocity[:, 1],
-                cls.task_info_key: task_term,
+                self.task_info_key: task_term,
                 "reward_ctrl": -ctrl,
                 "reward_contact": -contact,
-                "reward_survive": np.full(len(envs), survive),
+                "reward_survive": np.full(n, survive),
             }
-        observations = np.array([e._get_obs() for e in envs])
+        observations = self._observations_from(qpos, qvel, cfrc_ext)
         return BatchStep(observations, task_term - ctrl - contact + survive, terminated, info)
+
+    def _batch_observations(self, fields: Fields) -> np.ndarray:
+        return self._observations_from(fields("qpos"), fields("qvel"), fields("cfrc_ext"))
+
+    def _observations_from(self, qpos: np.ndarray, qvel: np.ndarray, cfrc_ext: np.ndarray) -> np.ndarray:
+        n = len(qpos)
+        position = qpos[:, 2:] if self._exclude_current_positions_from_observation else qpos
+        parts = [position, qvel]
+        if self.legacy_observation:  # validated: positions excluded, forces included, so the zeros land at index 27
+            parts.append(np.zeros((n, len(self._world_forces))))
+        if self._include_cfrc_ext_in_observation:
+            low, high = self._contact_force_range
+            parts.append(np.clip(cfrc_ext[:, 1:], low, high).reshape(n, -1))
+        return np.concatenate(parts, axis=1)
 
 
 class AntVelocityEnv(_AntTaskEnv):
@@ -152,6 +175,8 @@ class AntVelocityEnv(_AntTaskEnv):
     :param action_scale: policy actions are clipped to ``[-s, s]`` and mapped onto the env's range (the reference
         uses 10; ``None``: actions are only clipped to the env's range), see :class:`~sb3_meta.envs.mujoco.base.ActionScaling`
     :param legacy_observation: the paper's 111-value observation instead of Ant-v5's 105
+    :param contact_forces_at: ``"in_step"`` (the forces MuJoCo computes within the step) or ``"post_step"``
+        (gymnasium's, recomputed after it), see :class:`~sb3_meta.envs.mujoco.base.BatchSteppedTaskEnv`
     :param kwargs: arguments of gymnasium's ``AntEnv`` (``render_mode``, ``reset_noise_scale``...)
     """
 
@@ -162,17 +187,19 @@ class AntVelocityEnv(_AntTaskEnv):
         max_episode_steps: int = 100,
         action_scale: float | None = None,
         legacy_observation: bool = False,
+        contact_forces_at: str = "in_step",
         **kwargs: Any,
     ) -> None:
-        super().__init__(task_low, task_high, (1,), max_episode_steps, action_scale, legacy_observation, **kwargs)
+        super().__init__(
+            task_low, task_high, (1,), max_episode_steps, action_scale, legacy_observation, contact_forces_at, **kwargs
+        )
 
     def _start_task(self, task: np.ndarray) -> None:
-        self._target_velocity = float(task[0])
+        self._task_parameters = np.array([float(task[0])])
 
     @classmethod
-    def _task_terms(cls, envs: Sequence[Any], xy_position: np.ndarray, xy_velocity: np.ndarray) -> np.ndarray:
-        targets = np.array([env._target_velocity for env in envs])
-        return velocity_tracking_reward(xy_velocity[:, 0], targets) + 1.0
+    def _task_terms(cls, task_parameters: np.ndarray, xy_position: np.ndarray, xy_velocity: np.ndarray) -> np.ndarray:
+        return velocity_tracking_reward(xy_velocity[:, 0], task_parameters[:, 0]) + 1.0
 
 
 class AntDirectionEnv(_AntTaskEnv):
@@ -192,6 +219,8 @@ class AntDirectionEnv(_AntTaskEnv):
     :param max_episode_steps: horizon
     :param action_scale: see :class:`AntVelocityEnv`
     :param legacy_observation: the paper's 111-value observation instead of Ant-v5's 105
+    :param contact_forces_at: ``"in_step"`` (the forces MuJoCo computes within the step) or ``"post_step"``
+        (gymnasium's, recomputed after it), see :class:`~sb3_meta.envs.mujoco.base.BatchSteppedTaskEnv`
     :param planar: the task is a heading in the plane instead of a signed weight along x
     :param kwargs: arguments of gymnasium's ``AntEnv``
     """
@@ -204,12 +233,13 @@ class AntDirectionEnv(_AntTaskEnv):
         action_scale: float | None = None,
         legacy_observation: bool = False,
         planar: bool = False,
+        contact_forces_at: str = "in_step",
         **kwargs: Any,
     ) -> None:
         self.planar = bool(planar)
         low = (0.0 if self.planar else -1.0) if task_low is None else task_low
         high = (2 * np.pi if self.planar else 1.0) if task_high is None else task_high
-        super().__init__(low, high, (1,), max_episode_steps, action_scale, legacy_observation, **kwargs)
+        super().__init__(low, high, (1,), max_episode_steps, action_scale, legacy_observation, contact_forces_at, **kwargs)
         EzPickle.__init__(
             self,
             task_low=task_low,
@@ -218,16 +248,16 @@ class AntDirectionEnv(_AntTaskEnv):
             action_scale=action_scale,
             legacy_observation=legacy_observation,
             planar=planar,
+            contact_forces_at=contact_forces_at,
             **kwargs,
         )
 
     def _start_task(self, task: np.ndarray) -> None:
-        self._direction = heading(float(task[0])) if self.planar else np.array([float(task[0])])
+        self._task_parameters = heading(float(task[0])) if self.planar else np.array([float(task[0])])
 
     @classmethod
-    def _task_terms(cls, envs: Sequence[Any], xy_position: np.ndarray, xy_velocity: np.ndarray) -> np.ndarray:
-        directions = np.array([env._direction for env in envs])
-        return direction_reward(xy_velocity[:, : directions.shape[1]], directions)
+    def _task_terms(cls, task_parameters: np.ndarray, xy_position: np.ndarray, xy_velocity: np.ndarray) -> np.ndarray:
+        return direction_reward(xy_velocity[:, : task_parameters.shape[1]], task_parameters)
 
 
 class AntNavigationEnv(_AntTaskEnv):
@@ -241,6 +271,8 @@ class AntNavigationEnv(_AntTaskEnv):
     :param max_episode_steps: horizon
     :param action_scale: see :class:`AntVelocityEnv`
     :param legacy_observation: the paper's 111-value observation instead of Ant-v5's 105
+    :param contact_forces_at: ``"in_step"`` (the forces MuJoCo computes within the step) or ``"post_step"``
+        (gymnasium's, recomputed after it), see :class:`~sb3_meta.envs.mujoco.base.BatchSteppedTaskEnv`
     :param kwargs: arguments of gymnasium's ``AntEnv``
     """
 
@@ -253,13 +285,16 @@ class AntNavigationEnv(_AntTaskEnv):
         max_episode_steps: int = 100,
         action_scale: float | None = None,
         legacy_observation: bool = False,
+        contact_forces_at: str = "in_step",
         **kwargs: Any,
     ) -> None:
-        super().__init__(task_low, task_high, (2,), max_episode_steps, action_scale, legacy_observation, **kwargs)
+        super().__init__(
+            task_low, task_high, (2,), max_episode_steps, action_scale, legacy_observation, contact_forces_at, **kwargs
+        )
 
     def _start_task(self, task: np.ndarray) -> None:
-        self._goal = task.copy()
+        self._task_parameters = np.array(task, dtype=np.float64)
 
     @classmethod
-    def _task_terms(cls, envs: Sequence[Any], xy_position: np.ndarray, xy_velocity: np.ndarray) -> np.ndarray:
-        return goal_l1_reward(xy_position, np.array([env._goal for env in envs])) + 4.0
+    def _task_terms(cls, task_parameters: np.ndarray, xy_position: np.ndarray, xy_velocity: np.ndarray) -> np.ndarray:
+        return goal_l1_reward(xy_position, task_parameters) + 4.0

@@ -3,10 +3,11 @@ stepping many copies at once."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+import mujoco
 import numpy as np
 from gymnasium import spaces
 
@@ -113,6 +114,13 @@ class MujocoTaskEnv(TaskEnv):
         self._task = task
 
 
+#: ``fields(name)``: the MjData field ``name`` of every copy, stacked along a leading ``[n]`` axis
+Fields = Callable[[str], np.ndarray]
+
+#: How the ``cfrc_ext`` contact forces of the reward and observation are computed (see :class:`BatchSteppedTaskEnv`)
+CONTACT_FORCES_AT = ("in_step", "post_step")
+
+
 @dataclass(frozen=True)
 class BatchStep:
     """The outcome of one step of ``n`` copies of an env (:meth:`BatchSteppedTaskEnv.step_batch`)."""
@@ -123,19 +131,61 @@ class BatchStep:
     info: dict[str, np.ndarray] | None  #: each ``info`` key of ``step`` with a leading ``[n]``, when asked for
 
 
+def stacked_fields(envs: Sequence[Any]) -> Fields:
+    """:return: the :data:`Fields` of a list of envs, read from each env's own ``MjData``"""
+    return lambda name: np.array([getattr(env.data, name) for env in envs])
+
+
 class BatchSteppedTaskEnv(MujocoTaskEnv):
     """
-    A MuJoCo task env whose class steps many copies of it in one call, :meth:`step_batch`: one ``mj_step`` per copy
-    in a plain loop, everything else (action scaling, reward terms, termination) in numpy over all of them. One
-    env's ``step`` is the batch of one, so a copy stepped alone and in a batch give the same values, bit for bit.
+    A MuJoCo task env whose outcome of a step (reward terms, termination, observation) is computed in numpy over
+    many copies at once, from their MjData fields stacked along a leading axis (:data:`Fields`). Two steppers use
+    it: :meth:`step_batch` (one ``mj_step`` per copy in a plain loop, this env's own ``step`` is the batch of one)
+    and :class:`~sb3_meta.envs.mujoco.batch_vec_env.MujocoBatchTaskVecEnv` (all copies as rows of one
+    ``mujoco.batch.Batch``, stepped on C threads). Both compute every value with the same operations, so a copy
+    stepped alone, in a batch or in the engine gives the same values, bit for bit.
 
-    Per step of a copy this costs its physics and a few microseconds (gymnasium's ``env.step`` adds its wrappers,
-    the ``info`` dict and a dozen small numpy calls: about a third more than the physics for Ant, as much again for
-    HalfCheetah). :class:`~sb3_meta.envs.vec_task_env.BatchStepTaskVecEnv` uses it, in this process or in each
-    worker of a :class:`~sb3_meta.envs.subproc_task_vec_env.SubprocTaskVecEnv`.
+    Contact forces (``contact_forces_at``): gymnasium's v5 envs call ``mj_rnePostConstraint`` after the step, which
+    with the RK4 integrator of Ant and Humanoid gives the forces of the last Runge-Kutta stage. ``"post_step"``
+    does the same (gymnasium's values exactly). ``"in_step"`` (the default) takes the forces MuJoCo computes
+    inside the step, at the start of its last substep, as a force or accelerometer sensor reports them: the
+    engine then gets them from the C step itself, whereas gymnasium's definition costs a copy of every
+    simulation's ``MjData`` per step (about 40% more than Ant's physics). Everything else is the same either way.
 
-    A subclass implements :meth:`_batch_position` (what the velocity is measured on) and :meth:`_batch_outcome`.
+    A subclass implements :meth:`_batch_position` (what the velocity is measured on), :meth:`_batch_outcome` and
+    :meth:`_batch_observations`, sets ``_task_parameters`` in ``_start_task``, and lists the MjData fields
+    its outcome reads in :attr:`batch_fields`.
     """
+
+    #: :func:`~sb3_meta.envs.vec_task_env.make_task_vec_env` collects from it with the ``mujoco.batch`` engine
+    steps_in_mujoco_batch = True
+    #: the MjData fields :meth:`_batch_outcome` and :meth:`_batch_observations` read
+    batch_fields: tuple[str, ...] = ("qpos", "qvel")
+    #: whether the outcome reads ``cfrc_ext``
+    uses_contact_forces = False
+    contact_forces_at = "in_step"
+    #: ``[k]`` what the task terms need from the task, cached by ``_start_task``
+    _task_parameters: np.ndarray
+
+    def _init_contact_forces(self, contact_forces_at: str) -> None:
+        if contact_forces_at not in CONTACT_FORCES_AT:
+            raise ValueError(f"contact_forces_at must be one of {CONTACT_FORCES_AT}, got {contact_forces_at!r}.")
+        self.contact_forces_at = contact_forces_at
+
+    def _step_mujoco_simulation(self, ctrl: np.ndarray, n_frames: int) -> None:
+        if not self.uses_contact_forces or self.contact_forces_at == "post_step":
+            super()._step_mujoco_simulation(ctrl, n_frames)  # type: ignore[misc]
+            return
+        model, data = self.model, self.data  # type: ignore[attr-defined]
+        data.ctrl[:] = ctrl
+        if n_frames > 1:
+            mujoco.mj_step(model, data, nstep=n_frames - 1)
+        # What mj_step's own mj_forward computes at the start of the last substep (a sensor's view of the forces).
+        mujoco.mj_forward(model, data)
+        mujoco.mj_rnePostConstraint(model, data)
+        in_step = data.cfrc_ext.copy()
+        mujoco.mj_step(model, data)
+        data.cfrc_ext[:] = in_step
 
     @classmethod
     def step_batch(cls, envs: Sequence[Any], actions: np.ndarray, with_info: bool = False) -> BatchStep:
@@ -155,21 +205,39 @@ class BatchSteppedTaskEnv(MujocoTaskEnv):
                 f"for {len(envs)} envs, got {actions.shape}."
             )
         env_actions = template._scale_action(actions)
-        before = cls._batch_position(envs)
+        before = template._batch_position(stacked_fields(envs))
         for env, ctrl in zip(envs, env_actions):
             env._step_mujoco_simulation(ctrl, env.frame_skip)
-        return cls._batch_outcome(envs, env_actions, before, cls._batch_position(envs), with_info)
+        fields = stacked_fields(envs)
+        task_parameters = np.array([env._task_parameters for env in envs])
+        return template._batch_outcome(fields, task_parameters, env_actions, before, template._batch_position(fields), with_info)
 
-    @classmethod
-    def _batch_position(cls, envs: Sequence[Any]) -> np.ndarray:
+    def _batch_position(self, fields: Fields) -> np.ndarray:
         """:return: ``[n, ...]`` the position whose change over a step over ``dt`` is the velocity of the reward"""
         raise NotImplementedError
 
-    @classmethod
     def _batch_outcome(
-        cls, envs: Sequence[Any], env_actions: np.ndarray, before: np.ndarray, after: np.ndarray, with_info: bool
+        self,
+        fields: Fields,
+        task_parameters: np.ndarray,
+        env_actions: np.ndarray,
+        before: np.ndarray,
+        after: np.ndarray,
+        with_info: bool,
     ) -> BatchStep:
-        """:return: the step's outcome from the state after the physics, given the env-range actions"""
+        """
+        :param fields: the copies' MjData fields after the physics
+        :param task_parameters: ``[n, k]`` each copy's ``_task_parameters``
+        :param env_actions: ``[n, n_actuators]`` the env-range actions sent to MuJoCo
+        :param before: ``[n, ...]`` :meth:`_batch_position` before the step
+        :param after: ``[n, ...]`` and after it
+        :param with_info: also return the ``info`` terms
+        :return: the step's outcome
+        """
+        raise NotImplementedError
+
+    def _batch_observations(self, fields: Fields) -> np.ndarray:
+        """:return: ``[n, *obs_shape]`` the observations (``_get_obs`` of each copy, computed at once)"""
         raise NotImplementedError
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:

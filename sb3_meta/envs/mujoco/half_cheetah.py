@@ -8,14 +8,13 @@ The observation is HalfCheetah-v5's 17 values, which is also the paper-era (v2) 
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 from gymnasium.envs.mujoco.half_cheetah_v5 import HalfCheetahEnv
 from gymnasium.utils import EzPickle
 
-from sb3_meta.envs.mujoco.base import BatchStep, BatchSteppedTaskEnv
+from sb3_meta.envs.mujoco.base import BatchStep, BatchSteppedTaskEnv, Fields
 from sb3_meta.envs.mujoco.rewards import control_cost, direction_reward, velocity_tracking_reward
 
 #: pytorch-maml-rl's ``0.5 * 1e-1``
@@ -49,27 +48,34 @@ class _HalfCheetahTaskEnv(BatchSteppedTaskEnv, HalfCheetahEnv):  # type: ignore[
         self._dt = self.dt
 
     @classmethod
-    def _task_terms(cls, envs: Sequence[Any], x_velocity: np.ndarray) -> np.ndarray:
-        """:return: ``[n]`` the task term of each env from its ``[n]`` forward velocity"""
+    def _task_terms(cls, task_parameters: np.ndarray, x_velocity: np.ndarray) -> np.ndarray:
+        """:return: ``[n]`` the task term of each env from its task parameters and ``[n]`` forward velocity"""
         raise NotImplementedError
 
-    @classmethod
-    def _batch_position(cls, envs: Sequence[Any]) -> np.ndarray:
-        return np.array([env.data.qpos[0] for env in envs])
+    def _batch_position(self, fields: Fields) -> np.ndarray:
+        return fields("qpos")[:, 0]
 
-    @classmethod
     def _batch_outcome(
-        cls, envs: Sequence[Any], env_actions: np.ndarray, before: np.ndarray, after: np.ndarray, with_info: bool
+        self,
+        fields: Fields,
+        task_parameters: np.ndarray,
+        env_actions: np.ndarray,
+        before: np.ndarray,
+        after: np.ndarray,
+        with_info: bool,
     ) -> BatchStep:
-        env = envs[0]
-        x_velocity = (after - before) / env._dt
-        forward = cls._task_terms(envs, x_velocity)
-        ctrl = control_cost(env_actions, env._ctrl_cost_weight)
+        x_velocity = (after - before) / self._dt
+        forward = self._task_terms(task_parameters, x_velocity)
+        ctrl = control_cost(env_actions, self._ctrl_cost_weight)
         info = None
         if with_info:
             info = {"x_position": after, "x_velocity": x_velocity, "reward_forward": forward, "reward_ctrl": -ctrl}
-        observations = np.array([e._get_obs() for e in envs])
-        return BatchStep(observations, forward - ctrl, np.zeros(len(envs), dtype=bool), info)
+        return BatchStep(self._batch_observations(fields), forward - ctrl, np.zeros(len(after), dtype=bool), info)
+
+    def _batch_observations(self, fields: Fields) -> np.ndarray:
+        qpos = fields("qpos")
+        position = qpos[:, 1:] if self._exclude_current_positions_from_observation else qpos
+        return np.concatenate((position, fields("qvel")), axis=1)
 
 
 class HalfCheetahVelocityEnv(_HalfCheetahTaskEnv):
@@ -98,11 +104,11 @@ class HalfCheetahVelocityEnv(_HalfCheetahTaskEnv):
         super().__init__(task_low, task_high, max_episode_steps, action_scale, legacy_observation, **kwargs)
 
     def _start_task(self, task: np.ndarray) -> None:
-        self._target_velocity = float(task[0])
+        self._task_parameters = np.array([float(task[0])])
 
     @classmethod
-    def _task_terms(cls, envs: Sequence[Any], x_velocity: np.ndarray) -> np.ndarray:
-        return velocity_tracking_reward(x_velocity, np.array([env._target_velocity for env in envs]))
+    def _task_terms(cls, task_parameters: np.ndarray, x_velocity: np.ndarray) -> np.ndarray:
+        return velocity_tracking_reward(x_velocity, task_parameters[:, 0])
 
 
 class HalfCheetahDirectionEnv(_HalfCheetahTaskEnv):
@@ -132,8 +138,8 @@ class HalfCheetahDirectionEnv(_HalfCheetahTaskEnv):
         super().__init__(task_low, task_high, max_episode_steps, action_scale, legacy_observation, **kwargs)
 
     def _start_task(self, task: np.ndarray) -> None:
-        self._direction = float(task[0])
+        self._task_parameters = np.array([float(task[0])])
 
     @classmethod
-    def _task_terms(cls, envs: Sequence[Any], x_velocity: np.ndarray) -> np.ndarray:
-        return direction_reward(x_velocity[:, None], np.array([[env._direction] for env in envs]))
+    def _task_terms(cls, task_parameters: np.ndarray, x_velocity: np.ndarray) -> np.ndarray:
+        return direction_reward(x_velocity[:, None], task_parameters)

@@ -17,7 +17,6 @@ free joint's ``qfrc_actuator`` (6).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -25,7 +24,7 @@ from gymnasium.envs.mujoco.humanoid_v5 import HumanoidEnv
 from gymnasium.spaces import Box
 from gymnasium.utils import EzPickle
 
-from sb3_meta.envs.mujoco.base import BatchStep, BatchSteppedTaskEnv
+from sb3_meta.envs.mujoco.base import BatchStep, BatchSteppedTaskEnv, Fields, stacked_fields
 from sb3_meta.envs.mujoco.rewards import control_cost, direction_reward, heading, impact_cost, mass_center_xy
 
 HUMANOID_LEGACY_SIZE = 376
@@ -50,6 +49,8 @@ class HumanoidDirectionEnv(BatchSteppedTaskEnv, HumanoidEnv):  # type: ignore[mi
     :param action_scale: policy actions are clipped to ``[-s, s]`` and mapped onto the env's range (the reference
         uses 10; ``None``: actions are only clipped to the env's range), see :class:`~sb3_meta.envs.mujoco.base.ActionScaling`
     :param legacy_observation: the paper's 376-value observation instead of Humanoid-v5's 348
+    :param contact_forces_at: ``"in_step"`` (the forces MuJoCo computes within the step) or ``"post_step"``
+        (gymnasium's, recomputed after it), see :class:`~sb3_meta.envs.mujoco.base.BatchSteppedTaskEnv`
     :param kwargs: arguments of gymnasium's ``HumanoidEnv`` (``render_mode``, ``reset_noise_scale``...)
     """
 
@@ -60,6 +61,7 @@ class HumanoidDirectionEnv(BatchSteppedTaskEnv, HumanoidEnv):  # type: ignore[mi
         max_episode_steps: int = 100,
         action_scale: float | None = None,
         legacy_observation: bool = False,
+        contact_forces_at: str = "in_step",
         **kwargs: Any,
     ) -> None:
         if legacy_observation and not all(kwargs.get(name, True) for name in _LEGACY_OPTIONS):
@@ -72,70 +74,81 @@ class HumanoidDirectionEnv(BatchSteppedTaskEnv, HumanoidEnv):  # type: ignore[mi
             max_episode_steps=max_episode_steps,
             action_scale=action_scale,
             legacy_observation=legacy_observation,
+            contact_forces_at=contact_forces_at,
             **kwargs,
         )
+        self._init_contact_forces(contact_forces_at)
         self.legacy_observation = bool(legacy_observation)
         if self.legacy_observation:
             self.observation_space = Box(-np.inf, np.inf, shape=(HUMANOID_LEGACY_SIZE,), dtype=np.float64)
-            self._zeros = {name: np.zeros(size) for name, size in (("cinert", 10), ("cvel", 6), ("qfrc", 6), ("cfrc", 6))}
         self._init_task(task_low, task_high, (1,), max_episode_steps, action_scale)
         self._dt = self.dt
+
+    batch_fields = ("qpos", "qvel", "xipos", "cinert", "cvel", "qfrc_actuator", "cfrc_ext", "ten_length", "ten_velocity")
+    uses_contact_forces = True
 
     def _get_obs(self) -> np.ndarray:
         if not self.legacy_observation:
             return super()._get_obs()
-        data, zeros = self.data, self._zeros
-        return np.concatenate(
-            (
-                data.qpos[2:],
-                data.qvel,
-                zeros["cinert"],
-                data.cinert[1:].ravel(),
-                zeros["cvel"],
-                data.cvel[1:].ravel(),
-                zeros["qfrc"],
-                data.qfrc_actuator[6:],
-                zeros["cfrc"],
-                data.cfrc_ext[1:].ravel(),
-            )
-        )
+        return self._batch_observations(stacked_fields([self]))[0]
 
     def _start_task(self, task: np.ndarray) -> None:
-        self._direction = heading(float(task[0]))
+        self._task_parameters = heading(float(task[0]))
 
-    @classmethod
-    def _batch_position(cls, envs: Sequence[Any]) -> np.ndarray:
-        return mass_center_xy(envs[0].model.body_mass, np.array([env.data.xipos for env in envs]))
+    def _batch_position(self, fields: Fields) -> np.ndarray:
+        return mass_center_xy(self.model.body_mass, fields("xipos"))
 
-    @classmethod
     def _batch_outcome(
-        cls, envs: Sequence[Any], env_actions: np.ndarray, before: np.ndarray, after: np.ndarray, with_info: bool
+        self,
+        fields: Fields,
+        task_parameters: np.ndarray,
+        env_actions: np.ndarray,
+        before: np.ndarray,
+        after: np.ndarray,
+        with_info: bool,
     ) -> BatchStep:
-        env = envs[0]
-        xy_velocity = (after - before) / env._dt
-        forward = env._forward_reward_weight * direction_reward(xy_velocity, np.array([e._direction for e in envs]))
-        ctrl = control_cost(env_actions, env._ctrl_cost_weight)
-        cfrc_ext = np.array([e.data.cfrc_ext for e in envs])
-        contact = impact_cost(cfrc_ext, env._contact_cost_weight, env._contact_cost_range[1])
-        survive = env._healthy_reward
-        qpos = np.array([e.data.qpos for e in envs])
-        min_z, max_z = env._healthy_z_range
+        n = len(after)
+        xy_velocity = (after - before) / self._dt
+        forward = self._forward_reward_weight * direction_reward(xy_velocity, task_parameters)
+        ctrl = control_cost(env_actions, self._ctrl_cost_weight)
+        contact = impact_cost(fields("cfrc_ext"), self._contact_cost_weight, self._contact_cost_range[1])
+        survive = self._healthy_reward
+        qpos = fields("qpos")
+        min_z, max_z = self._healthy_z_range
         healthy = (min_z < qpos[:, 2]) & (qpos[:, 2] < max_z)
-        terminated = ~healthy if env._terminate_when_unhealthy else np.zeros(len(envs), dtype=bool)
+        terminated = ~healthy if self._terminate_when_unhealthy else np.zeros(n, dtype=bool)
         info = None
         if with_info:
             info = {
                 "x_position": qpos[:, 0],
                 "y_position": qpos[:, 1],
-                "tendon_length": np.array([e.data.ten_length for e in envs]),
-                "tendon_velocity": np.array([e.data.ten_velocity for e in envs]),
+                "tendon_length": fields("ten_length"),
+                "tendon_velocity": fields("ten_velocity"),
                 "distance_from_origin": np.sqrt(qpos[:, 0] ** 2 + qpos[:, 1] ** 2),
                 "x_velocity": xy_velocity[:, 0],
                 "y_velocity": xy_velocity[:, 1],
-                "reward_survive": np.full(len(envs), survive),
+                "reward_survive": np.full(n, survive),
                 "reward_forward": forward,
                 "reward_ctrl": -ctrl,
                 "reward_contact": -contact,
             }
-        observations = np.array([e._get_obs() for e in envs])
-        return BatchStep(observations, forward - ctrl - contact + survive, terminated, info)
+        return BatchStep(self._batch_observations(fields), forward - ctrl - contact + survive, terminated, info)
+
+    def _batch_observations(self, fields: Fields) -> np.ndarray:
+        qpos = fields("qpos")
+        n = len(qpos)
+        legacy = self.legacy_observation
+        parts = [qpos[:, 2:] if self._exclude_current_positions_from_observation else qpos, fields("qvel")]
+        # (flag, field, rows of the world body or free joint that v5 drops and the legacy layout keeps as zeros)
+        for include, name, skip in (
+            (self._include_cinert_in_observation, "cinert", 1),
+            (self._include_cvel_in_observation, "cvel", 1),
+            (self._include_qfrc_actuator_in_observation, "qfrc_actuator", 6),
+            (self._include_cfrc_ext_in_observation, "cfrc_ext", 1),
+        ):
+            if include:
+                values = fields(name)
+                if legacy:
+                    parts.append(np.zeros((n, values[:, :skip].size // n)))
+                parts.append(values[:, skip:].reshape(n, -1))
+        return np.concatenate(parts, axis=1)

@@ -1,0 +1,170 @@
+"""MuJoCo collection on C threads: the sub-envs of a task vec env as the rows of one ``mujoco.batch.Batch``.
+
+``mujoco.batch`` (MuJoCo 4) steps ``nsim`` simulations of one model on a C thread pool, each from its own state
+row, with results bit-identical to a loop over one ``MjData`` per simulation at any thread count. Here each
+sub-env is a row: a step writes the controls into the rows, steps the active rows ``frame_skip`` substeps in one
+call, and computes rewards, terminations and observations in numpy from the bound (live, ``[nsim, ...]``) MjData
+fields, with the same functions as the env's own ``step`` (:class:`~sb3_meta.envs.mujoco.base.BatchSteppedTaskEnv`),
+so the values are the same, bit for bit. No process is started and nothing is pickled, so it also runs where
+processes cannot (a script read from stdin, a notebook cell, no ``if __name__ == "__main__"`` guard).
+
+Resets stay in Python, on one copy of the env per sub-env (gymnasium's seeded reset noise, the task), whose
+state is then copied into the row: a reset happens once per episode, a step ``horizon`` times.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from mujoco import batch as mujoco_batch
+
+from sb3_meta.envs.mujoco.base import BatchSteppedTaskEnv, Fields, stacked_fields
+from sb3_meta.envs.subproc_task_vec_env import available_cores
+from sb3_meta.envs.vec_task_env import SequentialTaskVecEnv, TaskVecEnv, steps_in_batches
+
+_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
+#: the site and sensor added to models whose outcome reads contact forces computed within the step
+_TRIGGER = "sb3_meta_contact_forces"
+
+
+def model_with_contact_forces(xml_path: str) -> mujoco.MjModel:
+    """
+    The model of ``xml_path`` with an accelerometer on a site of the world body: MuJoCo then computes
+    ``cfrc_ext`` inside each ``mj_step`` (its ``mj_rnePostConstraint`` call for acceleration sensors), which it
+    otherwise leaves at zero. A sensor changes no dynamics; the tests check that the physics is the same, bit for bit.
+
+    :param xml_path: the MJCF file the env was built from (gymnasium's ``env.fullpath``)
+    :return: the compiled model
+    """
+    spec = mujoco.MjSpec.from_file(xml_path)
+    spec.worldbody.add_site(name=_TRIGGER)
+    spec.add_sensor(
+        name=_TRIGGER, type=mujoco.mjtSensor.mjSENS_ACCELEROMETER, objtype=mujoco.mjtObj.mjOBJ_SITE, objname=_TRIGGER
+    )
+    return spec.compile()
+
+
+class MujocoBatchTaskVecEnv(TaskVecEnv):
+    """
+    Sub-envs of a MuJoCo task env stepped as the rows of one ``mujoco.batch.Batch`` on ``n_threads`` C threads.
+
+    Its episodes equal those of :class:`~sb3_meta.envs.vec_task_env.SequentialTaskVecEnv` over copies of the env,
+    value for value, for any ``n_threads``. With ``contact_forces_at="post_step"`` (gymnasium's definition) each
+    step also copies every active simulation's ``MjData`` out of the batch to recompute its contact forces: exact,
+    but about 40% slower for Ant than the default ``"in_step"``.
+
+    :param env: a task env whose unwrapped env is a :class:`~sb3_meta.envs.mujoco.base.BatchSteppedTaskEnv` and
+        whose wrappers leave steps unchanged
+    :param horizon: maximum episode length
+    :param n_threads: threads stepping the physics, the calling thread included (``None``: one per available core)
+    """
+
+    def __init__(self, env: gym.Env, horizon: int, n_threads: int | None = None) -> None:
+        template = env.unwrapped
+        if not (isinstance(template, BatchSteppedTaskEnv) and steps_in_batches(env)):
+            raise ValueError(
+                f"{env!r} cannot be stepped in a mujoco.batch: it needs an sb3-meta MuJoCo task env whose wrappers "
+                "leave steps unchanged; use SequentialTaskVecEnv or SubprocTaskVecEnv."
+            )
+        if n_threads is not None and (isinstance(n_threads, bool) or not isinstance(n_threads, int) or n_threads < 1):
+            raise ValueError(f"n_threads={n_threads!r} must be an integer >= 1 (or None for one per available core).")
+        self.n_threads = n_threads or available_cores()
+        self._template: BatchSteppedTaskEnv = template
+        self._copies = SequentialTaskVecEnv(template, horizon)
+        self.observation_space = self._copies.observation_space
+        self.action_space = self._copies.action_space
+        self.task_space = self._copies.task_space
+        self.horizon = horizon
+        self._post_step = template.uses_contact_forces and template.contact_forces_at == "post_step"
+        in_step = template.uses_contact_forces and not self._post_step
+        self._model = model_with_contact_forces(template.fullpath) if in_step else template.model
+        self._batch: mujoco_batch.Batch | None = None
+        self._n = 0
+
+    def _make_batch(self, n: int) -> None:
+        self._batch = mujoco_batch.Batch(self._model, n, nthread=min(self.n_threads, n), persistent=self._post_step)
+        if self._batch.nstate != mujoco.mj_stateSize(self._template.model, _STATE):
+            raise RuntimeError("The batch model's state differs from the env's; the engine cannot copy resets into it.")
+        self._ctrl = self._batch.bind("ctrl")
+        names = [name for name in self._template.batch_fields if not (self._post_step and name == "cfrc_ext")]
+        self._bound = {name: self._batch.bind(name) for name in names}
+        self._data = mujoco.MjData(self._model) if self._post_step else None
+        self._cfrc_ext = np.zeros((n, *self._template.data.cfrc_ext.shape)) if self._post_step else None
+
+    def reset(self, tasks: np.ndarray, seed: int | Sequence[int] | None = None) -> np.ndarray:
+        """
+        :param tasks: ``[n, *task_shape]``, one task per sub-env
+        :param seed: sub-env ``i`` is reset with ``seed + i``; or one seed per sub-env
+        :return: first observations ``[n, *obs_shape]``
+        """
+        observations = self._copies.reset(tasks, seed)
+        n = len(observations)
+        if self._batch is None or self._batch.nsim != n:
+            self._make_batch(n)
+        assert self._batch is not None
+        envs = self._copies._envs[:n]
+        row = np.empty(self._batch.nstate)
+        for index, env in enumerate(envs):
+            mujoco.mj_getState(env.model, env.data, row, _STATE)
+            self._batch.state[index] = row
+        self._position = self._template._batch_position(stacked_fields(envs))
+        self._task_parameters = np.array([env._task_parameters for env in envs])
+        self._n = n
+        self._done = np.zeros(n, dtype=bool)
+        self._steps = np.zeros(n, dtype=np.int64)
+        self._last_obs = observations.copy()
+        return observations
+
+    def _fields(self, active: np.ndarray, everyone: bool) -> Fields:
+        def field(name: str) -> np.ndarray:
+            values = self._cfrc_ext if name == "cfrc_ext" and self._post_step else self._bound[name]
+            assert values is not None
+            return values if everyone else values[active]
+
+        return field
+
+    def _recompute_contact_forces(self, active: np.ndarray) -> None:
+        # gymnasium's definition: mj_rnePostConstraint on the MjData the last substep left (per simulation).
+        assert self._batch is not None and self._data is not None and self._cfrc_ext is not None
+        for index in active:
+            self._batch.get_data(int(index), self._data)
+            mujoco.mj_rnePostConstraint(self._model, self._data)
+            self._cfrc_ext[index] = self._data.cfrc_ext
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        if self._batch is None:
+            raise RuntimeError("Call reset(tasks) before step(actions).")
+        actions = np.asarray(actions)
+        if actions.shape != (self._n, *self.action_space.shape):
+            raise ValueError(f"Expected actions of shape {(self._n, *self.action_space.shape)}, got {actions.shape}.")
+        rewards = np.zeros(self._n)
+        terminated = np.zeros(self._n, dtype=bool)
+        truncated = np.zeros(self._n, dtype=bool)
+        active = np.flatnonzero(~self._done)
+        if len(active):
+            everyone = len(active) == self._n
+            env_actions = self._template._scale_action(actions[active])
+            self._ctrl[active] = env_actions
+            self._batch.step(ids=None if everyone else active, nstep=self._template.frame_skip)
+            if self._post_step:
+                self._recompute_contact_forces(active)
+            fields = self._fields(active, everyone)
+            after = self._template._batch_position(fields)
+            result = self._template._batch_outcome(
+                fields, self._task_parameters[active], env_actions, self._position[active], after, False
+            )
+            self._position[active] = after
+            self._last_obs[active] = result.observations
+            rewards[active] = result.rewards
+            terminated[active] = result.terminated
+            self._steps[active] += 1
+            truncated[active] = ~result.terminated & (self._steps[active] >= self.horizon)
+        self._done |= terminated | truncated
+        return self._last_obs.copy(), rewards, terminated, truncated
+
+    def close(self) -> None:
+        self._copies.close()
+        self._batch = None
