@@ -1,17 +1,29 @@
-"""Throughput benchmark: MAML's sampling steps per second with worker processes, against the raw single-process
-``env.step`` rate of the same env measured in the same run, on the reference batch sizes (40 tasks x 20 episodes
-x 100 steps, pre- and post-adaptation: 160k steps per meta-iteration).
+"""Throughput benchmark: MAML's MuJoCo sampling on C threads (``mujoco.batch``) against gymnasium's single-core
+``env.step``, the worker-process path and the physics alone, per family, in one run.
 
-Columns: ``raw`` is one env's ``env.step`` rate in this process (random actions, reset when an episode ends), for
-the task env (``task``) and for the gymnasium env it is built on (``base``: Ant-v5, HalfCheetah-v5, Humanoid-v5,
-the same physics; the same actions); the faster of the two is the raw rate the bars compare with. ``sampling`` is
-MAML's collection rate (env steps, policy forward and bookkeeping, all sub-envs of one vectorised step at once);
-``x raw`` divides it by the raw rate (bar: >= 1.7 with 2 workers on 2 cores); ``iteration`` is one whole
-meta-iteration (sampling, inner steps, TRPO step) and ``/ ideal`` divides it by the time its steps would take at
-the raw rate on every core (bar: <= 1.25). The first iteration also starts the workers; it is left out of the
-medians and its extra time is the ``start-up`` column.
+Each family is sampled as MAML samples one phase of a meta-iteration with its preset (40 tasks x 20 episodes x 100
+steps = 80,000 steps, the preset's (64, 64) tanh policy, action scale 10): ``collect_episodes`` with the policy
+forward, action noise, rewards, observations and bookkeeping, over
 
-    python benchmarks/throughput.py --workers 2 --iterations 3
+- ``process``: :class:`~sb3_meta.envs.SubprocTaskVecEnv`, 2 worker processes stepping their slices in batches
+  (the path before the engine, still the one for other envs);
+- ``engine 1t`` / ``engine 2t``: :class:`~sb3_meta.envs.mujoco.batch_vec_env.MujocoBatchTaskVecEnv` on 1 and 2
+  threads (MAML's default for these families).
+
+Reference rates, in the same run: ``gymnasium 1 core`` is gymnasium's own env (Ant-v5, HalfCheetah-v5,
+Humanoid-v5) stepped with ``env.step`` in this process (random actions, reset when an episode ends; measured
+``--gym-repeats`` times before each repeat of the samplings, interleaved with them); ``physics`` is
+``mujoco.batch`` alone, the rate of the engine's C physics calls in the same samplings
+(``MujocoBatchTaskVecEnv.physics_seconds``), 1 and 2 threads: the limit. ``x gym`` divides a rate by gymnasium's;
+the bar is on ``engine 2t``.
+
+The serial part of a vectorised step is what the engine spends outside the C physics call (policy forward, numpy,
+Python), measured with ``MujocoBatchTaskVecEnv.physics_seconds``. The prediction for ``k`` cores takes that serial
+part as it is, divides the 1-thread physics time by ``k`` times the parallel efficiency measured from 1 to 2
+threads, and adds the rest of a meta-iteration (inner step and TRPO step, from one iteration measured here with
+the same torch threads, held fixed): a model, not a measurement.
+
+    python benchmarks/throughput.py --repeats 3
 """
 
 from __future__ import annotations
@@ -21,194 +33,224 @@ import json
 import os
 import pathlib
 import statistics
-import subprocess
 import time
+from collections.abc import Callable
+from typing import Any
 
 import gymnasium as gym
+import numpy as np
 import torch as th
 from bench_utils import busy_and_stolen, command_line, cpu_times, machine_line, median_range, print_table
-from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
 import sb3_meta
 from sb3_meta.common.callbacks import StopTrainingOnMaxIterations
+from sb3_meta.common.episodes import collect_episodes
+from sb3_meta.envs import SubprocTaskVecEnv, find_horizon
+from sb3_meta.envs.mujoco.batch_vec_env import MujocoBatchTaskVecEnv
 from sb3_meta.envs.subproc_task_vec_env import available_cores
+from sb3_meta.envs.vec_task_env import TaskVecEnv
 from sb3_meta.presets import preset_for
 
-ENVS = ["sb3_meta/AntVelocity-v0", "sb3_meta/HalfCheetahVelocity-v0", "sb3_meta/HumanoidDirection-v0"]
-#: the gymnasium env each task env steps (the same model and frame skip)
-BASE_ENVS = {
-    "sb3_meta/AntVelocity-v0": "Ant-v5",
-    "sb3_meta/AntDirection-v0": "Ant-v5",
-    "sb3_meta/AntNavigation-v0": "Ant-v5",
-    "sb3_meta/HalfCheetahVelocity-v0": "HalfCheetah-v5",
-    "sb3_meta/HalfCheetahDirection-v0": "HalfCheetah-v5",
-    "sb3_meta/HumanoidDirection-v0": "Humanoid-v5",
+#: task env -> (gymnasium env with the same model and frame skip, bar on engine 2t / gymnasium 1 core)
+FAMILIES: dict[str, tuple[str, float]] = {
+    "sb3_meta/AntVelocity-v0": ("Ant-v5", 2.0),
+    "sb3_meta/HalfCheetahVelocity-v0": ("HalfCheetah-v5", 2.4),
+    "sb3_meta/HumanoidDirection-v0": ("Humanoid-v5", 1.3),
 }
+PREDICT_CORES = (16, 64)
 
 
-def raw_step_rate(env_id: str, n_steps: int, repeats: int, seed: int, actions_of: str | None = None) -> list[float]:
-    """
-    :param actions_of: draw the random actions from this env's action space (default: ``env_id``'s)
-    :return: ``env.step`` calls per second of one env in this process, one value per repeat
-    """
+def gymnasium_rate(env_id: str, n_steps: int, seed: int) -> float:
+    """:return: ``env.step`` calls per second of one gymnasium env in this process"""
     env = gym.make(env_id)
-    space = gym.make(actions_of).action_space if actions_of else env.action_space
-    space.seed(seed)
-    actions = [space.sample() for _ in range(n_steps)]
-    rates = []
-    for repeat in range(repeats):
-        env.reset(seed=seed + repeat)
-        start = time.perf_counter()
-        for action in actions:
-            _, _, terminated, truncated, _ = env.step(action)
-            if terminated or truncated:
-                env.reset()
-        rates.append(n_steps / (time.perf_counter() - start))
-    env.close()
-    return rates
-
-
-class IterationTimer(BaseCallback):
-    """Records each meta-iteration's wall time, timesteps and phase timings."""
-
-    def __init__(self) -> None:
-        super().__init__()
-        self.marks: list[tuple[float, int, int, dict[str, float]]] = []
-
-    def _mark(self) -> None:
-        model = self.model
-        self.marks.append((time.perf_counter(), model.num_iterations, model.num_timesteps, dict(model.last_timings)))
-
-    def _on_rollout_start(self) -> None:
-        self._mark()
-
-    def _on_training_end(self) -> None:
-        self._mark()
-
-    def _on_step(self) -> bool:
-        return True
-
-    def iterations(self) -> list[dict[str, float]]:
-        out = []
-        for (start, done_before, steps_before, _), (end, done_after, steps_after, timings) in zip(self.marks, self.marks[1:]):
-            if done_after == done_before + 1:  # not the iteration that the stop callback cancelled
-                out.append({"total": end - start, "steps": steps_after - steps_before, **timings})
-        return out
-
-
-def maml_iterations(env_id: str, workers: int, iterations: int, seed: int) -> tuple[list[dict[str, float]], float]:
-    """:return: per-iteration measurements and the wall time of the ``learn`` call"""
-    preset = preset_for(env_id)  # the reference settings: 40 tasks x 20 episodes, (64, 64) tanh, action scaling
-    env = gym.make(env_id, **preset["env_kwargs"])
-    model = sb3_meta.MAML(
-        "MlpPolicy", env, sampler=preset["sampler"], n_workers=workers, seed=seed, device="cpu", **preset["maml_kwargs"]
-    )
-    timer = IterationTimer()
+    env.action_space.seed(seed)
+    actions = [env.action_space.sample() for _ in range(n_steps)]
+    env.reset(seed=seed)
     start = time.perf_counter()
-    stop = StopTrainingOnMaxIterations(iterations)
-    model.learn(iterations * model.max_timesteps_per_iteration, callback=CallbackList([timer, stop]))
-    return timer.iterations(), time.perf_counter() - start
+    for action in actions:
+        _, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            env.reset()
+    rate = n_steps / (time.perf_counter() - start)
+    env.close()
+    return rate
+
+
+def time_collection(vec_env: TaskVecEnv, policy: Callable[[th.Tensor], Any], tasks: np.ndarray, n_episodes: int, seed: int):
+    """:return: (seconds, env steps, physics seconds or nan) of one collection"""
+    physics_before = getattr(vec_env, "physics_seconds", float("nan"))
+    generator = th.Generator().manual_seed(seed)
+    start = time.perf_counter()
+    batch = collect_episodes(vec_env, policy, tasks, n_episodes, generator, seed=seed)
+    seconds = time.perf_counter() - start
+    assert batch is not None
+    physics = getattr(vec_env, "physics_seconds", float("nan")) - physics_before
+    return seconds, int(batch.masks.sum()), physics
+
+
+def rest_of_iteration(env_id: str, preset: dict[str, Any], seed: int) -> dict[str, float]:
+    """:return: one meta-iteration's phase timings (engine on 2 threads; the first iteration, with its set-up)"""
+    env = gym.make(env_id, **preset["env_kwargs"])
+    model = sb3_meta.MAML("MlpPolicy", env, sampler=preset["sampler"], n_workers=2, seed=seed, **preset["maml_kwargs"])
+    model.learn(model.max_timesteps_per_iteration, callback=StopTrainingOnMaxIterations(1))
+    return dict(model.last_timings)
+
+
+def measure_family(env_id: str, args: argparse.Namespace) -> dict[str, Any]:
+    base_id, bar = FAMILIES[env_id]
+    preset = preset_for(env_id)
+    env = gym.make(env_id, **preset["env_kwargs"])
+    model = sb3_meta.MAML("MlpPolicy", env, sampler=preset["sampler"], seed=args.seed, **preset["maml_kwargs"])
+    policy = model.policy
+
+    def policy_fn(observations: th.Tensor) -> Any:
+        return policy(observations)
+
+    n_tasks, n_episodes = model.meta_batch_size, model.fast_batch_size
+    space = env.unwrapped.task_space
+    space.seed(args.seed)
+    tasks = np.array([space.sample() for _ in range(n_tasks)])
+    horizon = find_horizon(env)
+    paths: dict[str, TaskVecEnv] = {
+        "process": SubprocTaskVecEnv(env, horizon, n_workers=2),
+        "engine 1t": MujocoBatchTaskVecEnv(env, horizon, n_threads=1),
+        "engine 2t": MujocoBatchTaskVecEnv(env, horizon, n_threads=2),
+    }
+    for vec_env in paths.values():
+        time_collection(vec_env, policy_fn, tasks, n_episodes, args.seed)  # start-up: worker processes
+    # Interleaved, so that a slower minute of the machine slows every column of a repeat alike.
+    gym_rates: list[float] = []
+    samplings: dict[str, list[tuple[float, int, float]]] = {name: [] for name in paths}
+    for repeat in range(args.repeats):
+        gym_rates += [
+            gymnasium_rate(base_id, args.gym_steps, args.seed + repeat * args.gym_repeats + r) for r in range(args.gym_repeats)
+        ]
+        for name, vec_env in paths.items():
+            samplings[name].append(time_collection(vec_env, policy_fn, tasks, n_episodes, args.seed + repeat))
+    for vec_env in paths.values():
+        vec_env.close()
+    # The limit: the same simulations' steps per second of the C physics calls alone.
+    physics = {n: [steps / physics for _, steps, physics in samplings[f"engine {n}t"]] for n in (1, 2)}
+    timings = rest_of_iteration(env_id, preset, args.seed)
+    return {
+        "base_env": base_id,
+        "bar": bar,
+        "gym_rates": gym_rates,
+        "samplings": samplings,
+        "physics_rates": physics,
+        "iteration_timings": timings,
+        "vectorised_steps": horizon,
+    }
+
+
+def prediction(result: dict[str, Any], cores: int) -> float:
+    """:return: predicted seconds of a meta-iteration on ``cores`` cores (see the module docstring)"""
+    one, two = result["samplings"]["engine 1t"], result["samplings"]["engine 2t"]
+    serial = statistics.median(seconds - physics for seconds, _, physics in two)
+    physics_1 = statistics.median(physics for _, _, physics in one)
+    physics_2 = statistics.median(physics for _, _, physics in two)
+    efficiency = physics_1 / (2 * physics_2)
+    collection = serial + physics_1 / (cores * efficiency)
+    timings = result["iteration_timings"]
+    return 2 * collection + timings["adaptation"] + timings["curriculum"] + timings["trpo_step"]
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--envs", nargs="+", default=ENVS)
-    parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--iterations", type=int, default=3, help="meta-iterations per env (the first is left out)")
-    parser.add_argument("--raw-steps", type=int, default=3000)
-    parser.add_argument("--raw-repeats", type=int, default=5)
-    parser.add_argument("--threads", type=int, default=1, help="torch threads of the main process")
+    parser.add_argument("--envs", nargs="+", default=list(FAMILIES), choices=list(FAMILIES))
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--gym-steps", type=int, default=3000)
+    parser.add_argument("--gym-repeats", type=int, default=3, help="gymnasium timings before each repeat of the samplings")
+    parser.add_argument("--threads", type=int, default=1, help="torch threads while sampling (the policy forward)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=pathlib.Path, default=None, help="write the raw numbers to this JSON file")
     args = parser.parse_args()
     th.set_num_threads(args.threads)
-    cores = available_cores()
-    load_before = os.getloadavg()
-    times_before = cpu_times()
-    rows, results = [], {}
+    load_before, times_before = os.getloadavg(), cpu_times()
+    results = {}
     for env_id in args.envs:
-        base_id = BASE_ENVS.get(env_id)
-
-        def raw_rates(base_id: str | None = base_id, env_id: str = env_id) -> tuple[list[float], list[float]]:
-            task = raw_step_rate(env_id, args.raw_steps, args.raw_repeats, args.seed)
-            base = raw_step_rate(base_id, args.raw_steps, args.raw_repeats, args.seed, env_id) if base_id else []
-            return task, base
-
-        task_before, base_before = raw_rates()
-        measured, wall = maml_iterations(env_id, args.workers, args.iterations, args.seed)
-        task_after, base_after = raw_rates()
-        raw_task, raw_base = task_before + task_after, base_before + base_after
-        raw = max(statistics.median(raw_task), statistics.median(raw_base) if raw_base else 0.0)
-        steady = measured[1:] or measured
-        sampling = [m["steps"] / m["sampling"] for m in steady]
-        ideal = [m["steps"] / (raw * min(cores, args.workers)) for m in steady]
-        ratio = [m["total"] / i for m, i in zip(steady, ideal)]
-        startup = measured[0]["total"] - statistics.median(m["total"] for m in steady) if len(measured) > 1 else float("nan")
-        rows.append(
+        start = time.perf_counter()
+        results[env_id] = measure_family(env_id, args)
+        th.set_num_threads(args.threads)
+        print(f"{env_id}: done ({time.perf_counter() - start:.0f} s)", flush=True)
+    load_after, times_after = os.getloadavg(), cpu_times()
+    rows, serial_rows = [], []
+    for env_id, result in results.items():
+        gym_rate = statistics.median(result["gym_rates"])
+        rates = {name: [steps / seconds for seconds, steps, _ in runs] for name, runs in result["samplings"].items()}
+        engine_ratio = statistics.median(rates["engine 2t"]) / gym_rate
+        physics_2 = statistics.median(result["physics_rates"][2])
+        row = [env_id.split("/")[-1], median_range(result["gym_rates"], "{:.0f}")]
+        for name in ("process", "engine 1t", "engine 2t"):
+            row.append(f"{median_range(rates[name], '{:.0f}')} = {statistics.median(rates[name]) / gym_rate:.2f}x")
+        for n in (1, 2):
+            rate = result["physics_rates"][n]
+            row.append(f"{median_range(rate, '{:.0f}')} = {statistics.median(rate) / gym_rate:.2f}x")
+        row.append(f"{statistics.median(rates['engine 2t']) / physics_2:.0%}")
+        row.append(f"{engine_ratio:.2f}x >= {result['bar']}x: {'met' if engine_ratio >= result['bar'] else 'NOT met'}")
+        rows.append(row)
+        two = result["samplings"]["engine 2t"]
+        steps = result["vectorised_steps"]
+        serial_ms = [1000 * (seconds - physics) / steps for seconds, _, physics in two]
+        timings = result["iteration_timings"]
+        serial_rows.append(
             [
                 env_id.split("/")[-1],
-                median_range(raw_task, "{:.0f}"),
-                f"{base_id}: " + median_range(raw_base, "{:.0f}") if raw_base else "-",
-                median_range(sampling, "{:.0f}"),
-                median_range([s / raw for s in sampling], "{:.2f}"),
-                median_range([m["steps"] for m in steady], "{:.0f}"),
-                median_range([m["total"] for m in steady], "{:.1f}"),
-                median_range([m["trpo_step"] + m["adaptation"] for m in steady], "{:.1f}"),
-                median_range(ratio, "{:.2f}"),
-                f"{startup:.1f}",
+                median_range(serial_ms, "{:.1f}"),
+                f"{statistics.median(1000 * physics / steps for _, _, physics in two):.1f}",
+                f"{timings['sampling']:.1f} + {timings['adaptation'] + timings['curriculum'] + timings['trpo_step']:.1f}",
+                *(f"{prediction(result, cores):.1f}" for cores in PREDICT_CORES),
             ]
         )
-        results[env_id] = {
-            "raw_rates": raw_task,
-            "base_env": base_id,
-            "base_raw_rates": raw_base,
-            "iterations": measured,
-            "learn_wall_s": wall,
-        }
-        print(f"{env_id}: done ({wall:.0f} s)", flush=True)
-    load_after = os.getloadavg()
-    times_after = cpu_times()
     print()
-    print(machine_line() + f", {cores} usable cores, {args.workers} workers")
+    print(machine_line() + f", {available_cores()} usable cores; torch threads while sampling {args.threads}")
     print(command_line())
     print(
         f"load average (1, 5, 15 min): before {load_before[0]:.2f} {load_before[1]:.2f} {load_before[2]:.2f}, "
         f"after {load_after[0]:.2f} {load_after[1]:.2f} {load_after[2]:.2f}; {busy_and_stolen(times_before, times_after)}"
     )
     print(
-        f"iterations per env: {args.iterations} (medians over the last {max(1, args.iterations - 1)}), "
-        f"raw rates: {2 * args.raw_repeats} x {args.raw_steps} steps, before and after; x raw and / ideal use the faster"
+        f"rates in env steps per second, median (min-max) of {args.repeats} samplings "
+        f"(gymnasium: {args.repeats * args.gym_repeats} x"
     )
+    print(f"{args.gym_steps} steps); a sampling = 40 tasks x 20 episodes x 100 steps with the preset's policy; physics: the")
+    print("engine's C calls in those samplings")
+    print()
     print_table(
         [
-            "env",
-            "raw task env.step/s",
-            "raw base env.step/s",
-            "sampling steps/s",
-            "x raw",
-            "steps/iter",
-            "iteration s",
-            "inner+TRPO s",
-            "/ ideal",
-            "start-up s",
+            "family",
+            "gymnasium 1 core",
+            "process (2 workers)",
+            "engine 1t",
+            "engine 2t",
+            "physics 1t",
+            "physics 2t",
+            "engine / physics 2t",
+            "bar (engine 2t)",
         ],
         rows,
     )
+    print()
+    print("serial part of a vectorised step of 800 sub-envs (engine, 2 threads) and predicted meta-iteration times")
+    print("(a model: serial part fixed, physics divided by cores x the 1->2 thread efficiency, inner + TRPO fixed)")
+    print()
+    print_table(
+        [
+            "family",
+            "serial ms/step",
+            "physics ms/step",
+            "measured iteration s: sampling + inner/TRPO",
+            *(f"predicted s, {cores} cores" for cores in PREDICT_CORES),
+        ],
+        serial_rows,
+    )
     if args.out is not None:
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
         args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(
-            json.dumps(
-                {
-                    "command": command_line(),
-                    "commit": commit,
-                    "load": [load_before, load_after],
-                    "cpu": busy_and_stolen(times_before, times_after),
-                    "results": results,
-                },
-                indent=1,
-            )
-        )
+        serialisable = {
+            env_id: {**result, "physics_rates": {str(k): v for k, v in result["physics_rates"].items()}}
+            for env_id, result in results.items()
+        }
+        args.out.write_text(json.dumps({"command": command_line(), "results": serialisable}, indent=1))
 
 
 if __name__ == "__main__":

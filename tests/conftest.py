@@ -27,6 +27,16 @@ def small_env(horizon: int = 10) -> gym.Env:
 
 
 @pytest.fixture
+def deterministic_torch():
+    # Without it about one seeded MAML run in four ends with different parameters, with or without workers: some
+    # op of the inner/TRPO step rounds differently from run to run unless torch picks its deterministic kernels.
+    previous = th.are_deterministic_algorithms_enabled()
+    th.use_deterministic_algorithms(True)
+    yield
+    th.use_deterministic_algorithms(previous)
+
+
+@pytest.fixture
 def env() -> gym.Env:
     return small_env()
 

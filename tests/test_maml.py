@@ -97,3 +97,24 @@ def test_env_forms_and_sampler_wiring():
     tasks = model._task_wrapper.sample_tasks(20)
     assert model.sampler is custom and np.all((tasks >= 0.2) & (tasks <= 0.3))
     assert MAML("MlpPolicy", "sb3_meta/Navigation2D-v0").sampler.task_space.high.tolist() == [0.5, 0.5]
+
+
+def test_zero_inner_steps_is_joint_training_with_the_trpo_step(env):
+    # The "pretrained" baseline: one policy, the TRPO step on episodes of the meta-policy itself, one batch per iteration.
+    model = MAML("MlpPolicy", env, seed=0, device="cpu", num_inner_steps=0, **SMALL)
+    assert model.max_timesteps_per_iteration == SMALL["meta_batch_size"] * SMALL["fast_batch_size"] * 10
+    capture = CaptureLogger()
+    model.set_logger(capture)
+    before = {k: v.clone() for k, v in model.policy.state_dict().items()}
+    model.learn(2 * model.max_timesteps_per_iteration)
+    assert model.num_iterations == 2
+    assert 0 < model.num_timesteps <= 2 * model.max_timesteps_per_iteration
+    for logged in capture.dumped:
+        assert logged["rollout/pre_adaptation_return"] == logged["rollout/post_adaptation_return"]
+        assert logged["train/kl"] <= model.target_kl
+    assert any(not th.equal(before[k], v) for k, v in model.policy.state_dict().items())
+    adapted = model.adapt([0.1, 0.2])  # no inner step: the meta-policy itself
+    for name, value in model.policy.state_dict().items():
+        assert th.equal(adapted.state_dict()[name], value), name
+    with pytest.raises(ValueError, match="num_inner_steps must be an integer >= 0"):
+        MAML("MlpPolicy", env, num_inner_steps=-1)

@@ -173,16 +173,6 @@ def _learn(n_workers: int) -> tuple[dict[str, th.Tensor], list[int]]:
     return {k: v.detach().clone() for k, v in model.policy.state_dict().items()}, pids
 
 
-@pytest.fixture
-def deterministic_torch():
-    # Without it about one seeded MAML run in four ends with different parameters, with or without workers: some
-    # op of the inner/TRPO step rounds differently from run to run unless torch picks its deterministic kernels.
-    previous = th.are_deterministic_algorithms_enabled()
-    th.use_deterministic_algorithms(True)
-    yield
-    th.use_deterministic_algorithms(previous)
-
-
 def test_maml_same_parameters_with_one_and_two_workers_and_no_process_left(deterministic_torch):
     sequential, _ = _learn(1)
     parallel, pids = _learn(2)
@@ -191,23 +181,6 @@ def test_maml_same_parameters_with_one_and_two_workers_and_no_process_left(deter
         th.testing.assert_close(value, parallel[name], rtol=0, atol=0, msg=name)
     assert mp.active_children() == []
     assert all(_wait_until(lambda p=p: _gone(p)) for p in pids)
-
-
-def test_mujoco_maml_same_parameters_with_one_and_two_workers(deterministic_torch):
-    # In-process batch stepping (1 worker) against batch stepping inside 2 workers, Ant episodes ending early.
-    pytest.importorskip("mujoco")
-    from sb3_meta.common.callbacks import StopTrainingOnMaxIterations
-
-    def learn(n_workers: int) -> dict[str, th.Tensor]:
-        env = gym.make("sb3_meta/AntVelocity-v0", max_episode_steps=8, healthy_z_range=(0.45, 1.0))
-        model = MAML("MlpPolicy", env, meta_batch_size=3, fast_batch_size=2, n_workers=n_workers, seed=0, device="cpu")
-        model.learn(10**6, callback=StopTrainingOnMaxIterations(2))
-        assert model.num_iterations == 2
-        return {k: v.detach().clone() for k, v in model.policy.state_dict().items()}
-
-    one, two = learn(1), learn(2)
-    for name, value in one.items():
-        th.testing.assert_close(value, two[name], rtol=0, atol=0, msg=name)
 
 
 _CTRL_C_SCRIPT = """

@@ -300,3 +300,44 @@ def test_a_pool_worker_runs_on_its_slot(tmp_path, monkeypatch):
         os.sched_setaffinity(0, allowed)
     assert seen["cores"] == [allowed[-1]]
     assert json.loads((tmp_path / "result.json").read_text())["status"] == "finished"
+
+
+def test_a_grid_over_task_families_and_method_variants(tmp_path):
+    # Distributions may name their own env, evaluation and seeds; a sampler entry may change MAML's settings, and
+    # "preset" takes each family's preset sampler.
+    data = _tiny()
+    data["distributions"] = [
+        {"label": "nav", "env_kwargs": {"task_low": -0.5, "task_high": 0.5}},
+        {
+            "label": "cheetah",
+            "env": "sb3_meta/HalfCheetahDirection-v0",
+            "env_kwargs": {"max_episode_steps": 5},
+            "evaluation": {"tasks": [[-1.0], [1.0]], "n_episodes": 2, "num_steps": 1},
+            "seeds": [7],
+        },
+    ]
+    data["samplers"] = [
+        {"label": "maml", "sampler": "preset"},
+        {"label": "joint", "sampler": "preset", "maml_kwargs": {"num_inner_steps": 0}},
+    ]
+    data.pop("report")
+    sweep = load_sweep_config(_write(tmp_path / "families.yaml", data))
+    runs = {str(run.relative_dir): run.config for run in sweep.runs}
+    assert sorted(runs) == sorted(
+        ["nav/maml/seed0", "nav/maml/seed1", "nav/joint/seed0", "nav/joint/seed1", "cheetah/maml/seed7", "cheetah/joint/seed7"]
+    )
+    cheetah, joint = runs["cheetah/maml/seed7"], runs["cheetah/joint/seed7"]
+    assert cheetah.env == "sb3_meta/HalfCheetahDirection-v0" and cheetah.sampler == "choice"
+    assert cheetah.sampler_kwargs == {"tasks": [[-1.0], [1.0]]}
+    assert cheetah.maml_kwargs["num_inner_steps"] == 1 and joint.maml_kwargs["num_inner_steps"] == 0
+    assert cheetah.evaluation.tasks == [[-1.0], [1.0]] and runs["nav/maml/seed0"].evaluation.step == 1.0
+    assert runs["nav/maml/seed0"].sampler == "uniform" and runs["nav/maml/seed0"].env == "sb3_meta/Navigation2D-v0"
+    row = describe_sweeps([str(tmp_path / "families.yaml")])[0]
+    assert row["runs"] == 6 and row["env"] == "sb3_meta/Navigation2D-v0, sb3_meta/HalfCheetahDirection-v0"
+    data["distributions"][1]["seeds"] = [7, 7]
+    with pytest.raises(ConfigError, match=r"distributions\[1\].seeds"):
+        load_sweep_config(_write(tmp_path / "bad.yaml", data))
+    data["distributions"][1]["seeds"] = [7]
+    data["samplers"][1]["maml_kwargs"] = {"num_inner_steps": -1}
+    with pytest.raises(ConfigError, match="num_inner_steps"):
+        load_sweep_config(_write(tmp_path / "bad.yaml", data))

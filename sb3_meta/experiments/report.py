@@ -71,7 +71,7 @@ def check_report_config(sweep: SweepConfig) -> None:
     unknown = sorted(set(report) - _REPORT_KEYS)
     if unknown:
         raise _fail(source, unknown[0], f"unknown key (known: {', '.join(sorted(_REPORT_KEYS))})")
-    labels = [label for label, _ in sweep.distributions]
+    labels = [label for label, *_ in sweep.distributions]
     threshold = report.get("converged_threshold")
     if isinstance(threshold, dict):
         missing = [label for label in labels if label not in threshold]
@@ -527,7 +527,7 @@ def write_report(
         files[path.name] = path
     definition = CONVERGED_DEFINITION.format(
         window=sweep.report.get("converged_window", 10),
-        thresholds=", ".join(f"{label}: {_threshold(sweep.report, label)}" for label, _ in sweep.distributions)
+        thresholds=", ".join(f"{label}: {_threshold(sweep.report, label)}" for label, *_ in sweep.distributions)
         if sweep.report.get("converged_threshold") is not None
         else "no threshold set, so no counts",
     )

@@ -11,11 +11,15 @@ An experiment config (YAML or JSON) is a base run config plus the axes of the gr
       evaluation: {low: -2.0, high: 2.0, step: 0.5, n_episodes: 20, num_steps: 1}
     distributions:              # env kwargs merged into base.env_kwargs, one entry per training box
       - {label: pm0.3, env_kwargs: {task_low: -0.3, task_high: 0.3}}
-    samplers:                   # a sampler name, or {label, sampler, sampler_kwargs}
+    samplers:                   # a sampler name, or {label, sampler, sampler_kwargs, maml_kwargs}
       - uniform
     seeds: [0, 1, 2, 3, 4]
     resources: {cpus_per_run: 1}
     report: {...}               # see sb3_meta.experiments.report
+
+A distribution may also name its own ``env``, ``evaluation`` and ``seeds`` (a grid over several task families);
+a sampler entry's ``maml_kwargs`` are merged into the base's (a method variant, e.g. ``num_inner_steps: 0`` for
+joint training), and the sampler name ``preset`` takes the env family's preset sampler (uniform where it has none).
 
 Every run of the grid is checked (as a :class:`~sb3_meta.experiments.config.RunConfig`) when the config is read,
 before anything runs. Run ``(distribution, sampler, seed)`` lives in ``OUTPUT/<distribution>/<sampler>/seed<seed>/``;
@@ -43,6 +47,8 @@ from typing import Any, TextIO
 
 from sb3_meta.experiments.config import ConfigError, RunConfig, read_config_file
 
+#: the sampler name of an experiment config that stands for the env family's preset sampler
+PRESET_SAMPLER = "preset"
 #: the file whose presence marks a finished run (written last by ``train_run``)
 FINISHED_FILE = "summary.json"
 #: traceback of a run's last failure, in its folder
@@ -143,9 +149,10 @@ class SweepConfig:
     :param name: the experiment's name (the package config's file name)
     :param source: the file it was read from
     :param description: what the experiment reproduces
-    :param distributions: ``(label, env_kwargs)`` per training distribution
-    :param samplers: ``(label, sampler name, sampler_kwargs)`` per sampler
-    :param seeds: the seeds
+    :param distributions: ``(label, env_kwargs, overrides)`` per training distribution (``overrides``: its own
+        ``env``, ``evaluation`` or ``seeds``, if it names them)
+    :param samplers: ``(label, sampler name, sampler_kwargs, maml_kwargs)`` per sampler
+    :param seeds: the seeds (of the distributions that do not name their own)
     :param runs: every run of the grid, distributions varying slowest, then samplers, then seeds
     :param cpus_per_run: CPU cores (torch threads) one run uses (Ray's per-trial resources)
     :param gpus_per_run: GPUs one Ray trial asks for
@@ -155,8 +162,8 @@ class SweepConfig:
     name: str
     source: str
     description: str
-    distributions: list[tuple[str, dict[str, Any]]]
-    samplers: list[tuple[str, str, dict[str, Any]]]
+    distributions: list[tuple[str, dict[str, Any], dict[str, Any]]]
+    samplers: list[tuple[str, str, dict[str, Any], dict[str, Any]]]
     seeds: list[int]
     runs: list[SweepRun]
     cpus_per_run: int = 1
@@ -243,24 +250,32 @@ def _check_box(source: str, key: str, env_kwargs: dict[str, Any]) -> None:
         )
 
 
-def _read_distributions(source: str, entries: Any) -> list[tuple[str, dict[str, Any]]]:
+_DISTRIBUTION_KEYS = {"label", "env_kwargs", "env", "evaluation", "seeds"}
+
+
+def _read_distributions(source: str, entries: Any) -> list[tuple[str, dict[str, Any], dict[str, Any]]]:
     if not isinstance(entries, list) or not entries:
         raise _fail(source, "distributions", f"expected a non-empty list of {{label, env_kwargs}}, got {entries!r}")
     out = []
     for index, entry in enumerate(entries):
         key = f"distributions[{index}]"
-        if not isinstance(entry, dict) or set(entry) - {"label", "env_kwargs"} or "label" not in entry:
-            raise _fail(source, key, f"expected {{label: ..., env_kwargs: {{...}}}}, got {entry!r}")
+        if not isinstance(entry, dict) or set(entry) - _DISTRIBUTION_KEYS or "label" not in entry:
+            raise _fail(
+                source, key, f"expected {{label: ..., env_kwargs: {{...}}}} (optional: env, evaluation, seeds), got {entry!r}"
+            )
         label = _check_label(source, f"{key}.label", entry["label"])
         env_kwargs = entry.get("env_kwargs") or {}
         if not isinstance(env_kwargs, dict):
             raise _fail(source, f"{key}.env_kwargs", f"expected a mapping, got {env_kwargs!r}")
         _check_box(source, key, env_kwargs)
-        out.append((label, env_kwargs))
+        overrides = {name: copy.deepcopy(entry[name]) for name in ("env", "evaluation") if name in entry}
+        if "seeds" in entry:
+            overrides["seeds"] = _read_seeds(source, entry["seeds"], f"{key}.seeds")
+        out.append((label, env_kwargs, overrides))
     return out
 
 
-def _read_samplers(source: str, entries: Any) -> list[tuple[str, str, dict[str, Any]]]:
+def _read_samplers(source: str, entries: Any) -> list[tuple[str, str, dict[str, Any], dict[str, Any]]]:
     if not isinstance(entries, list) or not entries:
         raise _fail(
             source,
@@ -272,24 +287,27 @@ def _read_samplers(source: str, entries: Any) -> list[tuple[str, str, dict[str, 
         key = f"samplers[{index}]"
         if isinstance(entry, str):
             entry = {"sampler": entry}
-        if not isinstance(entry, dict) or set(entry) - {"label", "sampler", "sampler_kwargs"} or "sampler" not in entry:
-            raise _fail(source, key, f"expected a sampler name or {{label, sampler, sampler_kwargs}}, got {entry!r}")
+        allowed = {"label", "sampler", "sampler_kwargs", "maml_kwargs"}
+        if not isinstance(entry, dict) or set(entry) - allowed or "sampler" not in entry:
+            raise _fail(
+                source, key, f"expected a sampler name or {{label, sampler, sampler_kwargs, maml_kwargs}}, got {entry!r}"
+            )
         label = _check_label(source, f"{key}.label", entry.get("label", entry["sampler"]))
-        kwargs = entry.get("sampler_kwargs") or {}
-        if not isinstance(kwargs, dict):
-            raise _fail(source, f"{key}.sampler_kwargs", f"expected a mapping, got {kwargs!r}")
-        out.append((label, entry["sampler"], kwargs))
+        for name in ("sampler_kwargs", "maml_kwargs"):
+            if not isinstance(entry.get(name) or {}, dict):
+                raise _fail(source, f"{key}.{name}", f"expected a mapping, got {entry[name]!r}")
+        out.append((label, entry["sampler"], entry.get("sampler_kwargs") or {}, entry.get("maml_kwargs") or {}))
     return out
 
 
-def _read_seeds(source: str, seeds: Any) -> list[int]:
+def _read_seeds(source: str, seeds: Any, key: str = "seeds") -> list[int]:
     if not isinstance(seeds, list) or not seeds:
-        raise _fail(source, "seeds", f"expected a non-empty list of integers, got {seeds!r}")
+        raise _fail(source, key, f"expected a non-empty list of integers, got {seeds!r}")
     for index, seed in enumerate(seeds):
         if isinstance(seed, bool) or not isinstance(seed, int):
-            raise _fail(source, f"seeds[{index}]", f"expected an integer, got {seed!r}")
+            raise _fail(source, f"{key}[{index}]", f"expected an integer, got {seed!r}")
     if len(set(seeds)) != len(seeds):
-        raise _fail(source, "seeds", f"seeds repeat: {seeds}")
+        raise _fail(source, key, f"seeds repeat: {seeds}")
     return list(seeds)
 
 
@@ -337,8 +355,8 @@ def sweep_config_from_dict(data: Any, source: str, name: str) -> SweepConfig:
     distributions = _read_distributions(source, data["distributions"])
     samplers = _read_samplers(source, data["samplers"])
     seeds = _read_seeds(source, data["seeds"])
-    _unique(source, "distributions", [label for label, _ in distributions])
-    _unique(source, "samplers", [label for label, _, _ in samplers])
+    _unique(source, "distributions", [label for label, _, _ in distributions])
+    _unique(source, "samplers", [label for label, *_ in samplers])
     cpus, gpus = _read_resources(source, data.get("resources") or {})
     report = data.get("report") or {}
     if not isinstance(report, dict):
@@ -347,14 +365,19 @@ def sweep_config_from_dict(data: Any, source: str, name: str) -> SweepConfig:
         raise _fail(source, "base.name", "is set per run (<experiment>/<distribution>/<sampler>/seed<seed>); remove it")
     experiment = str(data.get("name", name))
     runs = []
-    for dist_label, env_kwargs in distributions:
-        for sampler_label, sampler, sampler_kwargs in samplers:
+    for dist_label, env_kwargs, overrides in distributions:
+        dist_seeds = overrides.get("seeds", seeds)
+        for sampler_label, sampler, sampler_kwargs, maml_kwargs in samplers:
             run_data = copy.deepcopy(base)
+            run_data.update({name: value for name, value in copy.deepcopy(overrides).items() if name != "seeds"})
             run_data["env_kwargs"] = {**(run_data.get("env_kwargs") or {}), **copy.deepcopy(env_kwargs)}
-            run_data.update(sampler=sampler, sampler_kwargs=copy.deepcopy(sampler_kwargs), seed=seeds[0])
+            run_data["maml_kwargs"] = {**(run_data.get("maml_kwargs") or {}), **copy.deepcopy(maml_kwargs)}
+            run_data["seed"] = dist_seeds[0]
+            if sampler != PRESET_SAMPLER:  # else RunConfig takes the family's preset sampler, as for a run config
+                run_data.update(sampler=sampler, sampler_kwargs=copy.deepcopy(sampler_kwargs))
             # Seeds change nothing else, so one check per (distribution, sampler) covers them all.
             config = RunConfig.from_dict(run_data, source=f"{source} [{dist_label}/{sampler_label}]")
-            for seed in seeds:
+            for seed in dist_seeds:
                 run_name = f"{experiment}/{dist_label}/{sampler_label}/seed{seed}"
                 runs.append(SweepRun(dist_label, sampler_label, seed, dataclasses.replace(config, seed=seed, name=run_name)))
     sweep = SweepConfig(
@@ -760,18 +783,28 @@ def describe_sweeps(names: Sequence[str] | None = None, cores: int | None = None
         path = resolve_config(name)
         data = read_config_file(path)
         base = data.get("base", {})
-        runs = len(data.get("distributions", [])) * len(data.get("samplers", [])) * len(data.get("seeds", []))
+        cpus = int((data.get("resources") or {}).get("cpus_per_run", 1))
+        per_env: dict[str, int] = {}  # the grid's runs by env (a distribution may name its own env and seeds)
+        for distribution in data.get("distributions", []):
+            env = str(distribution.get("env", base.get("env", RunConfig.env)))
+            n_runs = len(data.get("samplers", [])) * len(distribution.get("seeds", data.get("seeds", [])))
+            per_env[env] = per_env.get(env, 0) + n_runs
+        runs = sum(per_env.values())
         iterations = runs * int(base.get("iterations", RunConfig.iterations))
-        env = str(base.get("env", RunConfig.env))
-        hours, basis = estimate_hours(env, iterations, int((data.get("resources") or {}).get("cpus_per_run", 1)), cores)
+        estimates = [
+            estimate_hours(env, n * int(base.get("iterations", RunConfig.iterations)), cpus, cores)
+            for env, n in per_env.items()
+        ]
+        known = [hours for hours, _ in estimates if hours is not None]
+        hours = sum(known) if len(known) == len(estimates) else None
         rows.append(
             {
                 "name": str(data.get("name", path.stem)),
                 "runs": runs,
                 "iterations": iterations,
-                "env": env,
+                "env": ", ".join(per_env) or str(base.get("env", RunConfig.env)),
                 "hours": hours,
-                "basis": basis,
+                "basis": "; ".join(dict.fromkeys(basis for _, basis in estimates)),
                 "description": str(data.get("description", "")).strip(),
             }
         )

@@ -103,7 +103,9 @@ class MAML(BaseAlgorithm):
     :param meta_batch_size: tasks per meta-iteration
     :param fast_batch_size: episodes per task for each inner step and for the post-adaptation batch
     :param fast_lr: inner-loop learning rate
-    :param num_inner_steps: inner gradient steps
+    :param num_inner_steps: inner gradient steps; 0 trains one policy on the task distribution as a single task with
+        the same TRPO step (joint training: the "pretrained" baseline of Finn et al. 2017), whose iterations collect
+        only the post-adaptation batch, with the meta-policy
     :param first_order: ignore second derivatives through the inner step (FOMAML)
     :param gamma: discount factor
     :param gae_lambda: GAE lambda of the advantages (1.0: discounted returns minus the baseline)
@@ -229,9 +231,9 @@ class MAML(BaseAlgorithm):
     @staticmethod
     def _check_hyperparameters(**values: Any) -> None:
         for name in ("meta_batch_size", "fast_batch_size", "num_inner_steps", "cg_max_steps", "line_search_max_iter"):
-            value = values[name]
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-                raise ValueError(f"{name} must be an integer >= 1, got {value!r}.")
+            value, least = values[name], 0 if name == "num_inner_steps" else 1
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < least:
+                raise ValueError(f"{name} must be an integer >= {least}, got {value!r}.")
         for name in ("fast_lr", "target_kl"):
             if not (isinstance(values[name], (int, float)) and np.isfinite(values[name]) and values[name] > 0):
                 raise ValueError(f"{name} must be a finite number > 0, got {values[name]!r}.")
@@ -656,7 +658,9 @@ class MAML(BaseAlgorithm):
         callback.on_rollout_end()
         sampling_and_adaptation = time.perf_counter() - start
         start = time.perf_counter()
-        curriculum_stats = self._task_wrapper.update(tasks, inner_data[0].batch, post)
+        # With no inner step (joint training) the policy before adaptation is the one that collected the post batch.
+        pre = inner_data[0].batch if inner_data else post
+        curriculum_stats = self._task_wrapper.update(tasks, pre, post)
         curriculum_time = time.perf_counter() - start
         start = time.perf_counter()
         train_stats = self._trpo_step(inner_data, adapted, post, post_advantages)
@@ -667,7 +671,7 @@ class MAML(BaseAlgorithm):
             "trpo_step": time.perf_counter() - start,
         }
         self._n_updates += 1
-        self.logger.record("rollout/pre_adaptation_return", inner_data[0].batch.episode_returns().mean().item())
+        self.logger.record("rollout/pre_adaptation_return", pre.episode_returns().mean().item())
         self.logger.record("rollout/post_adaptation_return", post.episode_returns().mean().item())
         for key, value in {**train_stats, **curriculum_stats}.items():
             self.logger.record(key, value)

@@ -194,8 +194,8 @@ class AntVelocityEnv(_AntTaskEnv):
             task_low, task_high, (1,), max_episode_steps, action_scale, legacy_observation, contact_forces_at, **kwargs
         )
 
-    def _start_task(self, task: np.ndarray) -> None:
-        self._task_parameters = np.array([float(task[0])])
+    def _parameters_of(self, task: np.ndarray) -> np.ndarray:
+        return np.array([float(task[0])])
 
     @classmethod
     def _task_terms(cls, task_parameters: np.ndarray, xy_position: np.ndarray, xy_velocity: np.ndarray) -> np.ndarray:
@@ -252,8 +252,8 @@ class AntDirectionEnv(_AntTaskEnv):
             **kwargs,
         )
 
-    def _start_task(self, task: np.ndarray) -> None:
-        self._task_parameters = heading(float(task[0])) if self.planar else np.array([float(task[0])])
+    def _parameters_of(self, task: np.ndarray) -> np.ndarray:
+        return heading(float(task[0])) if self.planar else np.array([float(task[0])])
 
     @classmethod
     def _task_terms(cls, task_parameters: np.ndarray, xy_position: np.ndarray, xy_velocity: np.ndarray) -> np.ndarray:
@@ -292,8 +292,8 @@ class AntNavigationEnv(_AntTaskEnv):
             task_low, task_high, (2,), max_episode_steps, action_scale, legacy_observation, contact_forces_at, **kwargs
         )
 
-    def _start_task(self, task: np.ndarray) -> None:
-        self._task_parameters = np.array(task, dtype=np.float64)
+    def _parameters_of(self, task: np.ndarray) -> np.ndarray:
+        return np.array(task, dtype=np.float64)
 
     @classmethod
     def _task_terms(cls, task_parameters: np.ndarray, xy_position: np.ndarray, xy_velocity: np.ndarray) -> np.ndarray:

@@ -152,9 +152,9 @@ class BatchSteppedTaskEnv(MujocoTaskEnv):
     engine then gets them from the C step itself, whereas gymnasium's definition costs a copy of every
     simulation's ``MjData`` per step (about 40% more than Ant's physics). Everything else is the same either way.
 
-    A subclass implements :meth:`_batch_position` (what the velocity is measured on), :meth:`_batch_outcome` and
-    :meth:`_batch_observations`, sets ``_task_parameters`` in ``_start_task``, and lists the MjData fields
-    its outcome reads in :attr:`batch_fields`.
+    A subclass implements :meth:`_parameters_of` (what the reward needs from a task), :meth:`_initial_state`
+    (gymnasium's reset noise), :meth:`_batch_position` (what the velocity is measured on), :meth:`_batch_outcome` and
+    :meth:`_batch_observations`, and lists the MjData fields its outcome reads in :attr:`batch_fields`.
     """
 
     #: :func:`~sb3_meta.envs.vec_task_env.make_task_vec_env` collects from it with the ``mujoco.batch`` engine
@@ -164,8 +164,28 @@ class BatchSteppedTaskEnv(MujocoTaskEnv):
     #: whether the outcome reads ``cfrc_ext``
     uses_contact_forces = False
     contact_forces_at = "in_step"
-    #: ``[k]`` what the task terms need from the task, cached by ``_start_task``
+    #: ``[k]`` :meth:`_parameters_of` the active task
     _task_parameters: np.ndarray
+
+    def _parameters_of(self, task: np.ndarray) -> np.ndarray:
+        """:return: ``[k]`` what the task terms need from ``task`` (e.g. a heading's unit vector)"""
+        raise NotImplementedError
+
+    def _start_task(self, task: np.ndarray) -> None:
+        self._task_parameters = self._parameters_of(task)
+
+    def _initial_state(self, np_random: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """:return: the ``qpos`` and ``qvel`` of a reset, drawn from ``np_random`` as gymnasium's ``reset_model`` draws them"""
+        noise = self._reset_noise_scale  # type: ignore[attr-defined]
+        qpos = self.init_qpos + np_random.uniform(low=-noise, high=noise, size=self.model.nq)  # type: ignore[attr-defined]
+        qvel = self.init_qvel + noise * np_random.standard_normal(self.model.nv)  # type: ignore[attr-defined]
+        return qpos, qvel
+
+    def reset_model(self) -> np.ndarray:
+        # One definition of the reset noise for this env and the mujoco.batch engine's resets.
+        qpos, qvel = self._initial_state(self.np_random)  # type: ignore[attr-defined]
+        self.set_state(qpos, qvel)  # type: ignore[attr-defined]
+        return self._get_obs()  # type: ignore[attr-defined]
 
     def _init_contact_forces(self, contact_forces_at: str) -> None:
         if contact_forces_at not in CONTACT_FORCES_AT:
@@ -210,7 +230,8 @@ class BatchSteppedTaskEnv(MujocoTaskEnv):
             env._step_mujoco_simulation(ctrl, env.frame_skip)
         fields = stacked_fields(envs)
         task_parameters = np.array([env._task_parameters for env in envs])
-        return template._batch_outcome(fields, task_parameters, env_actions, before, template._batch_position(fields), with_info)
+        after = template._batch_position(fields)
+        return template._batch_outcome(fields, task_parameters, env_actions, before, after, with_info)
 
     def _batch_position(self, fields: Fields) -> np.ndarray:
         """:return: ``[n, ...]`` the position whose change over a step over ``dt`` is the velocity of the reward"""

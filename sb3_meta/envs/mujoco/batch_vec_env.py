@@ -8,22 +8,26 @@ fields, with the same functions as the env's own ``step`` (:class:`~sb3_meta.env
 so the values are the same, bit for bit. No process is started and nothing is pickled, so it also runs where
 processes cannot (a script read from stdin, a notebook cell, no ``if __name__ == "__main__"`` guard).
 
-Resets stay in Python, on one copy of the env per sub-env (gymnasium's seeded reset noise, the task), whose
-state is then copied into the row: a reset happens once per episode, a step ``horizon`` times.
+Resets draw each sub-env's reset noise from a generator seeded as gymnasium seeds the env's own (the env's
+``_initial_state``, which its ``reset_model`` uses too), write it into the rows and compute the reset state's
+derived fields with one ``Batch.forward``: no copy of the env per sub-env.
 """
 
 from __future__ import annotations
 
+import time
 from collections.abc import Sequence
 
 import gymnasium as gym
 import mujoco
 import numpy as np
+from gymnasium.utils import seeding
 from mujoco import batch as mujoco_batch
 
-from sb3_meta.envs.mujoco.base import BatchSteppedTaskEnv, Fields, stacked_fields
+from sb3_meta.envs.mujoco.base import BatchSteppedTaskEnv, Fields
 from sb3_meta.envs.subproc_task_vec_env import available_cores
-from sb3_meta.envs.vec_task_env import SequentialTaskVecEnv, TaskVecEnv, steps_in_batches
+from sb3_meta.envs.task_space import check_tasks
+from sb3_meta.envs.vec_task_env import TaskVecEnv, steps_in_batches, sub_env_seeds
 
 _STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 #: the site and sensor added to models whose outcome reads contact forces computed within the step
@@ -73,16 +77,20 @@ class MujocoBatchTaskVecEnv(TaskVecEnv):
             raise ValueError(f"n_threads={n_threads!r} must be an integer >= 1 (or None for one per available core).")
         self.n_threads = n_threads or available_cores()
         self._template: BatchSteppedTaskEnv = template
-        self._copies = SequentialTaskVecEnv(template, horizon)
-        self.observation_space = self._copies.observation_space
-        self.action_space = self._copies.action_space
-        self.task_space = self._copies.task_space
+        self.observation_space = template.observation_space  # type: ignore[assignment]
+        self.action_space = template.action_space  # type: ignore[assignment]
+        self.task_space = template.task_space
         self.horizon = horizon
+        # Resets without a seed continue one generator, as one env's resets do.
+        self._np_random = np.random.default_rng()
         self._post_step = template.uses_contact_forces and template.contact_forces_at == "post_step"
         in_step = template.uses_contact_forces and not self._post_step
         self._model = model_with_contact_forces(template.fullpath) if in_step else template.model
         self._batch: mujoco_batch.Batch | None = None
         self._n = 0
+        #: seconds spent in the C physics calls (and, with ``"post_step"``, the contact-force recomputation) since
+        #: construction; the rest of a step (policy forward, numpy, Python) is its serial part
+        self.physics_seconds = 0.0
 
     def _make_batch(self, n: int) -> None:
         self._batch = mujoco_batch.Batch(self._model, n, nthread=min(self.n_threads, n), persistent=self._post_step)
@@ -93,6 +101,9 @@ class MujocoBatchTaskVecEnv(TaskVecEnv):
         self._bound = {name: self._batch.bind(name) for name in names}
         self._data = mujoco.MjData(self._model) if self._post_step else None
         self._cfrc_ext = np.zeros((n, *self._template.data.cfrc_ext.shape)) if self._post_step else None
+        blank = mujoco.MjData(self._template.model)  # what mj_resetData leaves: the state a reset starts from
+        self._blank_row = np.empty(self._batch.nstate)
+        mujoco.mj_getState(self._template.model, blank, self._blank_row, _STATE)
 
     def reset(self, tasks: np.ndarray, seed: int | Sequence[int] | None = None) -> np.ndarray:
         """
@@ -100,27 +111,39 @@ class MujocoBatchTaskVecEnv(TaskVecEnv):
         :param seed: sub-env ``i`` is reset with ``seed + i``; or one seed per sub-env
         :return: first observations ``[n, *obs_shape]``
         """
-        observations = self._copies.reset(tasks, seed)
-        n = len(observations)
+        tasks = check_tasks(tasks, self.task_space)
+        n = len(tasks)
+        seeds = sub_env_seeds(seed, n)
         if self._batch is None or self._batch.nsim != n:
             self._make_batch(n)
         assert self._batch is not None
-        envs = self._copies._envs[:n]
-        row = np.empty(self._batch.nstate)
-        for index, env in enumerate(envs):
-            mujoco.mj_getState(env.model, env.data, row, _STATE)
-            self._batch.state[index] = row
-        self._position = self._template._batch_position(stacked_fields(envs))
-        self._task_parameters = np.array([env._task_parameters for env in envs])
+        template = self._template
+        states = [template._initial_state(self._np_random if s is None else seeding.np_random(s)[0]) for s in seeds]
+        self._batch.state[:] = self._blank_row
+        self._batch.bind("qpos")[:] = np.array([qpos for qpos, _ in states])
+        self._batch.bind("qvel")[:] = np.array([qvel for _, qvel in states])
+        self._batch.forward()  # gymnasium's set_state: mj_forward
+        if self._cfrc_ext is not None:
+            self._cfrc_ext[:] = 0.0
         self._n = n
+        fields = self._fields(np.arange(n), True, reset=True)
+        self._position = np.array(template._batch_position(fields))
+        self._task_parameters = np.array([template._parameters_of(task) for task in tasks])
         self._done = np.zeros(n, dtype=bool)
         self._steps = np.zeros(n, dtype=np.int64)
-        self._last_obs = observations.copy()
-        return observations
+        self._last_obs = template._batch_observations(fields).astype(self.observation_space.dtype)
+        return self._last_obs.copy()
 
-    def _fields(self, active: np.ndarray, everyone: bool) -> Fields:
+    def _fields(self, active: np.ndarray, everyone: bool, reset: bool = False) -> Fields:
         def field(name: str) -> np.ndarray:
-            values = self._cfrc_ext if name == "cfrc_ext" and self._post_step else self._bound[name]
+            values: np.ndarray | None
+            if name == "cfrc_ext" and reset:
+                # gymnasium computes no contact forces at a reset: they are the zeros that mj_resetData left
+                values = np.zeros((self._n, *self._template.data.cfrc_ext.shape))
+            elif name == "cfrc_ext" and self._post_step:
+                values = self._cfrc_ext
+            else:
+                values = self._bound[name]
             assert values is not None
             return values if everyone else values[active]
 
@@ -146,25 +169,28 @@ class MujocoBatchTaskVecEnv(TaskVecEnv):
         active = np.flatnonzero(~self._done)
         if len(active):
             everyone = len(active) == self._n
-            env_actions = self._template._scale_action(actions[active])
-            self._ctrl[active] = env_actions
+            # All rows: slices instead of gathers (the common case, and a vectorised step's serial part).
+            rows: slice | np.ndarray = slice(None) if everyone else active
+            env_actions = self._template._scale_action(actions[rows])
+            self._ctrl[rows] = env_actions
+            start = time.perf_counter()
             self._batch.step(ids=None if everyone else active, nstep=self._template.frame_skip)
             if self._post_step:
                 self._recompute_contact_forces(active)
+            self.physics_seconds += time.perf_counter() - start
             fields = self._fields(active, everyone)
             after = self._template._batch_position(fields)
             result = self._template._batch_outcome(
-                fields, self._task_parameters[active], env_actions, self._position[active], after, False
+                fields, self._task_parameters[rows], env_actions, self._position[rows], after, False
             )
-            self._position[active] = after
-            self._last_obs[active] = result.observations
-            rewards[active] = result.rewards
-            terminated[active] = result.terminated
-            self._steps[active] += 1
-            truncated[active] = ~result.terminated & (self._steps[active] >= self.horizon)
+            self._position[rows] = after
+            self._last_obs[rows] = result.observations
+            rewards[rows] = result.rewards
+            terminated[rows] = result.terminated
+            self._steps[rows] += 1
+            truncated[rows] = ~result.terminated & (self._steps[rows] >= self.horizon)
         self._done |= terminated | truncated
         return self._last_obs.copy(), rewards, terminated, truncated
 
     def close(self) -> None:
-        self._copies.close()
         self._batch = None

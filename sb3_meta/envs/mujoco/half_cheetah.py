@@ -103,8 +103,8 @@ class HalfCheetahVelocityEnv(_HalfCheetahTaskEnv):
     ) -> None:
         super().__init__(task_low, task_high, max_episode_steps, action_scale, legacy_observation, **kwargs)
 
-    def _start_task(self, task: np.ndarray) -> None:
-        self._task_parameters = np.array([float(task[0])])
+    def _parameters_of(self, task: np.ndarray) -> np.ndarray:
+        return np.array([float(task[0])])
 
     @classmethod
     def _task_terms(cls, task_parameters: np.ndarray, x_velocity: np.ndarray) -> np.ndarray:
@@ -137,8 +137,8 @@ class HalfCheetahDirectionEnv(_HalfCheetahTaskEnv):
     ) -> None:
         super().__init__(task_low, task_high, max_episode_steps, action_scale, legacy_observation, **kwargs)
 
-    def _start_task(self, task: np.ndarray) -> None:
-        self._task_parameters = np.array([float(task[0])])
+    def _parameters_of(self, task: np.ndarray) -> np.ndarray:
+        return np.array([float(task[0])])
 
     @classmethod
     def _task_terms(cls, task_parameters: np.ndarray, x_velocity: np.ndarray) -> np.ndarray:

@@ -92,8 +92,14 @@ class HumanoidDirectionEnv(BatchSteppedTaskEnv, HumanoidEnv):  # type: ignore[mi
             return super()._get_obs()
         return self._batch_observations(stacked_fields([self]))[0]
 
-    def _start_task(self, task: np.ndarray) -> None:
-        self._task_parameters = heading(float(task[0]))
+    def _parameters_of(self, task: np.ndarray) -> np.ndarray:
+        return heading(float(task[0]))
+
+    def _initial_state(self, np_random: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        noise = self._reset_noise_scale  # Humanoid-v5 draws both from a uniform
+        qpos = self.init_qpos + np_random.uniform(low=-noise, high=noise, size=self.model.nq)
+        qvel = self.init_qvel + np_random.uniform(low=-noise, high=noise, size=self.model.nv)
+        return qpos, qvel
 
     def _batch_position(self, fields: Fields) -> np.ndarray:
         return mass_center_xy(self.model.body_mass, fields("xipos"))

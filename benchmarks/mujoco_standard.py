@@ -1,0 +1,197 @@
+"""MuJoCo learning on the MAML paper's protocol (Finn et al. 2017, Sec. 5.3 and Fig. 5): the finished runs of the
+``mujoco-standard`` sweep evaluated like the paper's Fig. 5, with its baselines.
+
+For each task family and seed, three policies of the same architecture are adapted with MAML's inner step (the
+preset's ``fast_lr``, 20 episodes per step) on the run config's evaluation tasks, on fresh episodes (evaluation
+seed ``1000 + seed``, none seen in training), and their average return is measured after 0, 1, 2 and 3 steps:
+
+- ``MAML``: the run's final meta-policy;
+- ``pretrained``: the sweep's joint-training run (``num_inner_steps: 0``, one policy trained with the same TRPO step
+  on the whole task distribution as a single task, as many updates as MAML's meta-iterations);
+- ``random``: a fresh policy with the run's seed (MAML's own initialisation), adapted the same way.
+
+Writes ``fig5.png`` (return against gradient steps, mean and spread over seeds), ``learning_curves.png`` (pre- and
+post-adaptation return per meta-iteration), ``table.md`` and ``results.json`` to ``--out``, and prints the table.
+Runs not finished yet are listed and left out.
+
+    python benchmarks/mujoco_standard.py --runs runs/mujoco-standard --out benchmarks/results/mujoco-standard
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import pathlib
+import statistics
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+import torch as th
+from bench_utils import command_line, machine_line
+
+from sb3_meta import MAML, evaluate_adaptation
+from sb3_meta.experiments.config import RunConfig
+from sb3_meta.experiments.sweep import FINISHED_FILE, load_sweep_config
+
+METHODS = ("MAML", "pretrained", "random")
+SAMPLER_OF = {"MAML": "maml", "pretrained": "pretrained"}
+MAX_STEPS = 3
+
+
+def returns_after_steps(model: MAML, config: RunConfig, seed: int, n_episodes: int) -> list[float]:
+    """:return: the mean return over the evaluation tasks after 0, 1, ..., ``MAX_STEPS`` inner steps"""
+    assert config.evaluation is not None
+    tasks = config.evaluation.task_array(1)
+    env = config.make_env()
+    out = []
+    for steps in range(1, MAX_STEPS + 1):
+        result = evaluate_adaptation(model, env, tasks, n_episodes=n_episodes, num_steps=steps, seed=seed)
+        if steps == 1:
+            out.append(float(result.pre_mean.mean()))
+        out.append(float(result.post_mean.mean()))
+    env.close()
+    return out
+
+
+def learning_curve(run_dir: pathlib.Path) -> dict[str, list[float]]:
+    """:return: pre- and post-adaptation return per meta-iteration, from the run's ``progress.csv``"""
+    with open(run_dir / "progress.csv") as file:
+        rows = list(csv.DictReader(file))
+    return {
+        phase: [
+            float(row[f"rollout/{phase}_adaptation_return"]) for row in rows if row.get(f"rollout/{phase}_adaptation_return")
+        ]
+        for phase in ("pre", "post")
+    }
+
+
+def evaluate_sweep(config: str, runs: pathlib.Path, n_episodes: int) -> dict[str, Any]:
+    """:return: per family: the seeds evaluated, returns after 0-3 steps per method and seed, learning curves"""
+    sweep = load_sweep_config(config)
+    families: dict[str, Any] = {}
+    for run in sweep.runs:
+        if run.sampler != "maml":
+            continue
+        family = families.setdefault(
+            run.distribution,
+            {"env": run.config.env, "seeds": [], "steps": {m: [] for m in METHODS}, "curves": {}, "missing": []},
+        )
+        dirs = {method: runs / run.distribution / SAMPLER_OF[method] / f"seed{run.seed}" for method in SAMPLER_OF}
+        if not all((path / FINISHED_FILE).exists() for path in dirs.values()):
+            family["missing"].extend(
+                str(path.relative_to(runs)) for path in dirs.values() if not (path / FINISHED_FILE).exists()
+            )
+            continue
+        seed = 1000 + run.seed
+        config = run.config
+        models = {method: MAML.load(path / "model.zip", env=config.make_env(), device="cpu") for method, path in dirs.items()}
+        models["random"] = config.make_model(device="cpu")  # untrained: MAML's initialisation for this seed
+        family["seeds"].append(run.seed)
+        for method in METHODS:
+            family["steps"][method].append(returns_after_steps(models[method], config, seed, n_episodes))
+        family["curves"][run.seed] = {method: learning_curve(path) for method, path in dirs.items()}
+        print(f"{run.distribution} seed {run.seed}: evaluated", flush=True)
+    return families
+
+
+def verdict(family: dict[str, Any]) -> str:
+    """:return: the verdict on the paper's ordering after one step, MAML > pretrained > random, in the seed means"""
+    if not family["seeds"]:
+        return "no finished seed"
+    means = {method: statistics.mean(steps[1] for steps in family["steps"][method]) for method in METHODS}
+    ordered = means["MAML"] > means["pretrained"] > means["random"]
+    word = "reproduced" if ordered else "not reproduced"
+    return f"{word} ({len(family['seeds'])} seed{'s' if len(family['seeds']) > 1 else ''})"
+
+
+def _cell(values: list[float]) -> str:
+    if len(values) == 1:
+        return f"{values[0]:.1f}"
+    return f"{statistics.mean(values):.1f} +- {statistics.stdev(values):.1f}"
+
+
+def table(families: dict[str, Any]) -> list[str]:
+    """:return: the Markdown table: per family and method, mean +- std over seeds after 0, 1 and 3 steps"""
+    lines = [
+        "| task | seeds | method | 0 steps | 1 step | 3 steps | ordering after 1 step (MAML > pretrained > random) |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for name, family in families.items():
+        for index, method in enumerate(METHODS):
+            steps = family["steps"][method]
+            cells = [_cell([s[k] for s in steps]) if steps else "-" for k in (0, 1, 3)]
+            last = verdict(family) if index == 0 else ""
+            lines.append(
+                f"| {name if index == 0 else ''} | {len(family['seeds'])} | {method} | {' | '.join(cells)} | {last} |"
+            )
+    return lines
+
+
+def plot(families: dict[str, Any], out: pathlib.Path) -> None:
+    shown = {name: f for name, f in families.items() if f["seeds"]}
+    if not shown:
+        return
+    fig, axes = plt.subplots(1, len(shown), figsize=(4.5 * len(shown), 3.6), layout="constrained", squeeze=False)
+    for ax, (name, family) in zip(axes[0], shown.items()):
+        for method in METHODS:
+            values = np.array(family["steps"][method])
+            mean = values.mean(axis=0)
+            spread = values.std(axis=0) if len(values) > 1 else np.zeros_like(mean)
+            ax.errorbar(range(MAX_STEPS + 1), mean, yerr=spread, marker="o", capsize=3, label=method)
+        ax.set_title(f"{name} ({len(family['seeds'])} seeds)")
+        ax.set_xlabel("number of gradient steps")
+        ax.set_xticks(range(MAX_STEPS + 1))
+        ax.set_ylabel("average return (horizon 100)")
+        ax.legend()
+    fig.savefig(out / "fig5.png", dpi=120)
+    plt.close(fig)
+    fig, axes = plt.subplots(1, len(shown), figsize=(4.5 * len(shown), 3.6), layout="constrained", squeeze=False)
+    for ax, (name, family) in zip(axes[0], shown.items()):
+        for method, style in (("MAML", "-"), ("pretrained", "--")):
+            for phase, colour in (("pre", "tab:blue"), ("post", "tab:orange")):
+                if method == "pretrained" and phase == "post":
+                    continue  # joint training: one phase
+                curves = [c[method][phase] for c in family["curves"].values()]
+                length = min(len(c) for c in curves)
+                values = np.array([c[:length] for c in curves])
+                x = np.arange(1, length + 1)
+                colour = "tab:green" if method == "pretrained" else colour
+                ax.plot(x, values.mean(axis=0), style, color=colour, label=f"{method} {phase}" if method == "MAML" else method)
+                if len(values) > 1:
+                    ax.fill_between(x, values.min(axis=0), values.max(axis=0), color=colour, alpha=0.2)
+        ax.set_title(f"{name} ({len(family['seeds'])} seeds, min-max shaded)")
+        ax.set_xlabel("meta-iteration")
+        ax.set_ylabel("average return (horizon 100)")
+        ax.legend()
+    fig.savefig(out / "learning_curves.png", dpi=120)
+    plt.close(fig)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--config", default="mujoco-standard", help="the sweep config (with samplers maml, pretrained)")
+    parser.add_argument("--runs", type=pathlib.Path, default=pathlib.Path("runs/mujoco-standard"))
+    parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("benchmarks/results/mujoco-standard"))
+    parser.add_argument("--n-episodes", type=int, default=20, help="episodes per task and inner step, and after")
+    parser.add_argument("--threads", type=int, default=2)
+    args = parser.parse_args()
+    th.set_num_threads(args.threads)
+    families = evaluate_sweep(args.config, args.runs, args.n_episodes)
+    args.out.mkdir(parents=True, exist_ok=True)
+    plot(families, args.out)
+    lines = table(families)
+    missing = [path for family in families.values() for path in family["missing"]]
+    header = [machine_line(), command_line(), ""]
+    footer = ["", f"not finished (left out): {', '.join(missing) if missing else 'none'}"]
+    (args.out / "table.md").write_text("\n".join([*header, *lines, *footer]) + "\n")
+    (args.out / "results.json").write_text(json.dumps({"command": command_line(), "families": families}, indent=1))
+    print("\n".join([*header, *lines, *footer]))
+
+
+if __name__ == "__main__":
+    main()
