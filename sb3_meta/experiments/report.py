@@ -506,7 +506,8 @@ def write_report(
         _write_csv(files["tasks.csv"], task_rows)
     tables = list(sweep.report.get("tables") or [])
     evaluation = sweep.runs[0].config.evaluation
-    if not tables and evaluation is not None and evaluation.tasks is not None and len(evaluation.tasks) <= 12:
+    shared = all(run.config.evaluation == evaluation for run in sweep.runs)  # not so in a grid over task families
+    if not tables and shared and evaluation is not None and evaluation.tasks is not None and len(evaluation.tasks) <= 12:
         tables = [{"name": "tasks", "tasks": evaluation.tasks}]
     table_md = []
     for table in tables:
