@@ -1,14 +1,15 @@
-"""Command line: ``sb3-meta train`` and ``sb3-meta evaluate``."""
+"""Command line: ``sb3-meta train``, ``evaluate``, ``plot``, ``envs`` and ``sweep``."""
 
 from __future__ import annotations
 
 import argparse
 import json
 import pathlib
+import shlex
 import sys
 import time
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, NoReturn
 
 import gymnasium as gym
 import numpy as np
@@ -25,12 +26,16 @@ from sb3_meta.common.plotting import (
 )
 from sb3_meta.common.results import AdaptationResults, task_grid
 from sb3_meta.envs.task_space import get_task_env
+from sb3_meta.envs.vec_task_env import find_horizon
 from sb3_meta.evaluation import evaluate_adaptation
 from sb3_meta.experiments.config import ConfigError, RunConfig, load_run_config, sampler_factories
 from sb3_meta.experiments.runner import train_run
 from sb3_meta.experiments.sweep_cli import add_sweep_command, run_sweep_command
+from sb3_meta.presets import find_preset
 
 DEFAULT_ENV = "sb3_meta/Navigation2D-v0"
+#: task envs that need no extra
+BUILT_IN_ENVS = ("sb3_meta/Navigation2D-v0",)
 PLOT_KINDS = ["heatmap", "curve", "negative-adaptation", "curriculum"]
 
 
@@ -61,8 +66,15 @@ class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
         return super()._get_help_string(action)
 
 
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose mistakes take one line and point to ``--help`` (not argparse's whole usage block)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message}; see '{self.prog} --help'\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="sb3-meta", description="Meta-RL with learned task curricula for SB3.")
+    parser = _Parser(prog="sb3-meta", description="Meta-RL with learned task curricula for SB3.")
     parser.add_argument("--version", action="version", version=f"sb3-meta {sb3_meta.__version__}")
     commands = parser.add_subparsers(dest="command", required=True)
 
@@ -86,7 +98,7 @@ def build_parser() -> argparse.ArgumentParser:
         ("--fast-lr", float, "inner-loop learning rate"),
         ("--num-inner-steps", int, "inner steps"),
         ("--target-kl", float, "TRPO max KL"),
-        ("--workers", int, "worker processes stepping the sub-envs"),
+        ("--workers", int, "cores sampling uses: C threads for the MuJoCo families, worker processes for other envs"),
     ):
         train.add_argument(flag, type=kind, default=None, help=f"{text} (default: the env family's preset)")
     train.add_argument("--first-order", action="store_true", default=None, help="first-order MAML")
@@ -127,6 +139,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     plot.add_argument("--vmin", type=float, default=None, help="heatmap colour-scale minimum (lower values share its colour)")
     plot.add_argument("--vmax", type=float, default=None, help="heatmap colour-scale maximum")
+    commands.add_parser(
+        "envs",
+        help="list the registered task families: task space, horizon, observation and action sizes, preset, extra",
+        formatter_class=defaults,
+    )
     add_sweep_command(commands)
     return parser
 
@@ -173,10 +190,14 @@ def train(args: argparse.Namespace) -> pathlib.Path:
         raise ValueError('--tensorboard needs tensorboard, which is not installed: pip install "sb3-meta[tensorboard]"')
     if args.print_freq < 1:
         raise ValueError(f"--print-freq must be at least 1, got {args.print_freq}")
+    args.run_dir = run_dir  # for the command that continues the run after Ctrl-C
+    if args.verbose:
+        print(f"Run folder: {run_dir}", flush=True)
     summary = train_run(
         config,
         run_dir,
-        progress_bar=not args.no_progress_bar,
+        # In a log file a bar's animation is noise: the periodic lines of --verbose 1 report progress there.
+        progress_bar=not args.no_progress_bar and sys.stdout.isatty(),
         verbose=args.verbose,
         print_freq=args.print_freq,
         tensorboard=args.tensorboard,
@@ -192,8 +213,11 @@ def _print_summary(summary: dict[str, Any], run_dir: pathlib.Path) -> None:
         print(f"{run_dir} already holds this finished run; nothing to do.")
     elif summary["resumed_from_iteration"]:
         print(f"Resumed from the checkpoint of iteration {summary['resumed_from_iteration']}.")
-    returns = [f"{phase}-adaptation return {summary[f'{phase}_adaptation_return']:.2f}" for phase in ("post", "pre")
-               if f"{phase}_adaptation_return" in summary]
+    returns = [
+        f"{phase}-adaptation return {summary[f'{phase}_adaptation_return']:.2f}"
+        for phase in ("post", "pre")
+        if f"{phase}_adaptation_return" in summary
+    ]
     print(f"Trained {summary['iterations']} meta-iterations; last iteration: {', '.join(returns)}.")
     for key, value in summary.get("evaluation", {}).items():
         print(f"  evaluation {key:22s} {value:9.2f}")
@@ -258,6 +282,62 @@ def plot(args: argparse.Namespace) -> pathlib.Path:
     return output
 
 
+def describe_task_envs() -> list[dict[str, str]]:
+    """:return: one row per registered sb3-meta task env: id, task space, horizon, sizes, preset and extra"""
+    rows = []
+    for env_id in sorted(name for name in gym.registry if name.startswith("sb3_meta/")):
+        spec = gym.registry[env_id]
+        extra = "-" if env_id in BUILT_IN_ENVS else "mujoco"
+        preset = find_preset(env_id)
+        row = {"id": env_id, "horizon": str(spec.max_episode_steps or "-"), "preset": preset.name if preset else "-"}
+        try:
+            env = gym.make(env_id)
+        except gym.error.DependencyNotInstalled:
+            row.update(task="-", observation="-", action="-", extra=f'{extra} (missing: pip install "sb3-meta[{extra}]")')
+        else:
+            space = get_task_env(env).task_space
+            low, high = np.unique(space.low), np.unique(space.high)
+            box = (
+                f"[{low[0]:g}, {high[0]:g}]"
+                if len(low) == len(high) == 1
+                else f"[{space.low.tolist()}, {space.high.tolist()}]"
+            )
+            row.update(
+                horizon=str(find_horizon(env)),
+                task=f"{space.shape} in {box}",
+                observation=str(int(np.prod(env.observation_space.shape))),
+                action=str(int(np.prod(env.action_space.shape))),
+                extra=extra,
+            )
+            env.close()
+        rows.append(row)
+    return rows
+
+
+def envs(args: argparse.Namespace) -> None:
+    """Print :func:`describe_task_envs` as a table."""
+    rows = describe_task_envs()
+    columns = [
+        ("id", "env id"),
+        ("task", "task (shape in box)"),
+        ("horizon", "horizon"),
+        ("observation", "obs"),
+        ("action", "act"),
+        ("preset", "preset"),
+        ("extra", "extra"),
+    ]
+    widths = {key: max(len(title), *(len(row[key]) for row in rows)) for key, title in columns}
+    print("  ".join(title.ljust(widths[key]) for key, title in columns).rstrip())
+    for row in rows:
+        print("  ".join(row[key].ljust(widths[key]) for key, _ in columns).rstrip())
+
+
+def _resume_command(argv: list[str], run_dir: pathlib.Path) -> str:
+    """:return: the ``sb3-meta train`` command line that continues the run in ``run_dir`` (``argv`` with its folder)"""
+    names_folder = any(token == "--run-dir" or token.startswith("--run-dir=") for token in argv)
+    return shlex.join(["sb3-meta", *argv, *([] if names_folder else ["--run-dir", str(run_dir)])])
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     # argparse reads "--grid -2:2:0.5" as two options; glue the value to its flag.
@@ -269,12 +349,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command == "sweep":
         return run_sweep_command(args)
     try:
-        {"train": train, "evaluate": evaluate, "plot": plot}[args.command](args)
+        {"train": train, "evaluate": evaluate, "plot": plot, "envs": envs}[args.command](args)
     except (ValueError, ImportError) as error:
         print(f"sb3-meta {args.command}: error: {error}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"sb3-meta {args.command}: interrupted; run it again to continue from the last checkpoint", file=sys.stderr)
+        if args.command == "train" and args.run_dir is not None:
+            print(
+                "sb3-meta train: interrupted; continue from the last checkpoint with:\n"
+                f"  {_resume_command(argv, args.run_dir)}",
+                file=sys.stderr,
+            )
+        else:
+            print(f"sb3-meta {args.command}: interrupted", file=sys.stderr)
         return 130
     return 0
 

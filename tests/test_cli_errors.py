@@ -61,9 +61,10 @@ def test_train_prints_compact_lines_and_a_summary(tmp_path, capsys):
     args = ["train", *TINY, "--iterations", "5", "--sampler", "meta-adr", "--run-dir", str(run_dir)]
     assert main([*args, "--print-freq", "2"]) == 0
     lines = capsys.readouterr().out.strip().splitlines()
-    assert [line.split()[1] for line in lines[:3]] == ["2/5", "4/5", "5/5"]
-    assert lines[3].startswith("Trained 5 meta-iterations; last iteration: post-adaptation return")
-    assert "curriculum.csv" in lines[-1] and "model.zip" in lines[-1] and len(lines) == 5
+    assert lines[0] == f"Run folder: {run_dir}"
+    assert [line.split()[1] for line in lines[1:4]] == ["2/5", "4/5", "5/5"]
+    assert lines[4].startswith("Trained 5 meta-iterations; last iteration: post-adaptation return")
+    assert "curriculum.csv" in lines[-1] and "model.zip" in lines[-1] and len(lines) == 6
     # The same command again finds the finished run and does nothing.
     assert main(args) == 0
     assert "already holds this finished run" in capsys.readouterr().out

@@ -23,18 +23,24 @@ def make_task_space(low: float | np.ndarray, high: float | np.ndarray, shape: tu
     """
     Build the task box ``[low, high]`` of the given shape, broadcasting scalars.
 
-    :param low: lower bound (scalar or array broadcastable to ``shape``)
-    :param high: upper bound (scalar or array broadcastable to ``shape``)
+    :param low: lower bound (a scalar, broadcast to ``shape``, or an array of shape ``shape``)
+    :param high: upper bound, likewise
     :param shape: shape of one task
     :return: the task space as a float64 ``Box``
     """
     try:
-        low_arr = np.broadcast_to(np.asarray(low, dtype=np.float64), shape).copy()
-        high_arr = np.broadcast_to(np.asarray(high, dtype=np.float64), shape).copy()
+        bounds = [np.asarray(low, dtype=np.float64), np.asarray(high, dtype=np.float64)]
     except (ValueError, TypeError) as error:
-        raise ValueError(
-            f"task_low={low!r} and task_high={high!r} must be scalars or arrays of shape {shape}: {error}"
-        ) from None
+        raise ValueError(f"task_low={low!r} and task_high={high!r} must be numbers or arrays of numbers: {error}") from None
+    for bound in bounds:
+        # As gymnasium's Box: a scalar broadcasts, an array must have the task's shape (a one-element list on a 2-D
+        # task space is a mistake, not a request to repeat it).
+        if bound.ndim != 0 and bound.shape != tuple(shape):
+            raise ValueError(
+                f"The task bounds low={low!r}, high={high!r} have shape {bound.shape}, but the tasks have shape "
+                f"{tuple(shape)}: give a scalar (the same bound in every dimension) or an array of shape {tuple(shape)}."
+            )
+    low_arr, high_arr = (np.broadcast_to(bound, shape).copy() for bound in bounds)
     if not (np.all(np.isfinite(low_arr)) and np.all(np.isfinite(high_arr))):
         raise ValueError(f"task_low={low!r} and task_high={high!r} must be finite.")
     if np.any(low_arr >= high_arr):

@@ -15,7 +15,7 @@ import pathlib
 import time
 from typing import Any
 
-from stable_baselines3.common.logger import CSVOutputFormat, KVWriter, Logger, make_output_format
+from stable_baselines3.common.logger import CSVOutputFormat, KVWriter, Logger, filter_excluded_keys, make_output_format
 
 from sb3_meta.common.callbacks import IterationPrinter, MetaCheckpointCallback, StopTrainingOnMaxIterations, list_checkpoints
 from sb3_meta.common.plotting import plot_curriculum, plot_task_curve, plot_task_heatmap, save_curriculum_csv
@@ -52,6 +52,29 @@ class ContinuedCSVOutputFormat(CSVOutputFormat):
             writer.writeheader()
             writer.writerows(rows)
             self.file.flush()
+
+    def write(self, key_values: dict[str, Any], key_excluded: dict[str, tuple[str, ...]], step: int = 0) -> None:
+        # SB3 appends a row's new keys in set order, so the columns came in another order in every run: append them
+        # in a stable order (PROGRESS_COLUMNS first, then by name), rewriting the header as SB3 does.
+        key_values = filter_excluded_keys(key_values, key_excluded, "csv")
+        extra = sorted(key_values.keys() - set(self.keys), key=_column_order)
+        if extra:
+            self.file.seek(0)
+            lines = self.file.readlines()
+            self.file.seek(0)
+            self.keys.extend(extra)
+            self.file.write(",".join(self.keys) + "\n")
+            for line in lines[1:]:
+                self.file.write(line[:-1] + self.separator * len(extra) + "\n")
+        super().write(key_values, {}, step)
+
+
+#: the first columns of ``progress.csv``: the meta-iteration (counted over resumes) and the returns
+PROGRESS_COLUMNS = ("train/n_updates", "rollout/pre_adaptation_return", "rollout/post_adaptation_return")
+
+
+def _column_order(key: str) -> tuple[int, str]:
+    return (PROGRESS_COLUMNS.index(key), "") if key in PROGRESS_COLUMNS else (len(PROGRESS_COLUMNS), key)
 
 
 def is_finished(run_dir: str | pathlib.Path) -> bool:
@@ -149,7 +172,7 @@ def train_run(
         budget = remaining * model.max_timesteps_per_iteration
         model.learn(budget, callback=callbacks, reset_num_timesteps=resumed_from == 0, progress_bar=progress_bar)
     model.logger.close()
-    files = ["config.json", "progress.csv", "checkpoints/"]
+    files = ["config.json", "progress.csv", "checkpoints/", *(["tensorboard/"] if tensorboard else [])]
     model.save(run_dir / "model.zip")
     files.append("model.zip")
     if model.sampler_history:

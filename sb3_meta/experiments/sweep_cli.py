@@ -9,7 +9,14 @@ import sys
 import threading
 from typing import Any
 
-from sb3_meta.experiments.sweep import available_cores, describe_sweeps, load_sweep_config, run_sweep
+from sb3_meta.experiments.sweep import (
+    FINISHED_FILE,
+    available_cores,
+    default_output,
+    describe_sweeps,
+    load_sweep_config,
+    run_sweep,
+)
 
 EPILOG = """examples:
   sb3-meta sweep --list                                  the paper's experiments, with their size
@@ -76,7 +83,8 @@ def run_sweep_command(args: argparse.Namespace) -> int:
     """
     Run ``sb3-meta sweep``.
 
-    :return: the exit code: 1 when a run failed, 2 for a bad config or arguments, 130 after Ctrl-C, 143 after SIGTERM
+    :return: the exit code: 1 when a run failed or ``--report`` found no finished run, 2 for a bad config or
+        arguments, 130 after Ctrl-C, 143 after SIGTERM
     """
     in_main_thread = threading.current_thread() is threading.main_thread()  # where Python allows signal handlers
     previous_handler = signal.signal(signal.SIGTERM, _raise_terminated) if in_main_thread else None
@@ -90,7 +98,15 @@ def run_sweep_command(args: argparse.Namespace) -> int:
         if args.report:
             from sb3_meta.experiments.report import write_report
 
-            write_report(sweep, args.output)
+            output = args.output or default_output(sweep)
+            if not any((output / run.relative_dir / FINISHED_FILE).exists() for run in sweep.runs):
+                print(
+                    f"sb3-meta sweep: error: {output} holds no finished run of {sweep.name}, so there is nothing to report; "
+                    f"run the sweep first, or give its folder with --output",
+                    file=sys.stderr,
+                )
+                return 1
+            write_report(sweep, output)
             return 0
         outcome = run_sweep(sweep, args.output, workers=args.workers, ray_address=args.ray, report=not args.no_report)
     except ValueError as error:

@@ -30,6 +30,20 @@ from sb3_meta.envs.mujoco.base import ActionScaling, check_horizon
 from sb3_meta.envs.mujoco.rewards import maze_goal_reward
 from sb3_meta.envs.task_space import TaskEnv
 
+
+def _silence_adroit_notice() -> None:
+    """Drop the one notice gymnasium-robotics prints at import (Adroit's reward versions, envs this package never
+    uses) from the notifications it reads, so that logs of maze runs do not carry it; any other notice stays."""
+    try:
+        from farama_notifications import notifications
+    except ImportError:
+        return
+    robotics = notifications.get("gymnasium_robotics", {})
+    for version in [version for version, message in robotics.items() if "AdroitHand" in message]:
+        del robotics[version]
+
+
+_silence_adroit_notice()
 try:
     from gymnasium_robotics.envs.maze import maps
     from gymnasium_robotics.envs.maze.ant_maze_v5 import AntMazeEnv
