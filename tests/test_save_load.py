@@ -93,3 +93,42 @@ def test_failed_save_keeps_the_previous_file(tmp_path, model, monkeypatch):
         model.save(path)
     assert path.read_bytes() == before
     assert list(tmp_path.iterdir()) == [path]
+
+
+@pytest.mark.parametrize("sampler", ["uniform", "meta-adr"])
+def test_sb3_checkpoint_callback_saves_exact_resume_points_in_the_middle_of_an_iteration(tmp_path, sampler):
+    # SB3's CheckpointCallback saves every save_freq vectorised steps, mostly inside a meta-iteration: each file holds
+    # the state at that iteration's start, and load -> learn ends where an uninterrupted run ends.
+    from stable_baselines3.common.callbacks import CheckpointCallback
+
+    from sb3_meta import MetaADR
+    from sb3_meta.common.callbacks import StopTrainingOnMaxIterations
+
+    def make():
+        made = MetaADR(n_particles=2, rollout_length=1) if sampler == "meta-adr" else None
+        return MAML("MlpPolicy", small_env(), sampler=made, seed=4, device="cpu", **SMALL)
+
+    plain = make()
+    plain.learn(10**6, callback=StopTrainingOnMaxIterations(4))
+    checkpointed = make()
+    saver = CheckpointCallback(save_freq=15, save_path=str(tmp_path), name_prefix="mid")
+    checkpointed.learn(10**6, callback=[saver, StopTrainingOnMaxIterations(4)])
+    expected = plain.policy.state_dict()
+    for name, value in checkpointed.policy.state_dict().items():  # saving changed nothing in the run
+        assert th.equal(value, expected[name]), name
+    files = sorted(tmp_path.glob("mid_*_steps.zip"), key=lambda p: int(p.stem.split("_")[1]))
+    assert len(files) >= 3
+    resumed_any = False
+    for file in files:
+        loaded = MAML.load(file, env=small_env(), device="cpu")
+        if not 0 < loaded.num_iterations < 4:
+            continue
+        assert loaded.num_timesteps < int(file.stem.split("_")[1])  # the iteration's start, not the save's step
+        loaded.learn(10**6, callback=StopTrainingOnMaxIterations(4 - loaded.num_iterations), reset_num_timesteps=False)
+        assert loaded.num_iterations == 4 and loaded.num_timesteps == plain.num_timesteps
+        for name, value in loaded.policy.state_dict().items():
+            assert th.equal(value, expected[name]), (file.name, name)
+        if sampler == "meta-adr":
+            assert np.array_equal(np.array(loaded.sampler_history), np.array(plain.sampler_history))
+        resumed_any = True
+    assert resumed_any

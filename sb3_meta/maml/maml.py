@@ -223,6 +223,7 @@ class MAML(BaseAlgorithm):
         #: wall-clock seconds of the last meta-iteration's phases (sampling, adaptation, curriculum, trpo_step)
         self.last_timings: dict[str, float] = {}
         self._adaptation_time = 0.0
+        self._iteration_start: tuple[dict[str, Any], Any, int] | None = None
         if _init_setup_model:
             self._setup_model()
 
@@ -321,7 +322,7 @@ class MAML(BaseAlgorithm):
         self._bind_env()
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "rng", "_task_wrapper", "_vec_env"]
+        return [*super()._excluded_save_params(), "rng", "_task_wrapper", "_vec_env", "_iteration_start"]
 
     @property
     def num_iterations(self) -> int:
@@ -358,7 +359,29 @@ class MAML(BaseAlgorithm):
         exclude: Iterable[str] | None = None,
         include: Iterable[str] | None = None,
     ) -> None:
-        """Save the model, sampler state included; a file path is written atomically (never half-written)."""
+        """
+        Save the model, sampler state included; a file path is written atomically (never half-written).
+
+        Called from inside a meta-iteration (a callback's ``on_step``, as SB3's ``CheckpointCallback`` saves every
+        ``save_freq`` vectorised steps), it stores the state at that iteration's start: the parameters, which change
+        only at its end, and the random generators, sampler state and ``num_timesteps`` as they were then, so that
+        ``load`` and ``learn`` redo the iteration and end exactly as an uninterrupted run.
+        """
+        start = getattr(self, "_iteration_start", None)
+        if start is not None:
+            now = (self.rng.state_dict(), self.sampler.sampling_state(), self.num_timesteps)
+            self.rng.load_state_dict(start[0])
+            self.sampler.restore_sampling_state(start[1])
+            self.num_timesteps = start[2]
+            try:
+                self._iteration_start = None
+                self.save(path, exclude=exclude, include=include)
+            finally:
+                self.rng.load_state_dict(now[0])
+                self.sampler.restore_sampling_state(now[1])
+                self.num_timesteps = now[2]
+                self._iteration_start = start
+            return
         if isinstance(path, io.BufferedIOBase):
             super().save(path, exclude=exclude, include=include)
             return
@@ -617,6 +640,15 @@ class MAML(BaseAlgorithm):
         """
         assert self._task_wrapper is not None
         rng_state, sampler_state = self.rng.state_dict(), self.sampler.sampling_state()
+        # What a save from inside this iteration stores (see save): the state it started from.
+        self._iteration_start = (rng_state, sampler_state, self.num_timesteps)
+        try:
+            return self._run_meta_iteration(callback, rng_state, sampler_state)
+        finally:
+            self._iteration_start = None
+
+    def _run_meta_iteration(self, callback: BaseCallback, rng_state: dict[str, Any], sampler_state: Any) -> bool:
+        assert self._task_wrapper is not None
         callback.on_rollout_start()
         tasks = self._task_wrapper.sample_tasks(self.meta_batch_size)
         meta_locals: dict[str, Any] = {
