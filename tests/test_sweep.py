@@ -341,3 +341,37 @@ def test_a_grid_over_task_families_and_method_variants(tmp_path):
     data["samplers"][1]["maml_kwargs"] = {"num_inner_steps": -1}
     with pytest.raises(ConfigError, match="num_inner_steps"):
         load_sweep_config(_write(tmp_path / "bad.yaml", data))
+
+
+def test_a_run_another_sweep_holds_or_finished_is_counted_as_such_never_as_failed(tiny_sweep, tmp_path):
+    from sb3_meta.experiments.sweep import ELSEWHERE, execute_run
+
+    reference, _, _ = tiny_sweep
+    run = load_sweep_config("tiny").runs[0]
+    held = tmp_path / "held"
+    held.mkdir()
+    with open(held / ".lock", "w") as lock:  # another sweep's run process holds the folder
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        result = execute_run(run.config.to_dict(), str(held), 1, lock_timeout=0.2)
+    assert result["status"] == ELSEWHERE and "another process" in result["reason"]
+    assert not (held / ERROR_FILE).exists() and not (held / "progress.csv").exists()
+
+
+def test_two_sweeps_on_one_folder_train_every_run_once_and_report_no_failure(tmp_path):
+    output = tmp_path / "shared"
+    command = [sys.executable, "-m", "sb3_meta.cli", "sweep", "tiny", "--output", str(output), "--no-report", "--workers", "1"]
+    first, second = (subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for _ in range(2))
+    outputs = [process.communicate(timeout=600) for process in (first, second)]
+    assert [first.returncode, second.returncode] == [0, 0], outputs
+    counts = []
+    for stdout, stderr in outputs:
+        assert "FAILED" not in stdout + stderr
+        summary = next(line for line in stdout.splitlines() if " trained, " in line)
+        trained = int(summary.split()[1])
+        elsewhere = (
+            int(summary.split(" finished or held by another sweep")[0].split()[-1]) if "another sweep" in summary else 0
+        )
+        counts.append((trained, elsewhere))
+    assert sum(trained for trained, _ in counts) == 8  # every run trained once, by one of the two
+    assert all(trained + elsewhere == 8 for trained, elsewhere in counts)
+    assert len(list(output.glob(f"*/*/seed*/{FINISHED_FILE}"))) == 8

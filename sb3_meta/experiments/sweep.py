@@ -37,10 +37,12 @@ import multiprocessing
 import os
 import pathlib
 import re
+import shutil
 import sys
 import threading
 import time
 import traceback
+import uuid
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, TextIO
@@ -441,11 +443,17 @@ def _exit_with_parent(parent_alive: Any) -> None:
     os._exit(1)
 
 
-def _lock_run_dir(run_dir: pathlib.Path, timeout: float = 30.0) -> Any:
+class RunHeld(RuntimeError):
+    """Another process (another sweep on the same folder) holds the run folder's lock."""
+
+
+def _lock_run_dir(run_dir: pathlib.Path, timeout: float = 10.0) -> Any:
     """
     Hold an exclusive lock on the run folder for this process's life (released by the OS when it dies), so that
     two sweeps on one folder never train the same run at once. A killed sweep's runs exit within a second
-    (:func:`_watch_parent`), so the wait is short.
+    (:func:`_exit_with_parent`), so a short wait lets a restarted sweep take them over.
+
+    :raises RunHeld: when the lock is still held after ``timeout`` seconds
     """
     try:
         import fcntl
@@ -460,11 +468,17 @@ def _lock_run_dir(run_dir: pathlib.Path, timeout: float = 30.0) -> Any:
         except BlockingIOError:
             if time.monotonic() > deadline:
                 handle.close()
-                raise RuntimeError(f"{run_dir} is being trained by another process (its .lock is held)") from None
+                raise RunHeld(f"{run_dir} is being trained by another process (its .lock is held)") from None
             time.sleep(0.2)
 
 
-def execute_run(config: dict[str, Any], run_dir: str, threads: int, parent_alive: Any = None) -> dict[str, Any]:
+#: the status of a run that another sweep on the same folder finished or is training
+ELSEWHERE = "elsewhere"
+
+
+def execute_run(
+    config: dict[str, Any], run_dir: str, threads: int, parent_alive: Any = None, lock_timeout: float = 10.0
+) -> dict[str, Any]:
     """
     Train one run in its folder (resuming or skipping it as ``train_run`` does), in the calling process; every
     error is caught, its traceback written to ``run_dir/error.log``.
@@ -473,7 +487,9 @@ def execute_run(config: dict[str, Any], run_dir: str, threads: int, parent_alive
     :param run_dir: the run folder
     :param threads: torch threads of the run
     :param parent_alive: the read end of a pipe whose write end the sweep holds: the process exits when it closes
-    :return: ``{"status": "finished" | "skipped" | "failed", "seconds": ..., "error": ...}``
+    :param lock_timeout: seconds to wait for a run folder another process holds
+    :return: ``{"status": "finished" | "skipped" | "elsewhere" | "failed", "seconds": ..., "error": ...}``;
+        ``"elsewhere"``: another sweep on the same folder finished the run or is training it
     """
     if parent_alive is not None:
         threading.Thread(target=_exit_with_parent, args=(parent_alive,), daemon=True).start()
@@ -488,10 +504,13 @@ def execute_run(config: dict[str, Any], run_dir: str, threads: int, parent_alive
         return {"status": "skipped", "seconds": 0.0}
     try:
         path.mkdir(parents=True, exist_ok=True)
-        lock = _lock_run_dir(path)
+        try:
+            lock = _lock_run_dir(path, lock_timeout)
+        except RunHeld:
+            return {"status": ELSEWHERE, "seconds": time.perf_counter() - start, "reason": "being trained by another process"}
         try:
             if (path / FINISHED_FILE).exists():  # finished by another sweep while we waited for the lock
-                return {"status": "skipped", "seconds": 0.0}
+                return {"status": ELSEWHERE, "seconds": 0.0, "reason": "finished by another process"}
             # The run's share of the cores steps its sub-envs too (1: in its own process, no oversubscription).
             train_run(RunConfig.from_dict(config, source=str(path / "config.json")), path, n_workers=threads)
         finally:
@@ -598,7 +617,9 @@ def _run_local(
         # Import the package once in the fork server, not once per run (torch._dynamo: torch's optimisers load
         # it on first use, seconds per process).
         context.set_forkserver_preload(["sb3_meta.experiments.runner", "torch._dynamo"])
-    results_dir = output / ".sweep"
+    # Result files of this sweep alone: another sweep on the same folder starts the same runs and must neither
+    # delete nor overwrite them.
+    results_dir = output / ".sweep" / f"{os.getpid()}-{uuid.uuid4().hex[:8]}"
     results_dir.mkdir(parents=True, exist_ok=True)
     pending = list(runs)
     slots = core_slots(sorted(os.sched_getaffinity(0)), workers, threads) if hasattr(os, "sched_getaffinity") else None
@@ -654,6 +675,7 @@ def _run_local(
                 progress.update(force=True)
                 last_print = time.monotonic()
     except BaseException:
+        shutil.rmtree(results_dir, ignore_errors=True)
         # Ctrl-C (or an error here): stop the runs now, since multiprocessing would wait for them at exit; each
         # resumes from its last checkpoint when the sweep is started again.
         for process, _, _, _ in active.values():
@@ -665,6 +687,7 @@ def _run_local(
                 process.join()
             alive_writer.close()
         raise
+    shutil.rmtree(results_dir, ignore_errors=True)
     return results
 
 
@@ -674,7 +697,7 @@ class SweepOutcome:
     What a sweep did.
 
     :param output: its folder
-    :param results: per run label, ``{"status": "finished" | "skipped" | "failed", ...}``
+    :param results: per run label, ``{"status": "finished" | "skipped" | "elsewhere" | "failed", ...}``
     :param seconds: wall time
     :param report: the report's files (empty when no report was made)
     """
@@ -691,6 +714,11 @@ class SweepOutcome:
     @property
     def trained(self) -> list[str]:
         return [label for label, result in self.results.items() if result["status"] == "finished"]
+
+    @property
+    def elsewhere(self) -> list[str]:
+        """The runs another sweep on the same folder finished or is training."""
+        return [label for label, result in self.results.items() if result["status"] == ELSEWHERE]
 
 
 def run_sweep(
@@ -749,9 +777,12 @@ def run_sweep(
     for label in outcome.failed:
         error_file = output / label / ERROR_FILE
         print(f"[sweep] FAILED {label}: {results[label].get('error', '')} (traceback: {error_file})", file=stream)
+    for label in outcome.elsewhere:
+        print(f"[sweep] {label}: {results[label].get('reason', 'done by another sweep')}", file=stream)
     print(
-        f"[sweep] {len(outcome.trained)} trained, {len(sweep.runs) - len(todo)} already finished, {len(outcome.failed)} failed"
-        f" in {_duration(seconds)}",
+        f"[sweep] {len(outcome.trained)} trained, {len(sweep.runs) - len(todo)} already finished, "
+        + (f"{len(outcome.elsewhere)} finished or held by another sweep, " if outcome.elsewhere else "")
+        + f"{len(outcome.failed)} failed in {_duration(seconds)}",
         file=stream,
         flush=True,
     )
