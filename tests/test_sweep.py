@@ -367,11 +367,11 @@ def test_two_sweeps_on_one_folder_train_every_run_once_and_report_no_failure(tmp
     for stdout, stderr in outputs:
         assert "FAILED" not in stdout + stderr
         summary = next(line for line in stdout.splitlines() if " trained, " in line)
-        trained = int(summary.split()[1])
+        trained, already = int(summary.split()[1]), int(summary.split(" already finished")[0].split()[-1])
         elsewhere = (
             int(summary.split(" finished or held by another sweep")[0].split()[-1]) if "another sweep" in summary else 0
         )
-        counts.append((trained, elsewhere))
-    assert sum(trained for trained, _ in counts) == 8  # every run trained once, by one of the two
-    assert all(trained + elsewhere == 8 for trained, elsewhere in counts)
+        counts.append((trained, already, elsewhere))
+    assert sum(trained for trained, _, _ in counts) == 8  # every run trained once, by one of the two
+    assert all(sum(count) == 8 for count in counts)
     assert len(list(output.glob(f"*/*/seed*/{FINISHED_FILE}"))) == 8
