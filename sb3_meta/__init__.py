@@ -7,6 +7,7 @@ import gymnasium as gym
 from sb3_meta.common.callbacks import StopTrainingOnMaxIterations
 from sb3_meta.common.episodes import EpisodeBatch
 from sb3_meta.common.results import AdaptationResults, merge_results, task_grid
+from sb3_meta.common.threads import AdaptiveThreads
 from sb3_meta.envs.registration import register_envs
 from sb3_meta.evaluation import MetaEvalCallback, evaluate_adaptation
 from sb3_meta.maml import MAML, MetaPolicy
@@ -22,6 +23,7 @@ register_envs()
 __all__ = [
     "MAML",
     "AdaptationResults",
+    "AdaptiveThreads",
     "Choice",
     "EpisodeBatch",
     "MetaADR",

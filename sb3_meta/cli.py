@@ -57,6 +57,18 @@ def _parse_json_dict(text: str) -> dict[str, Any]:
     return value
 
 
+def _parse_threads(text: str) -> int | str:
+    if text == "auto":
+        return text
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected 'auto' or an integer >= 1, got {text!r}")
+    return value
+
+
 class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
     """Shows an option's default in ``--help`` where it has one (not for flags and options without a value)."""
 
@@ -106,7 +118,12 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument(
         "--run-dir", type=pathlib.Path, default=None, help="output folder (default runs/<env>-<sampler>-seed<seed>-<time>)"
     )
-    train.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's choice)")
+    train.add_argument(
+        "--threads",
+        type=_parse_threads,
+        default="auto",
+        help="torch threads, or 'auto': before each meta-iteration, the cores other processes left free (at least 1)",
+    )
     train.add_argument("--device", default="cpu", help="torch device")
     train.add_argument("--tensorboard", action="store_true", help="also write tensorboard logs to the run folder")
     train.add_argument("--no-progress-bar", action="store_true", help="hide the progress bar")
@@ -180,7 +197,7 @@ def run_config_from_args(args: argparse.Namespace) -> RunConfig:
 
 def train(args: argparse.Namespace) -> pathlib.Path:
     """Meta-train one run into its folder (resuming it if the folder holds a checkpoint); print a summary."""
-    if args.threads:
+    if args.threads != "auto":
         th.set_num_threads(args.threads)
     config = run_config_from_args(args)
     run_dir = args.run_dir or pathlib.Path("runs") / (
@@ -202,6 +219,7 @@ def train(args: argparse.Namespace) -> pathlib.Path:
         print_freq=args.print_freq,
         tensorboard=args.tensorboard,
         device=args.device,
+        adaptive_threads=args.threads == "auto",
     )
     if args.verbose:
         _print_summary(summary, run_dir)

@@ -19,6 +19,7 @@ from stable_baselines3.common.logger import CSVOutputFormat, KVWriter, Logger, f
 
 from sb3_meta.common.callbacks import IterationPrinter, MetaCheckpointCallback, StopTrainingOnMaxIterations, list_checkpoints
 from sb3_meta.common.plotting import plot_curriculum, plot_task_curve, plot_task_heatmap, save_curriculum_csv
+from sb3_meta.common.threads import AdaptiveThreads
 from sb3_meta.envs.task_space import get_task_env
 from sb3_meta.evaluation.adaptation import evaluate_adaptation
 from sb3_meta.experiments.config import RunConfig
@@ -121,6 +122,7 @@ def train_run(
     tensorboard: bool = False,
     device: str = "cpu",
     n_workers: int | None = None,
+    adaptive_threads: bool = False,
 ) -> dict[str, Any]:
     """
     Train the run of ``config`` into ``run_dir``, resuming from the folder's last checkpoint if it has one; seeded
@@ -135,6 +137,8 @@ def train_run(
     :param device: torch device
     :param n_workers: collection worker processes when the config does not set them (``None``: automatic); seeded
         results are the same for any number, so a sweep sets it to its share of the cores
+    :param adaptive_threads: set torch's threads before each meta-iteration to the cores other processes left free
+        (:class:`~sb3_meta.common.threads.AdaptiveThreads`; results then are not bitwise reproducible)
     :return: the run summary (also in ``summary.json``): final training returns, evaluation summary, files, times
     """
     run_dir = pathlib.Path(run_dir)
@@ -169,6 +173,8 @@ def train_run(
         ]
         if verbose == 1:
             callbacks.append(IterationPrinter(print_freq, max_iterations=config.iterations))
+        if adaptive_threads:
+            callbacks.append(AdaptiveThreads())
         budget = remaining * model.max_timesteps_per_iteration
         model.learn(budget, callback=callbacks, reset_num_timesteps=resumed_from == 0, progress_bar=progress_bar)
     model.logger.close()

@@ -708,6 +708,7 @@ class MAML(BaseAlgorithm):
         for key, value in {**train_stats, **curriculum_stats}.items():
             self.logger.record(key, value)
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        self.logger.record("time/torch_threads", th.get_num_threads())
         for phase, seconds in self.last_timings.items():
             self.logger.record(f"time/{phase}_s", seconds)
         return True
