@@ -1,4 +1,4 @@
-"""Command line: ``sb3-meta train``, ``evaluate``, ``plot``, ``envs`` and ``sweep``."""
+"""Command line: ``sb3-meta train``, ``evaluate``, ``plot``, ``video``, ``envs`` and ``sweep``."""
 
 from __future__ import annotations
 
@@ -28,6 +28,7 @@ from sb3_meta.common.results import AdaptationResults, task_grid
 from sb3_meta.envs.task_space import get_task_env
 from sb3_meta.envs.vec_task_env import find_horizon
 from sb3_meta.evaluation import evaluate_adaptation
+from sb3_meta.evaluation.video import HeadlessRenderingError
 from sb3_meta.experiments.config import ConfigError, RunConfig, load_run_config, sampler_factories
 from sb3_meta.experiments.runner import train_run
 from sb3_meta.experiments.sweep_cli import add_sweep_command, run_sweep_command
@@ -156,6 +157,20 @@ def build_parser() -> argparse.ArgumentParser:
     )
     plot.add_argument("--vmin", type=float, default=None, help="heatmap colour-scale minimum (lower values share its colour)")
     plot.add_argument("--vmax", type=float, default=None, help="heatmap colour-scale maximum")
+    video = commands.add_parser(
+        "video",
+        help="record a task's pre- and post-adaptation episodes as an MP4 (headless)",
+        description="Record the pre-adaptation episode and the post-adaptation episode(s) of one task as an MP4.",
+        formatter_class=defaults,
+    )
+    video.add_argument("run", type=pathlib.Path, help="run folder (with model.zip) or a model .zip")
+    video.add_argument("--task", type=float, nargs="+", required=True, help="the task, e.g. --task 0.3 -0.2")
+    video.add_argument("--output", type=pathlib.Path, required=True, help="the .mp4 file to write")
+    video.add_argument("--post-episodes", type=int, default=1, help="post-adaptation episodes to show")
+    video.add_argument("--steps", type=int, default=None, help="inner steps (default: the model's)")
+    video.add_argument("--size", type=int, nargs=2, default=(480, 480), metavar=("WIDTH", "HEIGHT"))
+    video.add_argument("--fps", type=int, default=30)
+    video.add_argument("--seed", type=int, default=0)
     commands.add_parser(
         "envs",
         help="list the registered task families: task space, horizon, observation and action sizes, preset, extra",
@@ -332,6 +347,30 @@ def describe_task_envs() -> list[dict[str, str]]:
     return rows
 
 
+def video(args: argparse.Namespace) -> pathlib.Path:
+    """Record a task's adaptation as an MP4 (:func:`~sb3_meta.evaluation.video.record_adaptation`)."""
+    from sb3_meta.evaluation.video import record_adaptation
+
+    if args.output.suffix.lower() != ".mp4":
+        raise ValueError(f"--output must name an .mp4 file, got {str(args.output)!r}")
+    model_path = args.run / "model.zip" if args.run.is_dir() else args.run
+    model = sb3_meta.MAML.load(model_path, device="cpu")
+    recorded = record_adaptation(
+        model,
+        args.task,
+        args.output,
+        n_post_episodes=args.post_episodes,
+        num_steps=args.steps,
+        seed=args.seed,
+        size=tuple(args.size),
+        fps=args.fps,
+    )
+    returns = ", ".join(f"{phase} {value:.1f}" for phase, value in recorded.returns.items())
+    print(f"Wrote {recorded.path}: {recorded.n_frames} frames of {recorded.size[0]}x{recorded.size[1]} at {recorded.fps} fps")
+    print(f"Returns: {returns}")
+    return recorded.path
+
+
 def envs(args: argparse.Namespace) -> None:
     """Print :func:`describe_task_envs` as a table."""
     rows = describe_task_envs()
@@ -367,8 +406,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command == "sweep":
         return run_sweep_command(args)
     try:
-        {"train": train, "evaluate": evaluate, "plot": plot, "envs": envs}[args.command](args)
-    except (ValueError, ImportError) as error:
+        {"train": train, "evaluate": evaluate, "plot": plot, "envs": envs, "video": video}[args.command](args)
+    except (ValueError, ImportError, HeadlessRenderingError) as error:
         print(f"sb3-meta {args.command}: error: {error}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

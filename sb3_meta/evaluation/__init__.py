@@ -2,5 +2,6 @@
 
 from sb3_meta.evaluation.adaptation import evaluate_adaptation
 from sb3_meta.evaluation.callbacks import MetaEvalCallback
+from sb3_meta.evaluation.video import AdaptationVideo, configure_headless_rendering, record_adaptation
 
-__all__ = ["MetaEvalCallback", "evaluate_adaptation"]
+__all__ = ["AdaptationVideo", "MetaEvalCallback", "configure_headless_rendering", "evaluate_adaptation", "record_adaptation"]
