@@ -8,7 +8,7 @@ import pytest
 import torch as th
 from torch.distributions import Normal, kl_divergence
 
-from sb3_meta.common.baselines import baseline_features, fit_linear_baseline, linear_baseline_values
+from sb3_meta.common.baselines import baseline_features, fit_linear_baseline, least_squares, linear_baseline_values
 from sb3_meta.common.episodes import collect_episodes
 from sb3_meta.common.policy_gradient import episode_mean, gaussian_kl, gaussian_log_prob, reinforce_loss, surrogate_loss
 from sb3_meta.common.returns import discounted_returns, generalized_advantages, normalize_advantages
@@ -68,6 +68,25 @@ def test_linear_baseline_fit_recovers_linear_targets_per_batch():
     masks[:, :, 8:] = 0
     targets_with_garbage = targets + 100.0 * (1 - masks)  # padded targets must not matter
     th.testing.assert_close(fit_linear_baseline(features, targets_with_garbage, masks), weights, atol=1e-4, rtol=1e-4)
+
+
+def test_least_squares_does_not_depend_on_where_its_inputs_lie_in_memory():
+    # torch's default CPU driver (gelsy) gives other bits at other offsets: a seeded run then depends on allocation.
+    generator = th.Generator().manual_seed(0)
+    x = th.randn(6, 500, 8, generator=generator, dtype=th.float64)
+    a = x.transpose(1, 2) @ x + 1e-5 * th.eye(8, dtype=th.float64)
+    b = x.transpose(1, 2) @ th.randn(6, 500, 1, generator=generator, dtype=th.float64)
+
+    def at_offset(tensor, offset):
+        buffer = th.empty(tensor.numel() + 16, dtype=tensor.dtype)
+        view = buffer[offset : offset + tensor.numel()].view(tensor.shape)
+        view.copy_(tensor)
+        return view
+
+    expected = least_squares(a, b)
+    for offset in range(1, 16):
+        assert th.equal(least_squares(at_offset(a, offset), at_offset(b, offset)), expected), offset
+    th.testing.assert_close(expected, th.linalg.solve(a, b), rtol=1e-10, atol=0)
 
 
 def test_linear_baseline_uses_lstsq_in_the_right_order():

@@ -22,13 +22,29 @@ def baseline_features(observations: th.Tensor, masks: th.Tensor, time_scale: flo
     return th.cat([obs * ones, obs**2 * ones, time, time**2, time**3, ones], dim=-1)
 
 
+def least_squares(a: th.Tensor, b: th.Tensor) -> th.Tensor:
+    """
+    ``argmin_x ||a x - b||`` per batch, with LAPACK's SVD driver ``gelsd`` on CPU: torch's default there,
+    ``gelsy``, gives other bits for the same values when its inputs sit at another offset in memory (14 of 15
+    float offsets differed from the aligned one in a measurement here, with ``MKL_CBWR=AUTO,STRICT`` too), which
+    makes seeded runs depend on where tensors happen to lie. ``gelsd`` also returns the minimum-norm solution of a
+    rank-deficient system, as ``gelsy`` does, and agrees with it to about 3e-15 relative on full-rank ones. CUDA
+    has only ``gels``.
+
+    :param a: ``[batch, m, n]``
+    :param b: ``[batch, m, k]``
+    :return: ``[batch, n, k]``
+    """
+    return th.linalg.lstsq(a, b, driver="gelsd" if a.device.type == "cpu" else None).solution
+
+
 def fit_linear_baseline(
     features: th.Tensor, targets: th.Tensor, masks: th.Tensor, reg_coeff: float = 1e-5, n_tries: int = 5
 ) -> th.Tensor:
     """
     Ridge regression of ``targets`` on ``features`` per batch, on real steps only:
-    ``w = lstsq(X^T X + reg I, X^T y)``, raising ``reg`` tenfold (up to ``n_tries`` times) while the solution is
-    not finite.
+    ``w = lstsq(X^T X + reg I, X^T y)`` (:func:`least_squares`), raising ``reg`` tenfold (up to ``n_tries`` times)
+    while the solution is not finite.
 
     :param features: ``[batch, n_episodes, horizon, n_features]``
     :param targets: ``[batch, n_episodes, horizon]``
@@ -43,7 +59,7 @@ def fit_linear_baseline(
     coeffs = th.zeros_like(xty)
     unsolved = th.ones(xtx.shape[0], dtype=th.bool, device=xtx.device)
     for _ in range(n_tries):
-        solution = th.linalg.lstsq(xtx + reg_coeff * eye, xty).solution
+        solution = least_squares(xtx + reg_coeff * eye, xty)
         finite = th.isfinite(solution).all(dim=(1, 2))
         newly = unsolved & finite
         coeffs[newly] = solution[newly]
