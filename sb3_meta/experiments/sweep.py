@@ -68,23 +68,34 @@ SECONDS_PER_ITERATION: dict[str, tuple[float, str]] = {
         "one torch thread each: 383-523 s per run of 200 iterations and the 81-goal evaluation when nothing else ran "
         "(one run alone on two threads: about 1.1 s per iteration, the same throughput)",
     ),
-    "sb3_meta/AntVelocity-v0": (
-        42.0,
-        "AntVelocity: measured, the sweep of benchmarks/configs/ant-velocity-short.yaml (4 runs x 10 iterations, "
-        "reference batch sizes), two runs side by side with one torch thread each: 41-44 s per iteration, median 42; "
-        "about 20 s of evaluation per run not counted",
+    "sb3_meta/HalfCheetahDirection-v0": (
+        11.5,
+        "HalfCheetahDirection: measured with the mujoco.batch engine, the mujoco-standard sweep's first two MAML runs "
+        "side by side on this 2-core machine, one torch thread and one physics thread each: median 11.4-11.7 s per "
+        "iteration over iterations 1-60 (reference batch sizes, no early ends); joint-training (pretrained) runs collect "
+        "one phase and cost less",
     ),
+    "sb3_meta/HalfCheetahVelocity-v0": (
+        11.5,
+        "HalfCheetahVelocity: as HalfCheetahDirection measured (the same physics, batch sizes and episode lengths)",
+    ),
+    "sb3_meta/AntVelocity-v0": (
+        36.0,
+        "AntVelocity: from measured parts, with the mujoco.batch engine: 160,000 steps at its 1-thread rate of 5,264 "
+        "steps/s (benchmarks/throughput.py, 30.4 s) plus the 1-thread inner and TRPO steps of 5.6 s; before the engine, "
+        "41-44 s measured (benchmarks/configs/ant-velocity-short.yaml, two runs side by side); evaluation not counted",
+    ),
+    "sb3_meta/AntDirection-v0": (36.0, "AntDirection: as AntVelocity (the same Ant physics and batch sizes)"),
     "sb3_meta/AntNavigation-v0": (
-        42.0,
-        "AntNavigation: estimate, as AntVelocity measured (the same Ant physics and batch sizes); the 841-goal "
-        "evaluation not counted",
+        36.0,
+        "AntNavigation: as AntVelocity (the same Ant physics and batch sizes); the 841-goal evaluation not counted",
     ),
     "sb3_meta/HumanoidDirection-v0": (
-        45.0,
-        "HumanoidDirection: estimate for one run per core with full-length episodes: 160,000 steps at the batched "
-        "5,057 steps/s of benchmarks/env_step_rate.py, twice the 2-thread inner+TRPO 5.5 s, two runs sharing the cores "
-        "(measured: 35-37 s in the first 3 iterations of benchmarks/configs/humanoid-direction-short.yaml, whose "
-        "falling humanoids end episodes early, 54,000 steps per iteration; standing ones cost more)",
+        53.5,
+        "HumanoidDirection: from measured parts, for full-length episodes: 160,000 steps at the engine's 1-thread rate "
+        "of 3,740 steps/s (benchmarks/throughput.py, 42.8 s) plus its 1-thread inner and TRPO steps (10.7 s); falling "
+        "humanoids end episodes early and cost less (35-37 s measured before the engine in the first 3 iterations of "
+        "benchmarks/configs/humanoid-direction-short.yaml, 54,000 steps per iteration)",
     ),
 }
 _LABEL = re.compile(r"[A-Za-z0-9][A-Za-z0-9._+-]*")
