@@ -270,18 +270,19 @@ def evaluate(args: argparse.Namespace) -> pathlib.Path:
     tasks = task_grid(low, high, step, dim=int(np.prod(get_task_env(env).task_space.shape)))
     results = evaluate_adaptation(model, env, tasks, n_episodes=args.episodes, num_steps=args.steps, seed=args.seed)
     stem = args.output or model_path.parent / "evaluation"
-    results.save(pathlib.Path(f"{stem}.csv"))
-    results.save(pathlib.Path(f"{stem}.json"))
+    written = [pathlib.Path(f"{stem}.csv"), pathlib.Path(f"{stem}.json")]
+    for path in written:
+        results.save(path)
     if results.tasks.shape[1] == 2:
-        plot_task_heatmap(results, titles=[model_path.parent.name], path=pathlib.Path(f"{stem}_heatmap.png"))
-        print(f"Wrote {stem}_heatmap.png")
+        written.append(pathlib.Path(f"{stem}_heatmap.png"))
+        plot_task_heatmap(results, titles=[model_path.parent.name], path=written[-1])
     elif results.tasks.shape[1] == 1:
-        plot_task_curve(results, path=pathlib.Path(f"{stem}_curve.png"))
-        print(f"Wrote {stem}_curve.png")
+        written.append(pathlib.Path(f"{stem}_curve.png"))
+        plot_task_curve(results, path=written[-1])
     print(f"{len(results)} tasks, {args.episodes} episodes, {args.steps} inner step(s)")
     for key, value in results.summary().items():
         print(f"  {key:24s} {value:9.2f}")
-    print(f"Wrote {stem}.csv and {stem}.json")
+    print(f"Wrote {', '.join(str(path) for path in written)}")
     return pathlib.Path(f"{stem}.csv")
 
 

@@ -141,3 +141,14 @@ def test_importing_the_mazes_prints_no_adroit_notice():
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert result.returncode == 0, result.stderr
     assert "Adroit" not in result.stderr
+
+
+def test_evaluate_closes_with_every_file_it_wrote(tmp_path, capsys):
+    assert main(["train", *TINY_RUN, "--iterations", "1", "--run-dir", str(tmp_path / "run"), "--verbose", "0"]) == 0
+    assert main(["evaluate", str(tmp_path / "run"), "--grid", "-0.5:0.5:0.5", "--episodes", "2"]) == 0
+    last = capsys.readouterr().out.strip().splitlines()[-1]
+    stem = tmp_path / "run" / "evaluation"
+    assert last == f"Wrote {stem}.csv, {stem}.json, {stem}_heatmap.png"
+    assert all(
+        pathlib_path.exists() for pathlib_path in (Path(f"{stem}.csv"), Path(f"{stem}.json"), Path(f"{stem}_heatmap.png"))
+    )

@@ -37,7 +37,7 @@ def make_task_space(low: float | np.ndarray, high: float | np.ndarray, shape: tu
         # task space is a mistake, not a request to repeat it).
         if bound.ndim != 0 and bound.shape != tuple(shape):
             raise ValueError(
-                f"The task bounds low={low!r}, high={high!r} have shape {bound.shape}, but the tasks have shape "
+                f"The task bounds task_low={low!r}, task_high={high!r} have shape {bound.shape}, but the tasks have shape "
                 f"{tuple(shape)}: give a scalar (the same bound in every dimension) or an array of shape {tuple(shape)}."
             )
     low_arr, high_arr = (np.broadcast_to(bound, shape).copy() for bound in bounds)
