@@ -71,42 +71,46 @@ def learning_curve(run_dir: pathlib.Path) -> dict[str, list[float]]:
 
 
 def evaluate_sweep(config: str, runs: pathlib.Path, n_episodes: int) -> dict[str, Any]:
-    """:return: per family: the seeds evaluated, returns after 0-3 steps per method and seed, learning curves"""
+    """:return: per family: returns after 0-3 steps per method and seed (the finished runs), learning curves"""
     sweep = load_sweep_config(config)
     families: dict[str, Any] = {}
     for run in sweep.runs:
         if run.sampler != "maml":
             continue
         family = families.setdefault(
-            run.distribution,
-            {"env": run.config.env, "seeds": [], "steps": {m: [] for m in METHODS}, "curves": {}, "missing": []},
+            run.distribution, {"env": run.config.env, "steps": {m: {} for m in METHODS}, "curves": {}, "missing": []}
         )
         dirs = {method: runs / run.distribution / SAMPLER_OF[method] / f"seed{run.seed}" for method in SAMPLER_OF}
-        if not all((path / FINISHED_FILE).exists() for path in dirs.values()):
-            family["missing"].extend(
-                str(path.relative_to(runs)) for path in dirs.values() if not (path / FINISHED_FILE).exists()
-            )
+        finished = {method: path for method, path in dirs.items() if (path / FINISHED_FILE).exists()}
+        family["missing"].extend(str(path.relative_to(runs)) for method, path in dirs.items() if method not in finished)
+        if not finished:
             continue
-        seed = 1000 + run.seed
         config = run.config
-        models = {method: MAML.load(path / "model.zip", env=config.make_env(), device="cpu") for method, path in dirs.items()}
+        models = {
+            method: MAML.load(path / "model.zip", env=config.make_env(), device="cpu") for method, path in finished.items()
+        }
         models["random"] = config.make_model(device="cpu")  # untrained: MAML's initialisation for this seed
-        family["seeds"].append(run.seed)
-        for method in METHODS:
-            family["steps"][method].append(returns_after_steps(models[method], config, seed, n_episodes))
-        family["curves"][run.seed] = {method: learning_curve(path) for method, path in dirs.items()}
-        print(f"{run.distribution} seed {run.seed}: evaluated", flush=True)
+        for method, model in models.items():
+            family["steps"][method][run.seed] = returns_after_steps(model, config, 1000 + run.seed, n_episodes)
+        family["curves"][run.seed] = {method: learning_curve(path) for method, path in finished.items()}
+        print(f"{run.distribution} seed {run.seed}: evaluated {', '.join(models)}", flush=True)
     return families
+
+
+def complete_seeds(family: dict[str, Any]) -> list[int]:
+    """:return: the seeds with all three methods evaluated"""
+    return sorted(set.intersection(*(set(family["steps"][method]) for method in METHODS)))
 
 
 def verdict(family: dict[str, Any]) -> str:
     """:return: the verdict on the paper's ordering after one step, MAML > pretrained > random, in the seed means"""
-    if not family["seeds"]:
-        return "no finished seed"
-    means = {method: statistics.mean(steps[1] for steps in family["steps"][method]) for method in METHODS}
+    seeds = complete_seeds(family)
+    if not seeds:
+        return "not judged yet (no seed with all three methods)"
+    means = {method: statistics.mean(family["steps"][method][seed][1] for seed in seeds) for method in METHODS}
     ordered = means["MAML"] > means["pretrained"] > means["random"]
     word = "reproduced" if ordered else "not reproduced"
-    return f"{word} ({len(family['seeds'])} seed{'s' if len(family['seeds']) > 1 else ''})"
+    return f"{word} ({len(seeds)} seed{'s' if len(seeds) > 1 else ''})"
 
 
 def _cell(values: list[float]) -> str:
@@ -116,58 +120,61 @@ def _cell(values: list[float]) -> str:
 
 
 def table(families: dict[str, Any]) -> list[str]:
-    """:return: the Markdown table: per family and method, mean +- std over seeds after 0, 1 and 3 steps"""
+    """:return: the Markdown table: per family and method, mean +- std over its seeds after 0, 1 and 3 steps"""
     lines = [
-        "| task | seeds | method | 0 steps | 1 step | 3 steps | ordering after 1 step (MAML > pretrained > random) |",
+        "| task | method | seeds | 0 steps | 1 step | 3 steps | ordering after 1 step (MAML > pretrained > random) |",
         "| --- | --- | --- | --- | --- | --- | --- |",
     ]
     for name, family in families.items():
         for index, method in enumerate(METHODS):
-            steps = family["steps"][method]
+            steps = list(family["steps"][method].values())
             cells = [_cell([s[k] for s in steps]) if steps else "-" for k in (0, 1, 3)]
             last = verdict(family) if index == 0 else ""
-            lines.append(
-                f"| {name if index == 0 else ''} | {len(family['seeds'])} | {method} | {' | '.join(cells)} | {last} |"
-            )
+            lines.append(f"| {name if index == 0 else ''} | {method} | {len(steps)} | {' | '.join(cells)} | {last} |")
     return lines
 
 
 def plot(families: dict[str, Any], out: pathlib.Path) -> None:
-    shown = {name: f for name, f in families.items() if f["seeds"]}
+    shown = {name: f for name, f in families.items() if f["steps"]["MAML"]}
     if not shown:
         return
     fig, axes = plt.subplots(1, len(shown), figsize=(4.5 * len(shown), 3.6), layout="constrained", squeeze=False)
     for ax, (name, family) in zip(axes[0], shown.items()):
         for method in METHODS:
-            values = np.array(family["steps"][method])
+            if not family["steps"][method]:
+                continue
+            values = np.array(list(family["steps"][method].values()))
             mean = values.mean(axis=0)
             spread = values.std(axis=0) if len(values) > 1 else np.zeros_like(mean)
-            ax.errorbar(range(MAX_STEPS + 1), mean, yerr=spread, marker="o", capsize=3, label=method)
-        ax.set_title(f"{name} ({len(family['seeds'])} seeds)")
+            ax.errorbar(range(MAX_STEPS + 1), mean, yerr=spread, marker="o", capsize=3, label=f"{method} ({len(values)})")
+        ax.set_title(name)
         ax.set_xlabel("number of gradient steps")
         ax.set_xticks(range(MAX_STEPS + 1))
         ax.set_ylabel("average return (horizon 100)")
-        ax.legend()
+        ax.legend(title="method (seeds)")
     fig.savefig(out / "fig5.png", dpi=120)
     plt.close(fig)
     fig, axes = plt.subplots(1, len(shown), figsize=(4.5 * len(shown), 3.6), layout="constrained", squeeze=False)
     for ax, (name, family) in zip(axes[0], shown.items()):
-        for method, style in (("MAML", "-"), ("pretrained", "--")):
-            for phase, colour in (("pre", "tab:blue"), ("post", "tab:orange")):
-                if method == "pretrained" and phase == "post":
-                    continue  # joint training: one phase
-                curves = [c[method][phase] for c in family["curves"].values()]
-                length = min(len(c) for c in curves)
-                values = np.array([c[:length] for c in curves])
-                x = np.arange(1, length + 1)
-                colour = "tab:green" if method == "pretrained" else colour
-                ax.plot(x, values.mean(axis=0), style, color=colour, label=f"{method} {phase}" if method == "MAML" else method)
-                if len(values) > 1:
-                    ax.fill_between(x, values.min(axis=0), values.max(axis=0), color=colour, alpha=0.2)
-        ax.set_title(f"{name} ({len(family['seeds'])} seeds, min-max shaded)")
+        for method, phase, colour, style in (
+            ("MAML", "pre", "tab:blue", "-"),
+            ("MAML", "post", "tab:orange", "-"),
+            ("pretrained", "pre", "tab:green", "--"),
+        ):
+            curves = [c[method][phase] for c in family["curves"].values() if method in c]
+            if not curves:
+                continue
+            length = min(len(c) for c in curves)
+            values = np.array([c[:length] for c in curves])
+            x = np.arange(1, length + 1)
+            label = f"{method} {phase}-adaptation" if method == "MAML" else "pretrained (one phase)"
+            ax.plot(x, values.mean(axis=0), style, color=colour, label=f"{label} ({len(curves)})")
+            if len(values) > 1:
+                ax.fill_between(x, values.min(axis=0), values.max(axis=0), color=colour, alpha=0.2)
+        ax.set_title(f"{name} (min-max over seeds shaded)")
         ax.set_xlabel("meta-iteration")
         ax.set_ylabel("average return (horizon 100)")
-        ax.legend()
+        ax.legend(title="curve (seeds)", fontsize=8)
     fig.savefig(out / "learning_curves.png", dpi=120)
     plt.close(fig)
 
