@@ -339,8 +339,8 @@ def describe_task_envs() -> list[dict[str, str]]:
             row.update(
                 horizon=str(find_horizon(env)),
                 task=f"{space.shape} in {box}",
-                observation=str(int(np.prod(env.observation_space.shape))),
-                action=str(int(np.prod(env.action_space.shape))),
+                observation=str(int(np.prod(env.observation_space.shape or ()))),
+                action=str(int(np.prod(env.action_space.shape or ()))),
                 extra=extra,
             )
             env.close()

@@ -191,7 +191,7 @@ def record_adaptation(
                     positions.append(np.asarray(obs, dtype=np.float64))
                     frame = canvas.frame(np.array(positions), f"{title}: return {total:.1f}")
                 else:
-                    frame = _label(env.render(), f"{title}: return {total:.1f}")
+                    frame = _label(np.asarray(env.render()), f"{title}: return {total:.1f}")
                 writer.send(np.ascontiguousarray(frame, dtype=np.uint8))
                 n_frames += 1
             returns[phase] = total

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
+from typing import Any
 
 import gymnasium as gym
 import mujoco
@@ -76,7 +77,8 @@ class MujocoBatchTaskVecEnv(TaskVecEnv):
         if n_threads is not None and (isinstance(n_threads, bool) or not isinstance(n_threads, int) or n_threads < 1):
             raise ValueError(f"n_threads={n_threads!r} must be an integer >= 1 (or None for one per available core).")
         self.n_threads = n_threads or available_cores()
-        self._template: BatchSteppedTaskEnv = template
+        # A BatchSteppedTaskEnv mixed into a gymnasium MujocoEnv (model, data, frame_skip, fullpath).
+        self._template: Any = template
         self.observation_space = template.observation_space  # type: ignore[assignment]
         self.action_space = template.action_space  # type: ignore[assignment]
         self.task_space = template.task_space
@@ -85,7 +87,7 @@ class MujocoBatchTaskVecEnv(TaskVecEnv):
         self._np_random = np.random.default_rng()
         self._post_step = template.uses_contact_forces and template.contact_forces_at == "post_step"
         in_step = template.uses_contact_forces and not self._post_step
-        self._model = model_with_contact_forces(template.fullpath) if in_step else template.model
+        self._model = model_with_contact_forces(self._template.fullpath) if in_step else self._template.model
         self._batch: mujoco_batch.Batch | None = None
         self._n = 0
         #: seconds spent in the C physics calls (and, with ``"post_step"``, the contact-force recomputation) since
