@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, cast
 
 import gymnasium as gym
 import mujoco
@@ -78,7 +78,7 @@ class MujocoBatchTaskVecEnv(TaskVecEnv):
             raise ValueError(f"n_threads={n_threads!r} must be an integer >= 1 (or None for one per available core).")
         self.n_threads = n_threads or available_cores()
         # A BatchSteppedTaskEnv mixed into a gymnasium MujocoEnv (model, data, frame_skip, fullpath).
-        self._template: Any = template
+        self._template: Any = cast(Any, template)
         self.observation_space = template.observation_space  # type: ignore[assignment]
         self.action_space = template.action_space  # type: ignore[assignment]
         self.task_space = template.task_space
