@@ -109,14 +109,20 @@ def verdict(family: dict[str, Any]) -> str:
         return "not judged yet (no seed with all three methods)"
     means = {method: statistics.mean(family["steps"][method][seed][1] for seed in seeds) for method in METHODS}
     ordered = means["MAML"] > means["pretrained"] > means["random"]
+    parts = (
+        f"MAML > pretrained {'yes' if means['MAML'] > means['pretrained'] else 'no'}",
+        f"pretrained > random {'yes' if means['pretrained'] > means['random'] else 'no'} "
+        f"({means['pretrained']:.2f} vs {means['random']:.2f})",
+    )
     word = "reproduced" if ordered else "not reproduced"
-    return f"{word} ({len(seeds)} seed{'s' if len(seeds) > 1 else ''})"
+    return f"{word} in the means of {len(seeds)} seed{'s' if len(seeds) > 1 else ''}: {'; '.join(parts)}"
 
 
 def _cell(values: list[float]) -> str:
+    digits = 2 if max(abs(v) for v in values) < 10 else 1
     if len(values) == 1:
-        return f"{values[0]:.1f}"
-    return f"{statistics.mean(values):.1f} +- {statistics.stdev(values):.1f}"
+        return f"{values[0]:.{digits}f}"
+    return f"{statistics.mean(values):.{digits}f} +- {statistics.stdev(values):.{digits}f}"
 
 
 def table(families: dict[str, Any]) -> list[str]:
@@ -171,10 +177,10 @@ def plot(families: dict[str, Any], out: pathlib.Path) -> None:
             ax.plot(x, values.mean(axis=0), style, color=colour, label=f"{label} ({len(curves)})")
             if len(values) > 1:
                 ax.fill_between(x, values.min(axis=0), values.max(axis=0), color=colour, alpha=0.2)
-        ax.set_title(f"{name} (min-max over seeds shaded)")
+        ax.set_title(name)
         ax.set_xlabel("meta-iteration")
         ax.set_ylabel("average return (horizon 100)")
-        ax.legend(title="curve (seeds)", fontsize=8)
+        ax.legend(title="curve (seeds; min-max shaded)", fontsize=8)
     fig.savefig(out / "learning_curves.png", dpi=120)
     plt.close(fig)
 
