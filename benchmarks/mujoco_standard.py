@@ -151,7 +151,7 @@ def plot(families: dict[str, Any], out: pathlib.Path) -> None:
                 continue
             values = np.array(list(family["steps"][method].values()))
             mean = values.mean(axis=0)
-            spread = values.std(axis=0) if len(values) > 1 else np.zeros_like(mean)
+            spread = values.std(axis=0, ddof=1) if len(values) > 1 else np.zeros_like(mean)  # as the table
             ax.errorbar(range(MAX_STEPS + 1), mean, yerr=spread, marker="o", capsize=3, label=f"{method} ({len(values)})")
         ax.set_title(name)
         ax.set_xlabel("number of gradient steps")
