@@ -499,7 +499,7 @@ def execute_run(
     :param threads: torch threads of the run
     :param parent_alive: the read end of a pipe whose write end the sweep holds: the process exits when it closes
     :param lock_timeout: seconds to wait for a run folder another process holds
-    :return: ``{"status": "finished" | "skipped" | "elsewhere" | "failed", "seconds": ..., "error": ...}``;
+    :return: ``{"status": "finished" | "elsewhere" | "failed", "seconds": ..., "error": ...}``;
         ``"elsewhere"``: another sweep on the same folder finished the run or is training it
     """
     if parent_alive is not None:
@@ -511,8 +511,8 @@ def execute_run(
     th.set_num_threads(threads)
     path = pathlib.Path(run_dir)
     start = time.perf_counter()
-    if (path / FINISHED_FILE).exists():
-        return {"status": "skipped", "seconds": 0.0}
+    if (path / FINISHED_FILE).exists():  # the sweep starts only unfinished runs: another one finished it since
+        return {"status": ELSEWHERE, "seconds": 0.0, "reason": "finished by another process"}
     try:
         path.mkdir(parents=True, exist_ok=True)
         try:
