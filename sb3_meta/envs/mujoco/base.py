@@ -132,8 +132,16 @@ class BatchStep:
 
 
 def stacked_fields(envs: Sequence[Any]) -> Fields:
-    """:return: the :data:`Fields` of a list of envs, read from each env's own ``MjData``"""
-    return lambda name: np.array([getattr(env.data, name) for env in envs])
+    """:return: the :data:`Fields` of a list of envs, read from each env's own ``MjData`` (each field stacked once:
+    the outcome and the observations read some of the same fields)"""
+    stacked: dict[str, np.ndarray] = {}
+
+    def field(name: str) -> np.ndarray:
+        if name not in stacked:
+            stacked[name] = np.array([getattr(env.data, name) for env in envs])
+        return stacked[name]
+
+    return field
 
 
 class BatchSteppedTaskEnv(MujocoTaskEnv):

@@ -137,7 +137,11 @@ class MujocoBatchTaskVecEnv(TaskVecEnv):
         return self._last_obs.copy()
 
     def _fields(self, active: np.ndarray, everyone: bool, reset: bool = False) -> Fields:
+        gathered: dict[str, np.ndarray] = {}  # each field's active rows gathered once per step
+
         def field(name: str) -> np.ndarray:
+            if name in gathered:
+                return gathered[name]
             values: np.ndarray | None
             if name == "cfrc_ext" and reset:
                 # gymnasium computes no contact forces at a reset: they are the zeros that mj_resetData left
@@ -147,7 +151,8 @@ class MujocoBatchTaskVecEnv(TaskVecEnv):
             else:
                 values = self._bound[name]
             assert values is not None
-            return values if everyone else values[active]
+            gathered[name] = values if everyone else values[active]
+            return gathered[name]
 
         return field
 
