@@ -178,4 +178,3 @@ def _step_infos(
             "TimeLimit.truncated": not bool(terminated[index]),
         }
     return infos
-

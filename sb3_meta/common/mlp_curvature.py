@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import torch as th
 from torch import nn
 
-Params = dict[str, th.Tensor]
+from sb3_meta.common.type_aliases import Params
 
 
 def _tanh(z: th.Tensor) -> tuple[th.Tensor, th.Tensor, th.Tensor]:

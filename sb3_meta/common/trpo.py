@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import torch as th
 
-Params = dict[str, th.Tensor]
+from sb3_meta.common.type_aliases import Params
 
 
 def flatten_params(tensors: Sequence[th.Tensor], n_batch_dims: int = 0) -> th.Tensor:

@@ -46,9 +46,10 @@ from sb3_meta.common.trpo import (
     hessian_vector_product,
     unflatten_params,
 )
+from sb3_meta.common.type_aliases import Params
 from sb3_meta.envs.task_space import check_task, get_task_env
 from sb3_meta.envs.vec_task_env import TaskVecEnv, make_task_vec_env
-from sb3_meta.maml.policies import MetaPolicy, Params
+from sb3_meta.maml.policies import MetaPolicy
 from sb3_meta.samplers.base import TaskSampler
 from sb3_meta.samplers.uniform import Uniform
 from sb3_meta.samplers.wrappers import TaskSamplerWrapper, find_task_sampler_wrapper

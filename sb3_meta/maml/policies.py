@@ -14,8 +14,7 @@ from torch import nn
 from torch.func import functional_call
 
 from sb3_meta.common.mlp_curvature import MLPPlan, mlp_plan
-
-Params = dict[str, th.Tensor]
+from sb3_meta.common.type_aliases import Params
 
 
 class MetaPolicy(BasePolicy):
