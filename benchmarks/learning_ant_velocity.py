@@ -48,8 +48,8 @@ class CurveRecorder(BaseCallback):
         self._time_up = False
 
     def _on_rollout_end(self) -> None:
-        pre = self.locals["inner_data"][0].batch.episode_returns().mean().item()
-        self._returns = (pre, self.locals["post"].episode_returns().mean().item())
+        pre = self.locals["pre_episodes"].episode_returns().mean().item()
+        self._returns = (pre, self.locals["post_episodes"].episode_returns().mean().item())
 
     def _on_rollout_start(self) -> None:
         self._record()

@@ -28,11 +28,11 @@ from sb3_meta.common.results import AdaptationResults, task_grid
 from sb3_meta.envs.task_space import get_task_env
 from sb3_meta.envs.vec_task_env import find_horizon
 from sb3_meta.evaluation import evaluate_adaptation
-from sb3_meta.evaluation.video import HeadlessRenderingError
-from sb3_meta.experiments.config import ConfigError, RunConfig, load_run_config, sampler_factories
+from sb3_meta.evaluation.video import HeadlessRenderingError, record_adaptation
+from sb3_meta.experiments.config import ConfigError, RunConfig, load_run_config
 from sb3_meta.experiments.runner import train_run
 from sb3_meta.experiments.sweep_cli import add_sweep_command, run_sweep_command
-from sb3_meta.presets import find_preset
+from sb3_meta.presets import find_preset, sampler_factories
 
 DEFAULT_ENV = "sb3_meta/Navigation2D-v0"
 #: task envs that need no extra
@@ -350,8 +350,6 @@ def describe_task_envs() -> list[dict[str, str]]:
 
 def video(args: argparse.Namespace) -> pathlib.Path:
     """Record a task's adaptation as an MP4 (:func:`~sb3_meta.evaluation.video.record_adaptation`)."""
-    from sb3_meta.evaluation.video import record_adaptation
-
     if args.output.suffix.lower() != ".mp4":
         raise ValueError(f"--output must name an .mp4 file, got {str(args.output)!r}")
     model_path = args.run / "model.zip" if args.run.is_dir() else args.run

@@ -15,6 +15,7 @@ clipped to [-10, 10] and divided by 10 into the env's range). The direction envs
 from __future__ import annotations
 
 import copy
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -22,12 +23,33 @@ import torch as th
 
 from sb3_meta.samplers.base import TaskSampler
 from sb3_meta.samplers.choice import Choice
+from sb3_meta.samplers.meta_adr import MetaADR
 from sb3_meta.samplers.uniform import Uniform
 
-#: the samplers a preset can name, for JSON configs
-PRESET_SAMPLERS: dict[str, type[TaskSampler]] = {"uniform": Uniform, "choice": Choice}
 #: activation names a JSON config may use in policy_kwargs
 ACTIVATIONS: dict[str, type[th.nn.Module]] = {"tanh": th.nn.Tanh, "relu": th.nn.ReLU}
+
+
+def sampler_factories() -> dict[str, Callable[..., TaskSampler]]:
+    """:return: the samplers a preset or a run config can name, name -> factory taking their ``sampler_kwargs``"""
+    return {"uniform": Uniform, "meta-adr": MetaADR, "meta-adr-adr-defaults": MetaADR.adr_defaults, "choice": Choice}
+
+
+def resolve_maml_kwargs(maml_kwargs: dict[str, Any]) -> dict[str, Any]:
+    """
+    :param maml_kwargs: MAML keyword arguments in their JSON form (``policy_kwargs.activation_fn`` a name)
+    :return: a fresh copy with the activation name turned into its class (see :data:`ACTIVATIONS`)
+    :raises ValueError: for an activation name not in :data:`ACTIVATIONS`
+    """
+    kwargs = copy.deepcopy(maml_kwargs)
+    policy_kwargs = kwargs.get("policy_kwargs") or {}
+    activation = policy_kwargs.get("activation_fn")
+    if isinstance(activation, str):
+        if activation not in ACTIVATIONS:
+            raise ValueError(f"policy_kwargs.activation_fn must be one of {sorted(ACTIVATIONS)}, got {activation!r}")
+        policy_kwargs["activation_fn"] = ACTIVATIONS[activation]
+    return kwargs
+
 
 #: pytorch-maml-rl's shared MAML-TRPO settings (its configs), in MAML's argument names
 REFERENCE_MAML_KWARGS: dict[str, Any] = {
@@ -57,9 +79,8 @@ class Preset:
     :param env_id: the gymnasium id it is for
     :param maml: MAML keyword arguments (``policy_kwargs["activation_fn"]`` as a name: "tanh" or "relu")
     :param env_kwargs: ``gym.make`` keyword arguments
-    :param sampler: sampler name in :data:`PRESET_SAMPLERS` (``None``: MAML's default, uniform over the task space)
+    :param sampler: sampler name in :func:`sampler_factories` (``None``: MAML's default, uniform over the task space)
     :param sampler_kwargs: its arguments
-    :param iterations: the reference's number of meta-iterations
     """
 
     name: str
@@ -68,21 +89,16 @@ class Preset:
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     sampler: str | None = None
     sampler_kwargs: dict[str, Any] = field(default_factory=dict)
-    iterations: int = 500
 
     def maml_kwargs(self) -> dict[str, Any]:
         """:return: keyword arguments for :class:`~sb3_meta.MAML` (a fresh copy, activation as a class)"""
-        kwargs = copy.deepcopy(self.maml)
-        policy_kwargs = kwargs.get("policy_kwargs", {})
-        if isinstance(policy_kwargs.get("activation_fn"), str):
-            policy_kwargs["activation_fn"] = ACTIVATIONS[policy_kwargs["activation_fn"]]
-        return kwargs
+        return resolve_maml_kwargs(self.maml)
 
     def make_sampler(self) -> TaskSampler | None:
         """:return: a new sampler of this preset, or ``None`` for MAML's default"""
         if self.sampler is None:
             return None
-        return PRESET_SAMPLERS[self.sampler](**copy.deepcopy(self.sampler_kwargs))
+        return sampler_factories()[self.sampler](**copy.deepcopy(self.sampler_kwargs))
 
     def to_config(self) -> dict[str, Any]:
         """:return: the preset as plain JSON-serialisable data (for a run's ``config.json``)"""
@@ -93,7 +109,6 @@ class Preset:
             "env_kwargs": copy.deepcopy(self.env_kwargs),
             "sampler": self.sampler,
             "sampler_kwargs": copy.deepcopy(self.sampler_kwargs),
-            "iterations": self.iterations,
         }
 
 

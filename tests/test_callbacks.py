@@ -1,10 +1,9 @@
 """Adapted from SB3's tests/test_callbacks.py."""
 
-import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
 
 from sb3_meta import MAML
-from sb3_meta.common.callbacks import StopTrainingOnMaxIterations
+from sb3_meta.common.callbacks import MetaProgressBarCallback, StopTrainingOnMaxIterations
 from tests.conftest import small_env
 
 
@@ -53,11 +52,22 @@ def test_stop_after_iterations_and_checkpoint(tmp_path):
     model = MAML("MlpPolicy", small_env(), meta_batch_size=2, fast_batch_size=2, seed=0)
     stopper = StopTrainingOnMaxIterations(3)
     model.learn(10**9, callback=[stopper, CheckpointCallback(save_freq=50, save_path=str(tmp_path))])
-    assert model._n_updates == 3
+    assert model.num_iterations == 3
     assert any(p.suffix == ".zip" for p in tmp_path.iterdir())
 
 
 def test_progress_bar_counts_timesteps(capsys):
     model = MAML("MlpPolicy", small_env(), meta_batch_size=2, fast_batch_size=2, seed=0)
-    model.learn(100, progress_bar=True)
-    assert np.isfinite(model.num_timesteps)
+    bar = MetaProgressBarCallback()
+    seen = []
+
+    class Watch(BaseCallback):
+        def _on_step(self):
+            seen.append((bar.pbar.n, self.model.num_timesteps))
+            return True
+
+    model.learn(100, callback=[bar, Watch()])
+    assert model.num_timesteps >= 100 and len(seen) > 10
+    # The bar advances by the timesteps collected (all sub-envs of a step), not by one per call, and ends full.
+    assert all(n == timesteps for n, timesteps in seen if timesteps <= 100)
+    assert bar.pbar.n == bar.pbar.total == 100

@@ -72,4 +72,4 @@ def test_maml_save_load_round_trip(tmp_path):
     loaded.learn(40, reset_num_timesteps=False)
     for (name, a), b in zip(model.policy.state_dict().items(), loaded.policy.state_dict().values()):
         assert th.equal(a, b), name
-    np.testing.assert_array_equal(model._task_wrapper.sample_tasks(5), loaded._task_wrapper.sample_tasks(5))
+    np.testing.assert_array_equal(model.sampler.sample_tasks(5), loaded.sampler.sample_tasks(5))

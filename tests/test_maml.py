@@ -91,10 +91,10 @@ def test_env_forms_and_sampler_wiring():
     wrapped = UniformTaskWrapper(small_env(), low=-0.1, high=0.1)
     model = MAML("MlpPolicy", wrapped, seed=0, **SMALL)
     assert model.sampler is wrapped.sampler
-    assert np.all(np.abs(model._task_wrapper.sample_tasks(50)) <= 0.1)
+    assert np.all(np.abs(model.sampler.sample_tasks(50)) <= 0.1)
     custom = Uniform(low=0.2, high=0.3)
     model = MAML("MlpPolicy", "sb3_meta/Navigation2D-v0", sampler=custom, seed=0)
-    tasks = model._task_wrapper.sample_tasks(20)
+    tasks = model.sampler.sample_tasks(20)
     assert model.sampler is custom and np.all((tasks >= 0.2) & (tasks <= 0.3))
     assert MAML("MlpPolicy", "sb3_meta/Navigation2D-v0").sampler.task_space.high.tolist() == [0.5, 0.5]
 

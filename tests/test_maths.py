@@ -13,7 +13,8 @@ from sb3_meta.common.episodes import collect_episodes
 from sb3_meta.common.policy_gradient import episode_mean, gaussian_kl, gaussian_log_prob, reinforce_loss, surrogate_loss
 from sb3_meta.common.returns import discounted_returns, generalized_advantages, normalize_advantages
 from sb3_meta.common.trpo import backtracking_line_search, flatten_params, unflatten_params
-from sb3_meta.maml.maml import InnerStep, _repeat_over_tasks
+from sb3_meta.maml.inner_loop import InnerStep, repeat_over_tasks, replay_inner_steps
+from sb3_meta.maml.outer_step import fisher_product, inner_jacobian_products, meta_hessian_vector_product
 
 
 def test_discounted_returns_by_hand():
@@ -148,7 +149,7 @@ def test_line_search_rejects_worse_nonfinite_or_too_far_steps(bad):
 
 
 def test_inner_update_matches_a_hand_written_sgd_step(model):
-    result = model.adapt_to_tasks(model._task_wrapper.sample_tasks(3), n_episodes=4, num_steps=1)
+    result = model.adapt_to_tasks(model.sampler.sample_tasks(3), n_episodes=4, num_steps=1)
     (step,) = result[0]
     batch, advantages, adapted = step.batch, step.advantages, result[1]
     for task in range(3):
@@ -165,9 +166,9 @@ def test_inner_update_matches_a_hand_written_sgd_step(model):
 def _double_problem(model):
     """A small float64 MAML problem: inner steps, adapted parameters and post-adaptation episodes."""
     model.policy.double()
-    tasks = model._task_wrapper.sample_tasks(2)
+    tasks = model.sampler.sample_tasks(2)
     inner_data, adapted = model.adapt_to_tasks(tasks, 3, model.num_inner_steps)
-    post = collect_episodes(model._vec_env, model._policy_fn(adapted), tasks, 3, model.rng.generator)
+    post = collect_episodes(model.collection_env, model.policy_fn(adapted), tasks, 3, model.rng.generator)
 
     def to_double(batch):
         fields = ("observations", "actions", "rewards", "next_observations", "masks")
@@ -180,10 +181,16 @@ def _double_problem(model):
 def _mean_kl_gradient(model, inner_data, post, theta, old, create_graph):
     """Gradient of the mean KL(pi_{theta'(theta)} || pi_old) with respect to theta (third-order reference)."""
     theta_tasks = {k: v.unsqueeze(0).expand(post.n_tasks, *v.shape) for k, v in theta.items()}
-    adapted = model._adapt_on(theta_tasks, inner_data, create_graph=True)
+    adapted = replay_inner_steps(model.policy, theta_tasks, inner_data, model.fast_lr, create_graph=True)
     mean, log_std = model.policy.distribution_params(adapted, post.observations, batched=True)
     kl = episode_mean(gaussian_kl(mean, log_std, *old), post.masks).mean()
     return th.autograd.grad(kl, list(theta.values()), create_graph=create_graph)
+
+
+def _meta_hvp(model, inner_data, adapted, post):
+    """The outer step's Hessian-vector product with the model's settings."""
+    jacobians = inner_jacobian_products(model.policy, inner_data, model.fast_lr, model.first_order)
+    return meta_hessian_vector_product(jacobians, fisher_product(model.policy, adapted, post), adapted, model.cg_damping)
 
 
 CURVATURE = ["analytic-mlp", "autograd"]
@@ -207,7 +214,7 @@ def test_hessian_vector_product_matches_third_order_reference_and_finite_differe
     with th.no_grad():
         old = model.policy.distribution_params(adapted, post.observations, batched=True)
     vector = th.randn(sum(p.numel() for p in theta.values()), generator=th.Generator().manual_seed(3), dtype=th.float64)
-    ours = model._make_hessian_vector_product(inner_data, adapted, post)(vector)
+    ours = _meta_hvp(model, inner_data, adapted, post)(vector)
 
     # Third order: differentiate the KL's gradient again, through the inner steps.
     grads = _mean_kl_gradient(model, inner_data, post, theta, old, create_graph=True)
@@ -226,7 +233,7 @@ def test_hessian_vector_product_matches_third_order_reference_and_finite_differe
     th.testing.assert_close(ours, (shifted[0] - shifted[1]) / (2 * epsilon), rtol=1e-4, atol=1e-8)
 
     model.first_order = True
-    first_order = model._make_hessian_vector_product(inner_data, adapted, post)(vector)
+    first_order = _meta_hvp(model, inner_data, adapted, post)(vector)
     assert not th.allclose(first_order, reference, rtol=1e-3)  # FOMAML: the Fisher matrix alone
 
 
@@ -236,11 +243,11 @@ def test_meta_gradient_chain_rule_matches_autograd_through_the_inner_steps(model
     _use_curvature(model, kind)
     model.num_inner_steps = num_inner_steps
     inner_data, adapted, post = _double_problem(model)
-    theta_tasks = _repeat_over_tasks(model.policy.meta_parameters(), post.n_tasks)
-    graph = model._adapt_on(theta_tasks, inner_data, create_graph=True)
+    theta_tasks = repeat_over_tasks(model.policy.meta_parameters(), post.n_tasks)
+    graph = replay_inner_steps(model.policy, theta_tasks, inner_data, model.fast_lr, create_graph=True)
     cotangent = {k: th.randn_like(v) for k, v in graph.items()}
     reference = th.autograd.grad(list(graph.values()), list(theta_tasks.values()), grad_outputs=list(cotangent.values()))
-    _, jacobian_transpose = model._inner_jacobian_products(inner_data)
+    jacobian_transpose = inner_jacobian_products(model.policy, inner_data, model.fast_lr, model.first_order).vjp
     for (name, ours), expected in zip(jacobian_transpose(cotangent).items(), reference):
         th.testing.assert_close(ours, expected, rtol=1e-7, atol=1e-10, msg=name)
 
@@ -263,15 +270,13 @@ def test_relu_policy_curvature_matches_autograd(env):
     model = MAML("MlpPolicy", env, meta_batch_size=2, fast_batch_size=3, seed=0, policy_kwargs={"activation_fn": nn.ReLU})
     inner_data, adapted, post = _double_problem(model)
     vector = th.randn(sum(p.numel() for p in model.policy.parameters()), dtype=th.float64)
-    analytic = model._make_hessian_vector_product(inner_data, adapted, post)(vector)
+    analytic = _meta_hvp(model, inner_data, adapted, post)(vector)
     model.policy.curvature_plan = lambda: None
-    th.testing.assert_close(
-        analytic, model._make_hessian_vector_product(inner_data, adapted, post)(vector), rtol=1e-7, atol=1e-10
-    )
+    th.testing.assert_close(analytic, _meta_hvp(model, inner_data, adapted, post)(vector), rtol=1e-7, atol=1e-10)
 
 
 def test_batched_mlp_matches_vmap_functional_call(model):
-    params = _repeat_over_tasks(model.policy.meta_parameters(), 3)
+    params = repeat_over_tasks(model.policy.meta_parameters(), 3)
     params = {k: v + 0.01 * th.randn_like(v) for k, v in params.items()}
     obs = th.randn(3, 5, 7, 2)
     mean, log_std = model.policy.distribution_params(params, obs, batched=True)

@@ -195,7 +195,7 @@ def test_maml_with_meta_adr_trains_logs_and_resumes_identically():
         "curriculum/task_mean_1",
     ):
         assert key in capture.dumped[-1], key
-    assert len(model.sampler.history) == model._n_updates and model.sampler.history[0].shape == (4, 2)
+    assert len(model.sampler.history) == model.num_iterations and model.sampler.history[0].shape == (4, 2)
 
     buffer = io.BytesIO()
     model.save(buffer)
@@ -218,7 +218,7 @@ def test_history_holds_only_completed_iterations():
     model = MAML("MlpPolicy", small_env(), sampler=sampler, meta_batch_size=4, fast_batch_size=2)
     model.learn(10**6, callback=StopTrainingOnMaxIterations(2))
     # The third iteration sampled tasks before the callback cancelled it: they were never trained on.
-    assert model._n_updates == 2 and len(model.sampler.history) == 2
+    assert model.num_iterations == 2 and len(model.sampler.history) == 2
 
 
 def test_meta_adr_wrapper_as_env_and_warmup():

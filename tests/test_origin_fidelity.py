@@ -3,17 +3,15 @@ origin's episodes (issue 9, item 12)."""
 
 from __future__ import annotations
 
-import copy
-
 import numpy as np
 import pytest
 import torch as th
-from sb3_contrib.common.utils import conjugate_gradient_solver
 
 import sb3_meta
 from sb3_meta.common.episodes import collect_episodes
 from sb3_meta.common.trpo import conjugate_gradient
 from sb3_meta.envs.navigation import Navigation2DEnv
+from sb3_meta.maml.outer_step import trpo_outer_step
 
 
 def reference_conjugate_gradient(a: np.ndarray, b: np.ndarray, cg_iters: int, residual_tol: float = 1e-10) -> np.ndarray:
@@ -58,28 +56,34 @@ def test_conjugate_gradient_ignores_the_global_generator():
     assert th.equal(*solutions)
 
 
-def test_sb3_contribs_noisy_start_differs_from_the_reference():
-    """What the new solver replaces: sb3-contrib starts CG at ``1e-4 * randn``, so its answer depends on the noise."""
-    a, b = spd_system()
-    th.manual_seed(0)
-    noisy = conjugate_gradient_solver(lambda v: th.as_tensor(a) @ v, th.as_tensor(b), max_iter=3).numpy()
-    assert not np.allclose(noisy, reference_conjugate_gradient(a, b, 3), rtol=1e-6, atol=1e-9)
-
-
-def test_trpo_step_is_a_function_of_the_data_only():
-    """As in the reference, the meta-update does not depend on the model's random generator."""
+def test_trpo_outer_step_is_a_function_of_the_data_and_leaves_the_policy_alone():
+    """As in the reference, the meta-update depends on the data only: the same data give the same step, bit for
+    bit, whatever the global generator, and the step returns the new parameters without writing the policy."""
     env = Navigation2DEnv(max_episode_steps=5)
     model = sb3_meta.MAML("MlpPolicy", env, seed=0, device="cpu", meta_batch_size=2, fast_batch_size=3)
     tasks = np.array([[0.0, 0.0], [0.3, -0.2]])
-    inner_data, adapted = model.adapt_to_tasks(tasks, 3, 1)
-    post = collect_episodes(model._require_vec_env(), model._policy_fn(adapted), tasks, 3, model.rng.generator, seed=1)
+    inner_steps, adapted = model.adapt_to_tasks(tasks, 3, 1)
+    post = collect_episodes(model.collection_env, model.policy_fn(adapted), tasks, 3, model.rng.generator, seed=1)
     advantages = model.compute_advantages(post)
-    other = copy.deepcopy(model)
-    other.rng.integers()  # a different generator state, same data
-    model._trpo_step(inner_data, adapted, post, advantages)
-    other._trpo_step(inner_data, adapted, post, advantages)
+    before = {k: v.detach().clone() for k, v in model.policy.meta_parameters().items()}
+    settings = dict(
+        fast_lr=model.fast_lr,
+        first_order=False,
+        damping=model.cg_damping,
+        target_kl=model.target_kl,
+        cg_max_steps=model.cg_max_steps,
+        line_search_shrinking_factor=model.line_search_shrinking_factor,
+        line_search_max_iter=model.line_search_max_iter,
+    )
+    steps = []
+    for seed in (0, 1):
+        th.manual_seed(seed)
+        steps.append(trpo_outer_step(model.policy, inner_steps, adapted, post, advantages, **settings))
+    assert steps[0].stats["train/is_line_search_success"] == 1.0
     for name, value in model.policy.meta_parameters().items():
-        assert th.equal(value, other.policy.meta_parameters()[name]), name
+        assert th.equal(value, before[name]), name
+        assert th.equal(steps[0].parameters[name], steps[1].parameters[name]), name
+        assert not th.equal(steps[0].parameters[name], before[name]), name
 
 
 def test_at_the_origin_opposite_saturated_actions_end_the_episode_exactly():

@@ -141,7 +141,7 @@ class _KillWorker(BaseCallback):
 
     def _on_step(self) -> bool:
         if self.n_calls == self.at_step:
-            self.pids = self.model._vec_env.worker_pids
+            self.pids = self.model.collection_env.worker_pids
             os.kill(self.pids[0], signal.SIGKILL)
             self.killed_at = time.monotonic()
         return True
@@ -165,11 +165,11 @@ def _learn(n_workers: int) -> tuple[dict[str, th.Tensor], list[int]]:
     class RecordPids(BaseCallback):
         def _on_step(self) -> bool:
             if self.n_calls == 1:
-                pids.extend(getattr(self.model._vec_env, "worker_pids", []))
+                pids.extend(getattr(self.model.collection_env, "worker_pids", []))
             return True
 
     model.learn(2 * 3 * 2 * HORIZON * 2, callback=RecordPids())
-    assert model._n_updates == 2
+    assert model.num_iterations == 2
     return {k: v.detach().clone() for k, v in model.policy.state_dict().items()}, pids
 
 

@@ -29,7 +29,8 @@ def test_merge_results_mean_std_and_converged_count():
     tasks = task_grid(-1.0, 1.0, 1.0)
     first = _results(tasks, np.full(9, -10.0), pre=np.full(9, -30.0), seed=0)
     second = _results(tasks, np.full(9, -20.0), pre=np.full(9, -40.0), seed=1)
-    merged = merge_results([first, second], converged_threshold=-15.0)
+    with pytest.warns(DeprecationWarning, match="CONVERGED_DEFINITION"):
+        merged = merge_results([first, second], converged_threshold=-15.0)
     np.testing.assert_allclose(merged.post_mean, -15.0)
     np.testing.assert_allclose(merged.post_std, 5.0)
     np.testing.assert_allclose(merged.pre_mean, -35.0)

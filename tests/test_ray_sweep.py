@@ -7,7 +7,9 @@ import json
 
 import pytest
 
-from sb3_meta.experiments.sweep import FINISHED_FILE, load_sweep_config, run_sweep
+from sb3_meta.experiments.run_folder import FINISHED_FILE
+from sb3_meta.experiments.sweep import run_sweep
+from sb3_meta.experiments.sweep_config import load_sweep_config
 
 ray = pytest.importorskip("ray")
 pytest.importorskip("ray.tune")

@@ -34,7 +34,7 @@ def test_round_trip_predictions_parameters_and_continued_training(tmp_path):
     loaded.learn(500, reset_num_timesteps=False)
     for (name, a), b in zip(_params(model).items(), _params(loaded).values()):
         assert th.equal(a, b), name
-    np.testing.assert_array_equal(model._task_wrapper.sample_tasks(3), loaded._task_wrapper.sample_tasks(3))
+    np.testing.assert_array_equal(model.sampler.sample_tasks(3), loaded.sampler.sample_tasks(3))
 
 
 def test_load_without_env_predicts_and_set_env_resumes(tmp_path):

@@ -133,7 +133,7 @@ def test_load_without_env_rebuilds_the_registered_env(tmp_path):
     trained = MAML("MlpPolicy", gym.make("sb3_meta/Navigation2D-v0", max_episode_steps=7), meta_batch_size=2, seed=0)
     trained.save(tmp_path / "nav.zip")
     loaded = MAML.load(tmp_path / "nav.zip")
-    assert loaded.env is not None and loaded._require_vec_env().horizon == 7
+    assert loaded.env is not None and loaded.collection_env.horizon == 7
     assert loaded.adapt([0.3, -0.2], n_episodes=2).predict(np.zeros(2, dtype=np.float32))[0].shape == (2,)
 
     small = MAML("MlpPolicy", small_env(), seed=0)

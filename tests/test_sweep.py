@@ -19,22 +19,16 @@ import yaml
 
 from sb3_meta import AdaptationResults, task_grid
 from sb3_meta.cli import main
-from sb3_meta.experiments import sweep as sweep_module
+from sb3_meta.experiments import pool as pool_module
+from sb3_meta.experiments.aggregate import Cell, summarise
 from sb3_meta.experiments.config import ConfigError
-from sb3_meta.experiments.report import Cell, judge_claims, summarise
-from sb3_meta.experiments.sweep import (
-    ERROR_FILE,
-    FINISHED_FILE,
-    SECONDS_PER_ITERATION,
-    Progress,
-    _pool_worker,
-    core_slots,
-    describe_sweeps,
-    list_sweep_configs,
-    load_sweep_config,
-    package_config_dir,
-    run_sweep,
-)
+from sb3_meta.experiments.costs import SECONDS_PER_ITERATION, describe_sweeps
+from sb3_meta.experiments.pool import _pool_worker, core_slots
+from sb3_meta.experiments.progress import Progress
+from sb3_meta.experiments.run_folder import ERROR_FILE, FINISHED_FILE
+from sb3_meta.experiments.sweep import run_sweep
+from sb3_meta.experiments.sweep_config import list_sweep_configs, load_sweep_config, package_config_dir
+from sb3_meta.experiments.verdicts import judge_claims
 
 REPORT_FILES = ["summary.csv", "summary.md", "tasks.csv", "claims.md", "report.md", "report.json", "heatmaps.png"]
 REPORT_FILES += ["seeds_uniform.png", "seeds_meta-adr.png", "negative_adaptation_uniform.png", "curriculum_meta-adr.png"]
@@ -293,7 +287,7 @@ def test_a_pool_worker_runs_on_its_slot(tmp_path, monkeypatch):
         seen["cores"] = sorted(os.sched_getaffinity(0))
         return {"status": "finished", "seconds": 0.0}
 
-    monkeypatch.setattr(sweep_module, "execute_run", fake_execute_run)
+    monkeypatch.setattr(pool_module, "execute_run", fake_execute_run)
     try:
         _pool_worker({}, str(tmp_path), 1, str(tmp_path / "result.json"), None, [allowed[-1]])
     finally:
@@ -344,7 +338,7 @@ def test_a_grid_over_task_families_and_method_variants(tmp_path):
 
 
 def test_a_run_another_sweep_holds_or_finished_is_counted_as_such_never_as_failed(tiny_sweep, tmp_path):
-    from sb3_meta.experiments.sweep import ELSEWHERE, execute_run
+    from sb3_meta.experiments.run_execution import ELSEWHERE, execute_run
 
     reference, _, _ = tiny_sweep
     run = load_sweep_config("tiny").runs[0]

@@ -9,6 +9,8 @@ from typing import Any
 
 from stable_baselines3.common.callbacks import BaseCallback, ProgressBarCallback
 
+from sb3_meta.utils.checks import is_integer
+
 
 def _meta_iterations(model: Any) -> int:
     """:return: the meta-iterations done by ``model`` (a MAML, which ``common/`` must not import)"""
@@ -32,7 +34,7 @@ class MetaProgressBarCallback(ProgressBarCallback):
         return True
 
     def _on_rollout_end(self) -> None:
-        post = self.locals.get("post")
+        post = self.locals.get("post_episodes")
         if post is not None:
             post_return = post.episode_returns().mean().item()
             self.pbar.set_description(f"iteration {_meta_iterations(self.model) + 1}, post-adaptation {post_return:.2f} ")
@@ -69,7 +71,7 @@ class IterationPrinter(BaseCallback):
         return True
 
     def _on_rollout_end(self) -> None:
-        pre, post = self.locals["inner_data"][0].batch, self.locals["post"]
+        pre, post = self.locals["pre_episodes"], self.locals["post_episodes"]
         self.last = (
             _meta_iterations(self.model) + 1,
             pre.episode_returns().mean().item(),
@@ -148,7 +150,7 @@ class MetaCheckpointCallback(BaseCallback):
         verbose: int = 0,
     ) -> None:
         super().__init__(verbose)
-        if isinstance(save_freq, bool) or not isinstance(save_freq, int) or save_freq < 1:
+        if not is_integer(save_freq) or save_freq < 1:
             raise ValueError(f"save_freq must be an integer >= 1 (meta-iterations), got {save_freq!r}.")
         if keep_last is not None and keep_last < 1:
             raise ValueError(f"keep_last must be at least 1 or None (keep all), got {keep_last!r}.")

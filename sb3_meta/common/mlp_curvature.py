@@ -46,12 +46,20 @@ ACTIVATIONS: dict[type[nn.Module], Callable[[th.Tensor], tuple[th.Tensor, th.Ten
 }
 
 
+#: activation -> its value alone (forward passes that need no derivative)
+ACTIVATION_VALUES: dict[type[nn.Module], Callable[[th.Tensor], th.Tensor]] = {nn.Tanh: th.tanh, nn.ReLU: th.relu}
+
+
 @dataclass(frozen=True)
 class MLPPlan:
-    """The layers of a supported MLP: parameter-name prefixes of its Linear layers and the activations between."""
+    """
+    The layers of a supported MLP: parameter-name prefixes of its Linear layers and the activations between, with
+    their derivatives (:data:`ACTIVATIONS`) and alone (:data:`ACTIVATION_VALUES`).
+    """
 
     prefixes: list[str]
     activations: list[Callable[[th.Tensor], tuple[th.Tensor, th.Tensor, th.Tensor]]]
+    values: list[Callable[[th.Tensor], th.Tensor]]
 
 
 def mlp_plan(network: nn.Module, prefix: str) -> MLPPlan | None:
@@ -62,34 +70,52 @@ def mlp_plan(network: nn.Module, prefix: str) -> MLPPlan | None:
     """
     if not isinstance(network, nn.Sequential) or len(network) == 0:
         return None
-    prefixes, activations = [], []
+    prefixes, activations, values = [], [], []
     expect_linear = True
     for index, module in enumerate(network):
         if expect_linear and isinstance(module, nn.Linear) and module.bias is not None:
             prefixes.append(f"{prefix}.{index}")
         elif not expect_linear and type(module) in ACTIVATIONS:
             activations.append(ACTIVATIONS[type(module)])
+            values.append(ACTIVATION_VALUES[type(module)])
         else:
             return None
         expect_linear = not expect_linear
-    return MLPPlan(prefixes, activations) if not expect_linear else None
+    return MLPPlan(prefixes, activations, values) if not expect_linear else None
+
+
+def _with_ones(tensor: th.Tensor) -> th.Tensor:
+    """:return: ``tensor`` with a column of ones appended (its last dim + 1), so that one ``bmm`` adds the bias."""
+    return th.cat([tensor, tensor.new_ones(*tensor.shape[:-1], 1)], dim=-1)
+
+
+def _augmented(weight: th.Tensor, bias: th.Tensor) -> th.Tensor:
+    """:return: ``[weight | bias]``, ``[n, out, in + 1]``: the layer as one matrix acting on :func:`_with_ones` inputs."""
+    return th.cat([weight, bias.unsqueeze(-1)], dim=-1)
 
 
 class _MLPCache:
-    """Forward pass of the mean network at task-batched parameters, with what the tangent passes reuse."""
+    """
+    Forward pass of the mean network at task-batched parameters, with what the tangent passes reuse.
+
+    Layer inputs are stored with a column of ones (``[h, 1]``) and layers act as ``[W | b]``: each affine map, and
+    each gradient of a weight together with its bias, is then one ``bmm``, with no pass that broadcasts a bias
+    into the output. The per-sample tensors of the tangent passes are the memory traffic that bounds these
+    products, so they are accumulated in place.
+    """
 
     def __init__(self, plan: MLPPlan, params: Params, inputs: th.Tensor) -> None:
         self.plan = plan
         self.weights = [params[f"{p}.weight"] for p in plan.prefixes]
-        self.layer_inputs = [inputs]  # input of each Linear layer
+        self.layer_inputs: list[th.Tensor] = []  # input of each Linear layer, with a ones column
         self.d1: list[th.Tensor] = []  # activation derivatives at each hidden pre-activation
         self.d2: list[th.Tensor] = []
         hidden = inputs
         for k, prefix in enumerate(plan.prefixes):
-            hidden = th.baddbmm(params[f"{prefix}.bias"].unsqueeze(1), hidden, self.weights[k].transpose(1, 2))
+            self.layer_inputs.append(_with_ones(hidden))
+            hidden = th.bmm(self.layer_inputs[k], _augmented(self.weights[k], params[f"{prefix}.bias"]).transpose(1, 2))
             if k < len(plan.activations):
                 hidden, d1, d2 = plan.activations[k](hidden)
-                self.layer_inputs.append(hidden)
                 self.d1.append(d1)
                 self.d2.append(d2)
         self.output = hidden
@@ -97,20 +123,27 @@ class _MLPCache:
     def forward_tangent(self, tangent: Params) -> tuple[list[th.Tensor], list[th.Tensor]]:
         """
         :return: ``R{z_k}``, the directional derivatives of every Linear layer's output along ``tangent``, and
-            ``R{h_k}``, those of every Linear layer's input
+            ``R{h_k}``, those of every hidden layer's output (the next Linear layer's input)
         """
         r_z: list[th.Tensor] = []
         r_inputs: list[th.Tensor] = []
         for k, prefix in enumerate(self.plan.prefixes):
-            r = th.baddbmm(
-                tangent[f"{prefix}.bias"].unsqueeze(1), self.layer_inputs[k], tangent[f"{prefix}.weight"].transpose(1, 2)
-            )
+            direction = _augmented(tangent[f"{prefix}.weight"], tangent[f"{prefix}.bias"])
+            r = th.bmm(self.layer_inputs[k], direction.transpose(1, 2))
             if k > 0:
-                r = th.baddbmm(r, r_inputs[-1], self.weights[k].transpose(1, 2))
+                r.baddbmm_(r_inputs[-1], self.weights[k].transpose(1, 2))
             r_z.append(r)
             if k < len(self.d1):
                 r_inputs.append(self.d1[k] * r)
         return r_z, r_inputs
+
+    def _parameter_grads(self, grads: Params, k: int, output_grad: th.Tensor) -> th.Tensor:
+        """Store layer ``k``'s weight and bias gradients for ``output_grad`` (w.r.t. its output); :return: both."""
+        prefix = self.plan.prefixes[k]
+        both = th.bmm(output_grad.transpose(1, 2), self.layer_inputs[k])
+        grads[f"{prefix}.weight"] = both[..., :-1]
+        grads[f"{prefix}.bias"] = both[..., -1]
+        return both
 
     def backward(self, output_grad: th.Tensor, keep: bool = False) -> Params:
         """
@@ -125,16 +158,14 @@ class _MLPCache:
         self.g: list[th.Tensor] = []
         self.q_d2: list[th.Tensor] = []
         for k in reversed(range(len(self.plan.prefixes))):
-            prefix = self.plan.prefixes[k]
-            grads[f"{prefix}.weight"] = th.bmm(g.transpose(1, 2), self.layer_inputs[k])
-            grads[f"{prefix}.bias"] = g.sum(dim=1)
+            self._parameter_grads(grads, k, g)
             if keep:
                 self.g.insert(0, g)
             if k > 0:
                 q = th.bmm(g, self.weights[k])
                 if keep:
                     self.q_d2.insert(0, q * self.d2[k - 1])
-                g = q * self.d1[k - 1]
+                g = q.mul_(self.d1[k - 1])
         return grads
 
     def backward_tangent(
@@ -148,15 +179,12 @@ class _MLPCache:
         out: Params = {}
         r_g = r_output_grad
         for k in reversed(range(len(self.plan.prefixes))):
-            prefix = self.plan.prefixes[k]
-            r_weight = th.bmm(r_g.transpose(1, 2), self.layer_inputs[k])
+            both = self._parameter_grads(out, k, r_g)
             if k > 0:
-                r_weight = th.baddbmm(r_weight, self.g[k].transpose(1, 2), r_inputs[k - 1])
-            out[f"{prefix}.weight"] = r_weight
-            out[f"{prefix}.bias"] = r_g.sum(dim=1)
-            if k > 0:
-                r_q = th.baddbmm(th.bmm(self.g[k], tangent[f"{prefix}.weight"]), r_g, self.weights[k])
-                r_g = th.addcmul(r_q * self.d1[k - 1], self.q_d2[k - 1], r_z[k - 1])
+                both[..., :-1].add_(th.bmm(self.g[k].transpose(1, 2), r_inputs[k - 1]))
+                r_q = th.bmm(self.g[k], tangent[f"{self.plan.prefixes[k]}.weight"])
+                r_q.baddbmm_(r_g, self.weights[k])
+                r_g = r_q.mul_(self.d1[k - 1]).addcmul_(self.q_d2[k - 1], r_z[k - 1])
         return out
 
 
@@ -177,6 +205,58 @@ def _blockwise(make_product: Callable[..., Callable[[Params], Params]], *tensors
         return total
 
     return product
+
+
+def mlp_nll_gradient(
+    plan: MLPPlan,
+    log_std_name: str,
+    params: Params,
+    observations: th.Tensor,
+    actions: th.Tensor,
+    weights: th.Tensor,
+) -> tuple[th.Tensor, Params]:
+    """
+    The gradient of the weighted negative log-likelihood ``L = sum_n w_n (-log N(a_n; mu(s_n), exp(log_std)))`` of
+    each task (the REINFORCE loss with ``w = advantage * mask / (episode length * n_episodes)``; TRPO's surrogate
+    at the old policy has the same gradient), with no autograd graph.
+
+    :param params: task-batched parameters
+    :param observations: ``[n, N, obs_dim]``
+    :param actions: ``[n, N, act_dim]``
+    :param weights: ``[n, N]``
+    :return: the mean network's output ``[n, N, act_dim]`` and the task-batched gradient
+    """
+    inv_var = th.exp(-2 * params[log_std_name]).unsqueeze(1)  # [n, 1, act_dim]
+    means: list[th.Tensor] = []
+    total: Params = {}
+    for o, a, w in zip(*(t.split(BLOCK_SIZE, dim=1) for t in (observations, actions, weights))):
+        cache = _MLPCache(plan, params, o)
+        diff = cache.output - a  # mu - a
+        w_inv_var = w.unsqueeze(-1) * inv_var
+        grads = cache.backward(w_inv_var * diff)
+        grads[log_std_name] = (w.unsqueeze(-1) - w_inv_var * diff * diff).sum(dim=1)
+        means.append(cache.output)
+        for name, value in grads.items():
+            total[name] = total[name] + value if name in total else value
+    return th.cat(means, dim=1), {name: total[name] for name in params}
+
+
+def mlp_mean(plan: MLPPlan, params: Params, observations: th.Tensor) -> th.Tensor:
+    """
+    :param params: task-batched parameters
+    :param observations: ``[n, N, obs_dim]``
+    :return: the mean network's output ``[n, N, act_dim]``, with no autograd graph
+    """
+    blocks = []
+    for block in observations.split(BLOCK_SIZE, dim=1):
+        hidden = block
+        for k, prefix in enumerate(plan.prefixes):
+            weight = _augmented(params[f"{prefix}.weight"], params[f"{prefix}.bias"])
+            hidden = th.bmm(_with_ones(hidden), weight.transpose(1, 2))
+            if k < len(plan.activations):
+                hidden = plan.values[k](hidden)
+        blocks.append(hidden)
+    return th.cat(blocks, dim=1)
 
 
 def mlp_inner_loss_hessian_product(

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import pathlib
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -161,8 +162,10 @@ def merge_results(results: Sequence[AdaptationResults], converged_threshold: flo
     means, with the std across seeds in ``pre_std``/``post_std``.
 
     :param results: one result per seed, all on the same tasks
-    :param converged_threshold: a seed "converged" when its mean in-distribution post-adaptation return is at least
-        this; the count goes to ``info["n_converged"]`` and the per-seed flags to ``info["converged"]``
+    :param converged_threshold: deprecated (a :class:`DeprecationWarning`): a count against this threshold of the
+        seeds' mean in-distribution post-adaptation evaluation returns, in ``info["n_converged"]`` (per-seed flags in
+        ``info["converged"]``). It is not the package's definition of a converged seed, which reads the training
+        returns: :data:`sb3_meta.experiments.report.CONVERGED_DEFINITION` (what sweep reports count).
     :return: the merged results (``info["n_seeds"]`` seeds)
     """
     if len(results) == 0:
@@ -175,6 +178,13 @@ def merge_results(results: Sequence[AdaptationResults], converged_threshold: flo
     post = np.stack([r.post_mean for r in results])
     info: dict[str, Any] = {"n_seeds": len(results), "seeds": [r.info.get("seed") for r in results]}
     if converged_threshold is not None:
+        warnings.warn(
+            "merge_results(converged_threshold=...) is deprecated: its count is not the package's definition of a "
+            "converged seed (sb3_meta.experiments.report.CONVERGED_DEFINITION, counted by seed_converged); "
+            "count with sb3_meta.experiments.report.seed_converged instead.",
+            DeprecationWarning,
+            stacklevel=2,
+        )
         converged = []
         for r in results:
             inside = r.in_distribution if r.in_distribution.any() else np.ones(len(r), dtype=bool)

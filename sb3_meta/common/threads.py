@@ -17,6 +17,9 @@ import time
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
 
+from sb3_meta.utils.checks import is_integer
+from sb3_meta.utils.system import available_cores
+
 
 def _machine_busy_seconds() -> float | None:
     """:return: CPU seconds all processes have used since boot (``/proc/stat``), ``None`` where there is none"""
@@ -78,8 +81,8 @@ class AdaptiveThreads(BaseCallback):
 
     def __init__(self, max_threads: int | None = None, probe_seconds: float = 0.3, verbose: int = 0) -> None:
         super().__init__(verbose)
-        self.cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
-        if max_threads is not None and (isinstance(max_threads, bool) or not isinstance(max_threads, int) or max_threads < 1):
+        self.cores = available_cores()
+        if max_threads is not None and (not is_integer(max_threads) or max_threads < 1):
             raise ValueError(f"max_threads must be an integer >= 1 (or None for every core), got {max_threads!r}.")
         self.max_threads = max_threads or self.cores
         self.probe_seconds = probe_seconds

@@ -33,6 +33,8 @@ import numpy as np
 
 from sb3_meta.envs.task_space import check_tasks, get_task_env
 from sb3_meta.envs.vec_task_env import TaskVecEnv, make_in_process_vec_env, sub_env_seeds
+from sb3_meta.utils.checks import is_integer
+from sb3_meta.utils.system import available_cores
 
 # How often a waiting main process re-checks that its workers are alive (a dead worker's sentinel usually
 # wakes it at once; this bounds the delay when it does not).
@@ -45,14 +47,6 @@ _DRAIN_QUIET_S = 0.05
 
 class WorkerError(RuntimeError):
     """A worker process of a :class:`SubprocTaskVecEnv` died or raised; the env has closed all its workers."""
-
-
-def available_cores() -> int:
-    """:return: the CPU cores this process may run on"""
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        return os.cpu_count() or 1
 
 
 def _worker(conn: Connection, env_bytes: bytes, horizon: int) -> None:
@@ -130,7 +124,7 @@ class SubprocTaskVecEnv(TaskVecEnv):
         timeout: float | None = None,
     ) -> None:
         n_workers = available_cores() if n_workers is None else n_workers
-        if isinstance(n_workers, bool) or not isinstance(n_workers, int) or n_workers < 1:
+        if not is_integer(n_workers) or n_workers < 1:
             raise ValueError(f"n_workers={n_workers!r} must be an integer >= 1 (or None for one per core).")
         methods = mp.get_all_start_methods()
         if start_method is None:

@@ -28,6 +28,8 @@ from gymnasium.wrappers import OrderEnforcing, PassiveEnvChecker, TimeLimit
 from stable_baselines3.common.monitor import Monitor
 
 from sb3_meta.envs.task_space import check_tasks, get_task_env
+from sb3_meta.utils.checks import is_integer
+from sb3_meta.utils.system import available_cores
 
 
 def sub_env_seeds(seed: int | Sequence[int] | None, n: int) -> list[int | None]:
@@ -314,9 +316,9 @@ def make_task_vec_env(
     :return: the vectorised env
     """
     # Imported here: the parallel env builds on SequentialTaskVecEnv from this module.
-    from sb3_meta.envs.subproc_task_vec_env import SubprocTaskVecEnv, available_cores
+    from sb3_meta.envs.subproc_task_vec_env import SubprocTaskVecEnv
 
-    if n_workers is not None and (isinstance(n_workers, bool) or not isinstance(n_workers, int) or n_workers < 1):
+    if n_workers is not None and (not is_integer(n_workers) or n_workers < 1):
         raise ValueError(f"n_workers={n_workers!r} must be an integer >= 1 (or None to choose automatically).")
     task_env = get_task_env(env)
     horizon = find_horizon(env)

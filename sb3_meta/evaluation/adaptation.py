@@ -51,7 +51,7 @@ def evaluate_adaptation(
     if isinstance(env, str):
         env = gym.make(env)
     own_vec_env = env is not None
-    vec_env = model.make_collection_env(env) if env is not None else model._require_vec_env()
+    vec_env = model.make_collection_env(env) if env is not None else model.collection_env
     if env is not None:
         get_task_env(env)
     tasks = check_tasks(tasks, vec_env.task_space)
@@ -100,9 +100,9 @@ def _evaluate_chunks(
             assert result is not None
             inner_data, adapted = result
             pre = inner_data[0].batch
-            policy_fn = model._policy_fn(adapted)
+            policy_fn = model.policy_fn(adapted)
         else:
-            policy_fn = model._policy_fn(None)
+            policy_fn = model.policy_fn(None)
             pre = collect_episodes(vec_env, policy_fn, chunk, n_episodes, rng.generator, model.device, seed=rng.integers())
         post = collect_episodes(vec_env, policy_fn, chunk, n_episodes, rng.generator, model.device, seed=rng.integers())
         assert pre is not None and post is not None

@@ -20,20 +20,12 @@ import numpy as np
 from sb3_meta.common.results import task_grid
 from sb3_meta.envs.task_space import get_task_env
 from sb3_meta.maml.maml import MAML
-from sb3_meta.presets import ACTIVATIONS, find_preset
+from sb3_meta.presets import find_preset, resolve_maml_kwargs, sampler_factories
 from sb3_meta.samplers.base import TaskSampler
-from sb3_meta.samplers.choice import Choice
-from sb3_meta.samplers.meta_adr import MetaADR
-from sb3_meta.samplers.uniform import Uniform
 
 #: MAML arguments a run config may set (the others are the run's own keys or execution settings)
 _NOT_MAML_KWARGS = {"self", "policy", "env", "sampler", "seed", "device", "verbose", "tensorboard_log", "_init_setup_model"}
 MAML_KWARGS = [name for name in inspect.signature(MAML.__init__).parameters if name not in _NOT_MAML_KWARGS]
-
-
-def sampler_factories() -> dict[str, Callable[..., TaskSampler]]:
-    """:return: the samplers a run config can name, name -> factory taking the config's ``sampler_kwargs``."""
-    return {"uniform": Uniform, "meta-adr": MetaADR, "meta-adr-adr-defaults": MetaADR.adr_defaults, "choice": Choice}
 
 
 def _apply_preset(values: dict[str, Any], given: dict[str, Any]) -> None:
@@ -46,18 +38,6 @@ def _apply_preset(values: dict[str, Any], given: dict[str, Any]) -> None:
     if "sampler" not in given and preset.sampler is not None:
         values["sampler"] = preset.sampler
         values["sampler_kwargs"] = {**copy.deepcopy(preset.sampler_kwargs), **values["sampler_kwargs"]}
-
-
-def _maml_objects(maml_kwargs: dict[str, Any]) -> dict[str, Any]:
-    """:return: ``maml_kwargs`` with JSON names turned into objects (``policy_kwargs.activation_fn: "tanh"``)."""
-    kwargs = copy.deepcopy(maml_kwargs)
-    policy_kwargs = kwargs.get("policy_kwargs") or {}
-    activation = policy_kwargs.get("activation_fn")
-    if isinstance(activation, str):
-        if activation not in ACTIVATIONS:
-            raise ValueError(f"policy_kwargs.activation_fn must be one of {sorted(ACTIVATIONS)}, got {activation!r}")
-        policy_kwargs["activation_fn"] = ACTIVATIONS[activation]
-    return kwargs
 
 
 class ConfigError(ValueError):
@@ -74,15 +54,11 @@ class ConfigError(ValueError):
         self.source, self.key, self.message = source, key, message
 
 
-def _fail(source: str, key: str, message: str) -> ConfigError:
-    return ConfigError(source, key, message)
-
-
 def _expect(source: str, key: str, value: Any, kind: type | tuple[type, ...], what: str) -> Any:
     if isinstance(value, bool) and kind in (int, float, (int, float)):
-        raise _fail(source, key, f"expected {what}, got {value!r}")
+        raise ConfigError(source, key, f"expected {what}, got {value!r}")
     if not isinstance(value, kind):
-        raise _fail(source, key, f"expected {what}, got {value!r} ({type(value).__name__})")
+        raise ConfigError(source, key, f"expected {what}, got {value!r} ({type(value).__name__})")
     return value
 
 
@@ -122,24 +98,28 @@ class EvaluationConfig:
         known = set(cls.__dataclass_fields__)
         unknown = sorted(set(data) - known)
         if unknown:
-            raise _fail(source, f"{key}.{unknown[0]}", f"unknown key (known: {', '.join(sorted(known))})")
+            raise ConfigError(source, f"{key}.{unknown[0]}", f"unknown key (known: {', '.join(sorted(known))})")
         config = cls(**data)
         for name in ("n_episodes", "seed"):
             _expect(source, f"{key}.{name}", getattr(config, name), int, "an integer")
         _expect(source, f"{key}.num_steps", config.num_steps, int, "an integer")
         if config.n_episodes < 1 or config.num_steps < 0:
-            raise _fail(source, key, f"needs n_episodes >= 1 and num_steps >= 0, got {config.n_episodes}, {config.num_steps}")
+            raise ConfigError(
+                source, key, f"needs n_episodes >= 1 and num_steps >= 0, got {config.n_episodes}, {config.num_steps}"
+            )
         grid = [v is not None for v in (config.low, config.high, config.step)]
         if config.tasks is not None and any(grid):
-            raise _fail(source, key, "give either a grid (low, high and step) or tasks, not both")
+            raise ConfigError(source, key, "give either a grid (low, high and step) or tasks, not both")
         if config.tasks is None and not all(grid):
-            raise _fail(source, key, "give a grid (all of low, high and step) or a list of tasks")
+            raise ConfigError(source, key, "give a grid (all of low, high and step) or a list of tasks")
         try:
             tasks = config.task_array(task_dim)
         except (ValueError, TypeError) as error:
-            raise _fail(source, key, f"bad evaluation tasks: {error}") from None
+            raise ConfigError(source, key, f"bad evaluation tasks: {error}") from None
         if tasks.size == 0 or tasks.shape[1] != task_dim:
-            raise _fail(source, key, f"the evaluation grid is empty or not {task_dim}-dimensional (got shape {tasks.shape})")
+            raise ConfigError(
+                source, key, f"the evaluation grid is empty or not {task_dim}-dimensional (got shape {tasks.shape})"
+            )
         return config
 
 
@@ -151,7 +131,7 @@ class RunConfig:
 
     :param env: task env id (registered, or ``module:EnvId``)
     :param env_kwargs: env constructor kwargs (e.g. ``task_low``/``task_high``, the training box)
-    :param sampler: sampler name (see :func:`sampler_factories`)
+    :param sampler: sampler name (see :func:`sb3_meta.presets.sampler_factories`)
     :param sampler_kwargs: sampler constructor kwargs
     :param maml_kwargs: MAML constructor kwargs; the env family's preset fills what is not given
     :param seed: seed of the run
@@ -192,7 +172,7 @@ class RunConfig:
             seed=self.seed,
             device=device,
             tensorboard_log=tensorboard_log,
-            **{"n_workers": n_workers, **_maml_objects(self.maml_kwargs)},
+            **{"n_workers": n_workers, **resolve_maml_kwargs(self.maml_kwargs)},
         )
 
     def to_dict(self) -> dict[str, Any]:
@@ -224,7 +204,7 @@ class RunConfig:
         known = set(cls.__dataclass_fields__)
         unknown = sorted(set(data) - known)
         if unknown:
-            raise _fail(source, unknown[0], f"unknown key (known: {', '.join(sorted(known))})")
+            raise ConfigError(source, unknown[0], f"unknown key (known: {', '.join(sorted(known))})")
         values = {**cls().__dict__, **copy.deepcopy(data)}
         _expect(source, "env", values["env"], str, "an env id string")
         for key in ("env_kwargs", "sampler_kwargs", "maml_kwargs"):
@@ -234,9 +214,9 @@ class RunConfig:
         for key in ("seed", "iterations", "checkpoint_freq"):
             _expect(source, key, values[key], int, "an integer")
         if values["iterations"] < 1:
-            raise _fail(source, "iterations", f"must be at least 1, got {values['iterations']}")
+            raise ConfigError(source, "iterations", f"must be at least 1, got {values['iterations']}")
         if values["checkpoint_freq"] < 1:
-            raise _fail(source, "checkpoint_freq", f"must be at least 1, got {values['checkpoint_freq']}")
+            raise ConfigError(source, "checkpoint_freq", f"must be at least 1, got {values['checkpoint_freq']}")
         if values["name"] is not None:
             _expect(source, "name", values["name"], str, "a string")
         _apply_preset(values, data)
@@ -253,19 +233,21 @@ class RunConfig:
 def _check_env(source: str, env_id: str, env_kwargs: dict[str, Any]) -> gym.Env:
     if ":" not in env_id and env_id not in gym.registry:
         suggestions = [name for name in gym.registry if name.startswith("sb3_meta/")]
-        raise _fail(source, "env", f"unknown env id {env_id!r} (registered task envs: {', '.join(sorted(suggestions))})")
+        raise ConfigError(source, "env", f"unknown env id {env_id!r} (registered task envs: {', '.join(sorted(suggestions))})")
     try:
         env = gym.make(env_id, **env_kwargs)
     except TypeError as error:
-        raise _fail(source, "env_kwargs", f"{env_id} does not take these kwargs: {error}") from None
+        raise ConfigError(source, "env_kwargs", f"{env_id} does not take these kwargs: {error}") from None
     except ValueError as error:
-        raise _fail(source, "env_kwargs", str(error)) from None
+        raise ConfigError(source, "env_kwargs", str(error)) from None
     except (gym.error.Error, ModuleNotFoundError, ImportError) as error:
-        raise _fail(source, "env", f"cannot make {env_id!r}: {error}") from None
+        raise ConfigError(source, "env", f"cannot make {env_id!r}: {error}") from None
     try:
         get_task_env(env)
     except ValueError:
-        raise _fail(source, "env", f"{env_id!r} is not a task env (it needs task_space, set_task and get_task)") from None
+        raise ConfigError(
+            source, "env", f"{env_id!r} is not a task env (it needs task_space, set_task and get_task)"
+        ) from None
     return env
 
 
@@ -284,25 +266,27 @@ def _check_sampler(source: str, name: str, kwargs: dict[str, Any], env: gym.Env)
     factories = sampler_factories()
     _expect(source, "sampler", name, str, f"a sampler name ({', '.join(factories)})")
     if name not in factories:
-        raise _fail(source, "sampler", f"unknown sampler {name!r} (known: {', '.join(factories)})")
+        raise ConfigError(source, "sampler", f"unknown sampler {name!r} (known: {', '.join(factories)})")
     unknown, known = _unknown_kwargs(factories[name], kwargs)
     if unknown:
-        raise _fail(source, "sampler_kwargs", f"unknown key {unknown[0]!r} for sampler {name!r} (known: {', '.join(known)})")
+        raise ConfigError(
+            source, "sampler_kwargs", f"unknown key {unknown[0]!r} for sampler {name!r} (known: {', '.join(known)})"
+        )
     try:
         sampler = factories[name](**copy.deepcopy(kwargs))
         sampler.bind(get_task_env(env).task_space)
     except (TypeError, ValueError) as error:
-        raise _fail(source, "sampler_kwargs", str(error)) from None
+        raise ConfigError(source, "sampler_kwargs", str(error)) from None
 
 
 def _check_maml_kwargs(source: str, kwargs: dict[str, Any], env: gym.Env) -> None:
     unknown = sorted(set(kwargs) - set(MAML_KWARGS))
     if unknown:
-        raise _fail(source, "maml_kwargs", f"unknown key {unknown[0]!r} (known: {', '.join(MAML_KWARGS)})")
+        raise ConfigError(source, "maml_kwargs", f"unknown key {unknown[0]!r} (known: {', '.join(MAML_KWARGS)})")
     try:
-        MAML("MlpPolicy", env, _init_setup_model=False, **_maml_objects(kwargs)).env.close()  # type: ignore[union-attr]
+        MAML("MlpPolicy", env, _init_setup_model=False, **resolve_maml_kwargs(kwargs)).env.close()  # type: ignore[union-attr]
     except (TypeError, ValueError) as error:
-        raise _fail(source, "maml_kwargs", str(error)) from None
+        raise ConfigError(source, "maml_kwargs", str(error)) from None
 
 
 def load_run_config(path: str | pathlib.Path) -> RunConfig:

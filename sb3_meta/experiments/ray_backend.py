@@ -1,7 +1,7 @@
 """Ray Tune backend of sweeps (the ``[ray]`` extra): each run is one Tune trial.
 
 Trials train into the same run folders as the local pool and go through the same
-:func:`~sb3_meta.experiments.sweep.execute_run`, so resume and skip behave the same. On a cluster the sweep's output
+:func:`~sb3_meta.experiments.run_execution.execute_run`, so resume and skip behave the same. On a cluster the sweep's output
 folder must be on a filesystem every node sees (a shared mount), as the trials write their run folders directly;
 Tune's own bookkeeping goes to ``OUTPUT/.ray/``.
 """
@@ -9,12 +9,12 @@ Tune's own bookkeeping goes to ``OUTPUT/.ray/``.
 from __future__ import annotations
 
 import pathlib
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
-from sb3_meta.experiments.sweep import execute_run
-
-if TYPE_CHECKING:
-    from sb3_meta.experiments.sweep import Progress, SweepConfig, SweepRun
+from sb3_meta.experiments.progress import Progress
+from sb3_meta.experiments.run_execution import execute_run
+from sb3_meta.experiments.sweep_config import SweepConfig, SweepRun
+from sb3_meta.utils.system import available_cores
 
 MISSING_RAY = 'Running a sweep with --ray needs Ray Tune: pip install "sb3-meta[ray]"'
 
@@ -69,7 +69,6 @@ def run_with_ray(
         from ray import tune
     except ImportError as error:
         raise ValueError(f"{MISSING_RAY} ({error}).") from None
-    from sb3_meta.experiments.sweep import available_cores
 
     labels = [run.label for run in runs]
     payload = [

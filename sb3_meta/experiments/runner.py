@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import csv
 import json
-import os
 import pathlib
 import time
 from typing import Any
@@ -23,7 +22,9 @@ from sb3_meta.common.threads import AdaptiveThreads
 from sb3_meta.envs.task_space import get_task_env
 from sb3_meta.evaluation.adaptation import evaluate_adaptation
 from sb3_meta.experiments.config import RunConfig
+from sb3_meta.experiments.run_folder import FINISHED_FILE, is_finished
 from sb3_meta.maml.maml import MAML
+from sb3_meta.utils.files import write_text_atomic
 
 CHECKPOINT_PREFIX = "maml"
 
@@ -76,18 +77,6 @@ PROGRESS_COLUMNS = ("train/n_updates", "rollout/pre_adaptation_return", "rollout
 
 def _column_order(key: str) -> tuple[int, str]:
     return (PROGRESS_COLUMNS.index(key), "") if key in PROGRESS_COLUMNS else (len(PROGRESS_COLUMNS), key)
-
-
-def is_finished(run_dir: str | pathlib.Path) -> bool:
-    """:return: whether the run in ``run_dir`` has finished (its ``summary.json`` exists)."""
-    return (pathlib.Path(run_dir) / "summary.json").exists()
-
-
-def _write_json(path: pathlib.Path, data: Any) -> None:
-    """Write atomically: a reader never sees half a file, and a kill leaves the old one."""
-    temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    temporary.write_text(json.dumps(data, indent=2))
-    os.replace(temporary, path)
 
 
 def _check_same_run(run_dir: pathlib.Path, config: RunConfig) -> None:
@@ -144,7 +133,7 @@ def train_run(
     run_dir = pathlib.Path(run_dir)
     if is_finished(run_dir):
         _check_same_run(run_dir, config)
-        summary: dict[str, Any] = json.loads((run_dir / "summary.json").read_text())
+        summary: dict[str, Any] = json.loads((run_dir / FINISHED_FILE).read_text())
         return {**summary, "skipped": True}
     _check_same_run(run_dir, config)
     start = time.perf_counter()
@@ -157,7 +146,7 @@ def train_run(
         model = config.make_model(device=device, tensorboard_log=tensorboard_log, n_workers=n_workers)
     resumed_from = model.num_iterations
     run_dir.mkdir(parents=True, exist_ok=True)
-    _write_json(run_dir / "config.json", config.to_dict())
+    write_text_atomic(run_dir / "config.json", json.dumps(config.to_dict(), indent=2))
 
     formats: list[KVWriter] = [ContinuedCSVOutputFormat(run_dir / "progress.csv", resumed_from)]
     if verbose >= 2:
@@ -194,9 +183,9 @@ def train_run(
     if config.evaluation is not None:
         summary["evaluation"] = _evaluate(model, config, run_dir)
         files += ["evaluation.csv", "evaluation.json", summary["evaluation"].pop("figure")]
-    summary["files"] = files + ["summary.json"]
+    summary["files"] = files + [FINISHED_FILE]
     summary["wall_time_s"] = round(time.perf_counter() - start, 2)
-    _write_json(run_dir / "summary.json", summary)
+    write_text_atomic(run_dir / FINISHED_FILE, json.dumps(summary, indent=2))
     return summary
 
 

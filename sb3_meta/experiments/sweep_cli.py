@@ -9,14 +9,12 @@ import sys
 import threading
 from typing import Any
 
-from sb3_meta.experiments.sweep import (
-    FINISHED_FILE,
-    available_cores,
-    default_output,
-    describe_sweeps,
-    load_sweep_config,
-    run_sweep,
-)
+from sb3_meta.experiments.costs import describe_sweeps
+from sb3_meta.experiments.report import write_report
+from sb3_meta.experiments.run_folder import is_finished
+from sb3_meta.experiments.sweep import run_sweep
+from sb3_meta.experiments.sweep_config import default_output, load_sweep_config
+from sb3_meta.utils.system import available_cores
 
 EPILOG = """examples:
   sb3-meta sweep --list                                  the paper's experiments, with their size
@@ -96,10 +94,8 @@ def run_sweep_command(args: argparse.Namespace) -> int:
             raise ValueError("name an experiment (sb3-meta sweep --list shows them) or a config file")
         sweep = load_sweep_config(args.config)
         if args.report:
-            from sb3_meta.experiments.report import write_report
-
             output = args.output or default_output(sweep)
-            if not any((output / run.relative_dir / FINISHED_FILE).exists() for run in sweep.runs):
+            if not any(is_finished(output / run.relative_dir) for run in sweep.runs):
                 print(
                     f"sb3-meta sweep: error: {output} holds no finished run of {sweep.name}, so there is nothing to report; "
                     f"run the sweep first, or give its folder with --output",

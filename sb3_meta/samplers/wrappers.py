@@ -2,55 +2,35 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
+from stable_baselines3.common.monitor import Monitor
 
 from sb3_meta.envs.task_space import get_task_env
 from sb3_meta.samplers.base import TaskSampler
+from sb3_meta.samplers.meta_adr import MetaADR
 from sb3_meta.samplers.uniform import Uniform
-
-if TYPE_CHECKING:
-    from sb3_meta.common.episodes import EpisodeBatch
 
 
 class TaskSamplerWrapper(gym.Wrapper):
     """
-    A task env together with the sampler that chooses its training tasks. The wrapper changes nothing about
-    stepping; MAML finds it under SB3's Monitor/VecEnv wrappers and asks it for tasks.
+    A task env together with the sampler that chooses its training tasks: a way to give MAML its sampler with the
+    env (``MAML("MlpPolicy", UniformTaskWrapper(env, low, high))``), the same as ``MAML(..., sampler=...)``. The
+    wrapper changes nothing about stepping; MAML takes the sampler from it and from then on the model holds it
+    (``model.sampler``).
 
     :param env: a task env (see :mod:`sb3_meta.envs.task_space`)
     :param sampler: the task sampler; it is bound to the env's ``task_space`` unless it has its own box
     """
 
-    is_task_sampler_wrapper = True
-
     def __init__(self, env: gym.Env, sampler: TaskSampler) -> None:
         if not isinstance(sampler, TaskSampler):
             raise ValueError(f"sampler must be a sb3_meta TaskSampler (e.g. Uniform()), got {sampler!r}.")
         super().__init__(env)
-        self.set_sampler(sampler)
-
-    def set_sampler(self, sampler: TaskSampler) -> None:
-        """Use ``sampler`` from now on, binding it to this env's task space."""
-        sampler.bind(get_task_env(self.env).task_space)
+        sampler.bind(get_task_env(env).task_space)
         self.sampler = sampler
-
-    @property
-    def task_space(self) -> spaces.Box:
-        """The box the sampler draws training tasks from."""
-        assert self.sampler.task_space is not None
-        return self.sampler.task_space
-
-    def sample_tasks(self, n: int) -> np.ndarray:
-        """:return: ``[n, *task_shape]`` training tasks."""
-        return self.sampler.sample_tasks(n)
-
-    def update(self, tasks: np.ndarray, pre_episodes: EpisodeBatch, post_episodes: EpisodeBatch) -> dict[str, Any]:
-        """Pass the meta-iteration's episodes to the sampler; :return: its statistics to log."""
-        return self.sampler.update(tasks, pre_episodes, post_episodes)
 
 
 class UniformTaskWrapper(TaskSamplerWrapper):
@@ -76,6 +56,16 @@ def find_task_sampler_wrapper(env: Any) -> TaskSamplerWrapper | None:
     return None
 
 
+def strip_inert_wrappers(env: gym.Env) -> gym.Env:
+    """
+    :return: ``env`` without the wrappers on top of its chain that change nothing about its episodes: task-sampler
+        wrappers and SB3's ``Monitor`` (MAML records episode statistics itself, for every sub-env)
+    """
+    while isinstance(env, (TaskSamplerWrapper, Monitor)):
+        env = env.env
+    return env
+
+
 class MetaADRTaskWrapper(TaskSamplerWrapper):
     """
     A task env whose training tasks come from a Meta-ADR curriculum.
@@ -85,6 +75,4 @@ class MetaADRTaskWrapper(TaskSamplerWrapper):
     """
 
     def __init__(self, env: gym.Env, **kwargs: Any) -> None:
-        from sb3_meta.samplers.meta_adr import MetaADR
-
         super().__init__(env, MetaADR(**kwargs))

@@ -12,6 +12,7 @@ import numpy as np
 from gymnasium import spaces
 
 from sb3_meta.envs.task_space import TaskEnv
+from sb3_meta.utils.checks import is_integer
 
 
 class ActionScaling:
@@ -48,7 +49,7 @@ class ActionScaling:
 
 def check_horizon(max_episode_steps: Any) -> int:
     """:return: ``max_episode_steps`` as an int, validated"""
-    if isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, (int, np.integer)) or max_episode_steps < 1:
+    if not is_integer(max_episode_steps) or max_episode_steps < 1:
         raise ValueError(f"max_episode_steps must be an integer >= 1, got {max_episode_steps!r}.")
     return int(max_episode_steps)
 

@@ -26,9 +26,10 @@ from gymnasium.utils import seeding
 from mujoco import batch as mujoco_batch
 
 from sb3_meta.envs.mujoco.base import BatchSteppedTaskEnv, Fields
-from sb3_meta.envs.subproc_task_vec_env import available_cores
 from sb3_meta.envs.task_space import check_tasks
 from sb3_meta.envs.vec_task_env import TaskVecEnv, steps_in_batches, sub_env_seeds
+from sb3_meta.utils.checks import is_integer
+from sb3_meta.utils.system import available_cores
 
 _STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 #: the site and sensor added to models whose outcome reads contact forces computed within the step
@@ -74,7 +75,7 @@ class MujocoBatchTaskVecEnv(TaskVecEnv):
                 f"{env!r} cannot be stepped in a mujoco.batch: it needs an sb3-meta MuJoCo task env whose wrappers "
                 "leave steps unchanged; use SequentialTaskVecEnv or SubprocTaskVecEnv."
             )
-        if n_threads is not None and (isinstance(n_threads, bool) or not isinstance(n_threads, int) or n_threads < 1):
+        if n_threads is not None and (not is_integer(n_threads) or n_threads < 1):
             raise ValueError(f"n_threads={n_threads!r} must be an integer >= 1 (or None for one per available core).")
         self.n_threads = n_threads or available_cores()
         # A BatchSteppedTaskEnv mixed into a gymnasium MujocoEnv (model, data, frame_skip, fullpath).

@@ -1,0 +1,104 @@
+"""What experiments cost: measured seconds per meta-iteration per env, and the estimated hours of a grid (``--list``)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+from sb3_meta.experiments.config import RunConfig, read_config_file
+from sb3_meta.experiments.sweep_config import list_sweep_configs, resolve_config
+from sb3_meta.utils.system import available_cores
+
+#: seconds per meta-iteration of one run on one torch thread, per env, and where the figure comes from (``--list``)
+SECONDS_PER_ITERATION: dict[str, tuple[float, str]] = {
+    "sb3_meta/Navigation2D-v0": (
+        2.2,
+        "Navigation2D: measured, the navigation-uniform sweep on this 2-core machine, two runs side by side with "
+        "one torch thread each: 383-523 s per run of 200 iterations and the 81-goal evaluation when nothing else ran "
+        "(one run alone on two threads: about 1.1 s per iteration, the same throughput)",
+    ),
+    "sb3_meta/HalfCheetahDirection-v0": (
+        11.5,
+        "HalfCheetahDirection: measured with the mujoco.batch engine, the mujoco-standard sweep's first two MAML runs "
+        "side by side on this 2-core machine, one torch thread and one physics thread each: median 11.4-11.7 s per "
+        "iteration over iterations 1-60 (reference batch sizes, no early ends); joint-training (pretrained) runs collect "
+        "one phase and cost less",
+    ),
+    "sb3_meta/HalfCheetahVelocity-v0": (
+        11.5,
+        "HalfCheetahVelocity: as HalfCheetahDirection measured (the same physics, batch sizes and episode lengths)",
+    ),
+    "sb3_meta/AntVelocity-v0": (
+        36.0,
+        "AntVelocity: from measured parts, with the mujoco.batch engine: 160,000 steps at its 1-thread rate of 5,264 "
+        "steps/s (benchmarks/throughput.py, 30.4 s) plus the 1-thread inner and TRPO steps of 5.6 s; before the engine, "
+        "41-44 s measured (benchmarks/configs/ant-velocity-short.yaml, two runs side by side); evaluation not counted",
+    ),
+    "sb3_meta/AntDirection-v0": (36.0, "AntDirection: as AntVelocity (the same Ant physics and batch sizes)"),
+    "sb3_meta/AntNavigation-v0": (
+        36.0,
+        "AntNavigation: as AntVelocity (the same Ant physics and batch sizes); the 841-goal evaluation not counted",
+    ),
+    "sb3_meta/HumanoidDirection-v0": (
+        53.5,
+        "HumanoidDirection: from measured parts, for full-length episodes: 160,000 steps at the engine's 1-thread rate "
+        "of 3,740 steps/s (benchmarks/throughput.py, 42.8 s) plus its 1-thread inner and TRPO steps (10.7 s); falling "
+        "humanoids end episodes early and cost less (35-37 s measured before the engine in the first 3 iterations of "
+        "benchmarks/configs/humanoid-direction-short.yaml, 54,000 steps per iteration)",
+    ),
+}
+
+
+def estimate_hours(env: str, iterations: int, cpus_per_run: int = 1, cores: int | None = None) -> tuple[float | None, str]:
+    """
+    :param env: the env id of the runs
+    :param iterations: meta-iterations of all runs together
+    :param cpus_per_run: cores one run uses
+    :param cores: cores running runs side by side (default: this machine's)
+    :return: estimated wall-clock hours (``None`` for an env with no measurement in :data:`SECONDS_PER_ITERATION`)
+        and where the seconds per iteration come from; evaluation and start-up are not counted
+    """
+    cores = cores or available_cores()
+    if env not in SECONDS_PER_ITERATION:
+        return None, f"no measured seconds per iteration for {env}"
+    seconds, where = SECONDS_PER_ITERATION[env]
+    return iterations * seconds / max(cores // cpus_per_run, 1) / 3600, f"{seconds} s/iteration: {where}"
+
+
+def describe_sweeps(names: Sequence[str] | None = None, cores: int | None = None) -> list[dict[str, Any]]:
+    """
+    Size of package experiment configs, read without checking their runs (which would build every env).
+
+    :return: per config: name, runs, iterations, env, estimated hours and their basis, description
+    """
+    rows = []
+    for name in names or list_sweep_configs():
+        path = resolve_config(name)
+        data = read_config_file(path)
+        base = data.get("base", {})
+        cpus = int((data.get("resources") or {}).get("cpus_per_run", 1))
+        per_env: dict[str, int] = {}  # the grid's runs by env (a distribution may name its own env and seeds)
+        for distribution in data.get("distributions", []):
+            env = str(distribution.get("env", base.get("env", RunConfig.env)))
+            n_runs = len(data.get("samplers", [])) * len(distribution.get("seeds", data.get("seeds", [])))
+            per_env[env] = per_env.get(env, 0) + n_runs
+        runs = sum(per_env.values())
+        iterations = runs * int(base.get("iterations", RunConfig.iterations))
+        estimates = [
+            estimate_hours(env, n * int(base.get("iterations", RunConfig.iterations)), cpus, cores)
+            for env, n in per_env.items()
+        ]
+        known = [hours for hours, _ in estimates if hours is not None]
+        hours = sum(known) if len(known) == len(estimates) else None
+        rows.append(
+            {
+                "name": str(data.get("name", path.stem)),
+                "runs": runs,
+                "iterations": iterations,
+                "env": ", ".join(per_env) or str(base.get("env", RunConfig.env)),
+                "hours": hours,
+                "basis": "; ".join(dict.fromkeys(basis for _, basis in estimates)),
+                "description": str(data.get("description", "")).strip(),
+            }
+        )
+    return rows

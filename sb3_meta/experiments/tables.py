@@ -1,0 +1,94 @@
+"""The report's tables: CSV files and Markdown of the summary rows, of every evaluation task, and of chosen tasks."""
+
+from __future__ import annotations
+
+import csv
+import math
+import pathlib
+from typing import Any
+
+import numpy as np
+
+from sb3_meta.experiments.aggregate import Cell, merge_seeds
+
+
+def format_mean_std(mean: float, std: float | None = None) -> str:
+    """:return: ``mean ± std`` to two decimals, the mean alone without a std, ``-`` for no value (``nan``)."""
+    if math.isnan(mean):
+        return "-"
+    return f"{mean:.2f}" if std is None or math.isnan(std) else f"{mean:.2f} ± {std:.2f}"
+
+
+def write_csv(path: pathlib.Path, rows: list[dict[str, Any]]) -> None:
+    """Write ``rows`` with the columns of all of them, in the order they first appear."""
+    columns = list(dict.fromkeys(key for row in rows for key in row))
+    with open(path, "w", newline="") as handle:
+        writer = csv.DictWriter(handle, columns)
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def markdown_table(header: list[str], rows: list[list[str]]) -> str:
+    """:return: a Markdown table."""
+    lines = ["| " + " | ".join(header) + " |", "| " + " | ".join("---" for _ in header) + " |"]
+    lines += ["| " + " | ".join(row) + " |" for row in rows]
+    return "\n".join(lines) + "\n"
+
+
+def summary_markdown(rows: list[dict[str, Any]]) -> str:
+    """:return: the summary rows (:func:`~sb3_meta.experiments.aggregate.summarise`) as a Markdown table."""
+    header = ["p(τ)", "sampler", "seeds", "converged", "in-distribution post", "out-of-distribution post", "all tasks post"]
+    header += ["all tasks pre", "task seed std"]
+    body = []
+    for row in rows:
+        converged = f"{row['converged']}/{row['seeds']}" if "converged" in row else "-"
+        body.append(
+            [row["distribution"], row["sampler"], str(row["seeds"]), converged]
+            + [format_mean_std(row[f"{part}_post_mean"], row[f"{part}_post_std"]) for part in ("in", "out", "all")]
+            + [format_mean_std(row["all_pre_mean"], row["all_pre_std"]), format_mean_std(row["task_seed_std"])]
+        )
+    return markdown_table(header, body)
+
+
+def task_rows(cells: list[Cell]) -> list[dict[str, Any]]:
+    """:return: one row per evaluation task of each cell with results: pre/post mean and std over seeds, gain."""
+    rows = []
+    for cell in cells:
+        if not cell.results:
+            continue
+        merged = merge_seeds(cell.results)
+        for index, task in enumerate(merged.tasks):
+            row: dict[str, Any] = {"distribution": cell.distribution, "sampler": cell.sampler}
+            row.update({f"task_{i}": float(v) for i, v in enumerate(task)})
+            row.update(
+                in_distribution=int(merged.in_distribution[index]),
+                seeds=len(cell.results),
+                pre_mean=float(merged.pre_mean[index]),
+                pre_std=float(merged.pre_std[index]),
+                post_mean=float(merged.post_mean[index]),
+                post_std=float(merged.post_std[index]),
+                gain_mean=float(merged.adaptation_gain[index]),
+            )
+            rows.append(row)
+    return rows
+
+
+def task_table(cells: list[Cell], tasks: np.ndarray, labels: list[str]) -> tuple[list[dict[str, Any]], str]:
+    """:return: a Tables 1-2 layout (rows: cells; columns: tasks; post-adaptation mean +- std over seeds)."""
+    csv_rows, md_rows = [], []
+    for cell in cells:
+        row: dict[str, Any] = {"distribution": cell.distribution, "sampler": cell.sampler, "seeds": len(cell.results)}
+        cells_md = []
+        merged = merge_seeds(cell.results) if cell.results else None
+        for task, label in zip(tasks, labels):
+            mean = std = math.nan
+            if merged is not None:
+                match = np.flatnonzero(np.all(np.isclose(merged.tasks, task, atol=1e-6), axis=1))
+                if len(match) == 0:
+                    raise ValueError(f"Table task {task.tolist()} is not an evaluation task; add it to evaluation.tasks.")
+                mean, std = float(merged.post_mean[match[0]]), float(merged.post_std[match[0]])
+            row[f"{label} mean"], row[f"{label} std"] = mean, std
+            cells_md.append(format_mean_std(mean, std))
+        csv_rows.append(row)
+        md_rows.append([cell.distribution, cell.sampler, *cells_md])
+    return csv_rows, markdown_table(["p(τ)", "sampler", *labels], md_rows)

@@ -1,0 +1,79 @@
+"""Verdicts on an experiment's claims, measured mechanically on the report's summary rows."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+
+def judge_claims(claims: list[dict[str, Any]], rows: list[dict[str, Any]]) -> list[dict[str, str]]:
+    """
+    Measure each claim on the summary rows and give a verdict, mechanically (no judgement in between):
+
+    - ``converged`` (``distribution``, ``sampler``, ``expected``): reproduced when the converged count equals
+      ``expected``, else not reproduced;
+    - ``better`` (``sampler``, ``baseline``, ``metric``, optional ``distributions``): ``sampler``'s mean ``metric``
+      is higher than ``baseline``'s on every distribution (reproduced), on some (partly) or on none (not
+      reproduced);
+    - ``lower_seed_std`` (``sampler``, ``baseline``): the same for a lower task seed std (seed-to-seed spread).
+
+    A claim whose runs are not finished is "not run yet", or its verdict says "so far" while some are missing; a
+    distribution with no evaluation task for the metric (no out-of-distribution goal when the box covers the grid)
+    is named and left out.
+
+    :return: ``{claim, measured, verdict}`` per claim
+    """
+    by_key = {(r["distribution"], r["sampler"]): r for r in rows}
+    out = []
+    for claim in claims:
+        kind = claim["kind"]
+        if kind == "converged":
+            row = by_key.get((claim["distribution"], claim["sampler"]))
+            if row is None or row["seeds"] == 0:
+                out.append({"claim": claim["claim"], "measured": "-", "verdict": "not run yet"})
+                continue
+            measured = f"{row['converged']} of {row['seeds']} seeds converged"
+            verdict = "reproduced" if row["converged"] == claim["expected"] else "not reproduced"
+            out.append({"claim": claim["claim"], "measured": measured, "verdict": verdict})
+            continue
+        metric = claim.get("metric", "all_post_mean") if kind == "better" else "task_seed_std"
+        distributions = claim.get("distributions") or list(dict.fromkeys(r["distribution"] for r in rows))
+        wins, parts = 0, []
+        compared, not_run, no_tasks, one_seed = 0, 0, [], []
+        for distribution in distributions:
+            ours, theirs = by_key.get((distribution, claim["sampler"])), by_key.get((distribution, claim["baseline"]))
+            if ours is None or theirs is None or not ours["seeds"] or not theirs["seeds"]:
+                not_run += 1
+                continue
+            a, b = ours[metric], theirs[metric]
+            if kind == "lower_seed_std" and min(ours["seeds"], theirs["seeds"]) < 2:
+                one_seed.append(distribution)
+                continue
+            if math.isnan(a) or math.isnan(b):
+                no_tasks.append(distribution)  # e.g. no evaluation task lies outside a box that covers the grid
+                continue
+            compared += 1
+            won = a > b if kind == "better" else a < b
+            wins += int(won)
+            parts.append(f"{distribution}: {a:.2f} vs {b:.2f}")
+        single = f"{', '.join(one_seed)}: one seed, no seed-to-seed spread"
+        if compared == 0:
+            if not_run:
+                verdict = "not run yet"
+            else:
+                verdict = "needs two seeds or more" if one_seed else "no evaluation task to compare on"
+            out.append({"claim": claim["claim"], "measured": single if one_seed else "-", "verdict": verdict})
+            continue
+        if not_run:
+            parts.append(f"{not_run} distribution(s) not run yet")
+        if no_tasks:
+            parts.append(f"{', '.join(no_tasks)}: no evaluation task to compare on")
+        if one_seed:
+            parts.append(single)
+        verdict = "reproduced" if wins == compared else "partly" if wins else "not reproduced"
+        if not_run:
+            verdict += f" so far ({len(distributions) - not_run} of {len(distributions)} distributions run)"
+        label = metric.replace("_", " ")
+        measured = f"{claim['sampler']} vs {claim['baseline']} ({label}): better on {wins} of {compared}; " + "; ".join(parts)
+        out.append({"claim": claim["claim"], "measured": measured, "verdict": verdict})
+    return out

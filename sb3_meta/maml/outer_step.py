@@ -1,0 +1,293 @@
+"""MAML's outer step as functions: the TRPO step on the post-adaptation surrogate, differentiated through the
+inner updates.
+
+The Hessian-vector product uses that, at the current parameters, the Hessian of the mean KL between old and new
+*adapted* policies is exactly ``J^T F' J``, with ``F'`` the Fisher matrix at the adapted parameters and ``J`` the
+Jacobian of the inner updates (``I - fast_lr * S`` per step, ``S`` the Hessian of the inner loss): no third-order
+derivative is needed. With the default MLP policy, ``S v`` and ``F u`` come from cached activations
+(:mod:`sb3_meta.common.mlp_curvature`); other policies use autograd's double backward.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch as th
+
+from sb3_meta.common.episodes import EpisodeBatch
+from sb3_meta.common.mlp_curvature import mlp_fisher_product, mlp_inner_loss_hessian_product, mlp_mean, mlp_nll_gradient
+from sb3_meta.common.policy_gradient import episode_mean, gaussian_kl, gaussian_log_prob, reinforce_weights, surrogate_loss
+from sb3_meta.common.trpo import (
+    backtracking_line_search,
+    conjugate_gradient,
+    flatten_params,
+    gaussian_fisher_product,
+    hessian_vector_product,
+    unflatten_params,
+)
+from sb3_meta.common.type_aliases import Params
+from sb3_meta.maml.inner_loop import InnerStep, inner_losses, repeat_over_tasks, replay_inner_steps
+from sb3_meta.maml.policies import MetaPolicy
+
+ParamsProduct = Callable[[Params], Params]
+
+
+@dataclass(frozen=True)
+class JacobianProducts:
+    """
+    Products with the Jacobian of the inner updates, ``J = J_K ... J_1``, each ``J_k = I - fast_lr * S_k`` symmetric.
+
+    :param jvp: ``v -> J v``
+    :param vjp: ``w -> J^T w``
+    """
+
+    jvp: ParamsProduct
+    vjp: ParamsProduct
+
+
+@dataclass
+class OuterStep:
+    """
+    The result of :func:`trpo_outer_step`.
+
+    :param parameters: the new meta-parameters (the old ones when the line search found no acceptable step)
+    :param stats: what SB3's logger records (``train/...``)
+    :param timings: seconds of the step's phases: ``meta_gradient``, ``conjugate_gradient``, ``line_search``
+    """
+
+    parameters: Params
+    stats: dict[str, float]
+    timings: dict[str, float] = field(default_factory=dict)
+
+
+def inner_hessian_product(policy: MetaPolicy, step: InnerStep) -> ParamsProduct:
+    """:return: ``v -> S v``, the Hessian of each task's inner loss at the step's starting parameters."""
+    batch = step.batch
+    plan = policy.curvature_plan()
+    if plan is not None:
+        return mlp_inner_loss_hessian_product(
+            plan,
+            "log_std",
+            step.params,
+            batch.observations.flatten(1, 2).flatten(2).to(step.params["log_std"].dtype),
+            batch.actions.flatten(1, 2),
+            reinforce_weights(step.advantages, batch.masks).flatten(1),
+        )
+    return hessian_vector_product(lambda p: inner_losses(policy, p, batch, step.advantages), step.params)
+
+
+def inner_jacobian_products(
+    policy: MetaPolicy, inner_steps: list[InnerStep], fast_lr: float, first_order: bool
+) -> JacobianProducts:
+    """
+    :param first_order: FOMAML: the Jacobian is taken as the identity
+    :return: the products with the Jacobian of the inner updates of ``inner_steps``
+    """
+    if first_order:
+        return JacobianProducts(jvp=lambda v: v, vjp=lambda w: w)
+    hessians = [inner_hessian_product(policy, step) for step in inner_steps]
+
+    def apply(vector: Params, order: list[ParamsProduct]) -> Params:
+        for hessian in order:
+            curvature = hessian(vector)
+            vector = {k: v - fast_lr * curvature[k] for k, v in vector.items()}
+        return vector
+
+    return JacobianProducts(jvp=lambda v: apply(v, hessians), vjp=lambda w: apply(w, hessians[::-1]))
+
+
+def fisher_product(policy: MetaPolicy, adapted: Params, post: EpisodeBatch) -> ParamsProduct:
+    """``u -> F u``, the Fisher matrix of the mean KL of the adapted policies on the post-adaptation episodes."""
+    weights = post.masks / (post.lengths.clamp(min=1.0).unsqueeze(-1) * post.n_episodes * post.n_tasks)
+    plan = policy.curvature_plan()
+    if plan is not None:
+        observations = post.observations.flatten(1, 2).flatten(2).to(adapted["log_std"].dtype)
+        return mlp_fisher_product(plan, "log_std", adapted, observations, weights.flatten(1))
+    return gaussian_fisher_product(lambda p: policy.distribution_params(p, post.observations, batched=True), adapted, weights)
+
+
+def meta_hessian_vector_product(
+    jacobians: JacobianProducts, fisher: ParamsProduct, adapted: Params, damping: float
+) -> Callable[[th.Tensor], th.Tensor]:
+    """
+    ``v -> H v + damping v`` with ``H = mean_i J_i^T F_i J_i``, the exact Hessian of the mean KL between old and
+    new adapted policies at the current parameters, on flat meta-parameter vectors.
+
+    :param jacobians: the inner updates' Jacobian products (:func:`inner_jacobian_products`)
+    :param fisher: the adapted policies' Fisher product (:func:`fisher_product`)
+    :param adapted: the task-batched adapted parameters (for their shapes)
+    """
+    shapes = {k: v[0] for k, v in adapted.items()}
+
+    def product(vector: th.Tensor) -> th.Tensor:
+        tangent = {k: t.expand_as(adapted[k]).contiguous() for k, t in unflatten_params(vector, shapes).items()}
+        out = jacobians.vjp(fisher(jacobians.jvp(tangent)))
+        return flatten_params([out[name].sum(dim=0) for name in shapes]) + damping * vector
+
+    return product
+
+
+def _flat_samples(tensor: th.Tensor) -> th.Tensor:
+    """``[n_tasks, n_episodes, horizon, ...]`` -> ``[n_tasks, n_episodes * horizon, features]``."""
+    return tensor.flatten(1, 2).flatten(2)
+
+
+class _SurrogateAtAdapted:
+    """
+    TRPO's surrogate on the post-adaptation episodes, relative to the adapted policies that collected them: its
+    value and gradient there, and the value and mean KL of other adapted parameters (the line search's).
+
+    With the default MLP policy the passes run on cached blocks (:mod:`sb3_meta.common.mlp_curvature`), with no
+    autograd graph; other policies use autograd.
+    """
+
+    def __init__(self, policy: MetaPolicy, adapted: Params, post: EpisodeBatch, advantages: th.Tensor) -> None:
+        self.policy, self.post, self.advantages = policy, post, advantages
+        self.plan = policy.curvature_plan()
+        if self.plan is not None:
+            dtype = adapted["log_std"].dtype
+            self.observations = _flat_samples(post.observations).to(dtype)
+            # At the old policy the ratio's gradient is the log-likelihood's: the REINFORCE gradient, mean over tasks.
+            weights = reinforce_weights(advantages, post.masks).flatten(1) / post.n_tasks
+            mean, self.gradient = mlp_nll_gradient(
+                self.plan, "log_std", adapted, self.observations, _flat_samples(post.actions), weights
+            )
+            self.old_mean = mean.view(*post.actions.shape)
+            self.old_log_std = adapted["log_std"].reshape(post.n_tasks, 1, 1, -1)
+        else:
+            leaves = {k: v.detach().requires_grad_(True) for k, v in adapted.items()}
+            mean, log_std = policy.distribution_params(leaves, post.observations, batched=True)
+            with th.no_grad():
+                old_log_probs = gaussian_log_prob(mean, log_std, post.actions)
+            loss = surrogate_loss(gaussian_log_prob(mean, log_std, post.actions), old_log_probs, advantages, post.masks)
+            self.gradient = dict(zip(leaves, th.autograd.grad(loss.mean(), list(leaves.values()))))
+            self.old_mean, self.old_log_std = mean.detach(), log_std.detach()
+        with th.no_grad():
+            self.old_log_probs = gaussian_log_prob(self.old_mean, self.old_log_std, post.actions)
+            #: the surrogate's value at the adapted parameters (ratio 1)
+            self.loss = float(surrogate_loss(self.old_log_probs, self.old_log_probs, advantages, post.masks).mean())
+
+    @th.no_grad()
+    def loss_and_kl(self, adapted: Params) -> tuple[float, float]:
+        """:return: the surrogate and the mean KL(old || new) of the task-batched ``adapted`` parameters"""
+        if self.plan is not None:
+            mean = mlp_mean(self.plan, adapted, self.observations).view_as(self.old_mean)
+            log_std = adapted["log_std"].reshape(self.post.n_tasks, 1, 1, -1)
+        else:
+            mean, log_std = self.policy.distribution_params(adapted, self.post.observations, batched=True)
+        log_probs = gaussian_log_prob(mean, log_std, self.post.actions)
+        loss = surrogate_loss(log_probs, self.old_log_probs, self.advantages, self.post.masks).mean()
+        kl = episode_mean(gaussian_kl(mean, log_std, self.old_mean, self.old_log_std), self.post.masks).mean()
+        return float(loss), float(kl)
+
+
+def _readaptation(policy: MetaPolicy, inner_steps: list[InnerStep], fast_lr: float) -> Callable[[Params], Params]:
+    """:return: ``params -> adapted``: the inner steps of ``inner_steps`` taken again from other parameters."""
+    plan = policy.curvature_plan()
+    if plan is None:
+        return lambda params: replay_inner_steps(policy, params, inner_steps, fast_lr, create_graph=False)
+    steps = [
+        (
+            _flat_samples(step.batch.observations).to(step.params["log_std"].dtype),
+            _flat_samples(step.batch.actions),
+            reinforce_weights(step.advantages, step.batch.masks).flatten(1),
+        )
+        for step in inner_steps
+    ]
+
+    @th.no_grad()
+    def readapt(params: Params) -> Params:
+        for observations, actions, weights in steps:
+            grads = mlp_nll_gradient(plan, "log_std", params, observations, actions, weights)[1]
+            params = {name: value - fast_lr * grads[name] for name, value in params.items()}
+        return params
+
+    return readapt
+
+
+def trpo_outer_step(
+    policy: MetaPolicy,
+    inner_steps: list[InnerStep],
+    adapted: Params,
+    post: EpisodeBatch,
+    post_advantages: th.Tensor,
+    *,
+    fast_lr: float,
+    first_order: bool,
+    damping: float,
+    target_kl: float,
+    cg_max_steps: int,
+    line_search_shrinking_factor: float,
+    line_search_max_iter: int,
+) -> OuterStep:
+    """
+    The outer TRPO step of MAML on the post-adaptation surrogate (the policy is not changed: apply the result's
+    ``parameters``).
+
+    :param policy: the meta-policy, at the parameters the inner steps started from
+    :param inner_steps: the iteration's inner steps (episodes, advantages, starting parameters); empty for joint
+        training
+    :param adapted: the task-batched adapted parameters, from which ``post`` was collected
+    :param post: the post-adaptation episodes
+    :param post_advantages: their advantages
+    :param fast_lr: the inner steps' learning rate
+    :param first_order: FOMAML (no second derivatives through the inner steps)
+    :param damping: damping added to the Hessian-vector product
+    :param target_kl: trust-region bound on the mean KL between old and new adapted policies
+    :param cg_max_steps: conjugate gradient iterations
+    :param line_search_shrinking_factor: step-fraction shrink factor of the backtracking line search
+    :param line_search_max_iter: step fractions the line search tries at most
+    """
+    start = time.perf_counter()
+    theta = policy.meta_parameters()
+    surrogate = _SurrogateAtAdapted(policy, adapted, post, post_advantages)
+    jacobians = inner_jacobian_products(policy, inner_steps, fast_lr, first_order)
+    # The meta-gradient by the chain rule through the inner steps: J^T times the gradient at the adapted parameters.
+    meta_grads = jacobians.vjp(surrogate.gradient)
+    gradient = flatten_params([meta_grads[name].sum(dim=0) for name in theta])
+    timings = {"meta_gradient": time.perf_counter() - start}
+
+    start = time.perf_counter()
+    product = meta_hessian_vector_product(jacobians, fisher_product(policy, adapted, post), adapted, damping)
+    # Started at zero as in the reference (sb3-contrib's solver starts from noise): the step depends on the data only.
+    direction = conjugate_gradient(product, -gradient, max_iter=cg_max_steps)
+    # CG's iterate satisfies d^T H d = d^T b (Galerkin condition), saving one Hessian-vector product.
+    curvature = float(th.dot(direction, -gradient))
+    timings["conjugate_gradient"] = time.perf_counter() - start
+    old_loss = surrogate.loss
+    theta_now = {name: p.detach().clone() for name, p in theta.items()}
+    if not (np.isfinite(curvature) and curvature > 0):
+        stats = {
+            "train/surrogate_loss": old_loss,
+            "train/kl": 0.0,
+            "train/surrogate_improvement": 0.0,
+            "train/line_search_steps": 0,
+            "train/is_line_search_success": 0.0,
+        }
+        return OuterStep(theta_now, stats, {**timings, "line_search": 0.0})
+
+    start = time.perf_counter()
+    full_step = np.sqrt(2 * target_kl / curvature) * direction
+    theta_flat = flatten_params(list(theta_now.values()))
+
+    readapt = _readaptation(policy, inner_steps, fast_lr)
+
+    def evaluate(fraction: float) -> tuple[float, float]:
+        candidate = unflatten_params(theta_flat + fraction * full_step, theta_now)
+        return surrogate.loss_and_kl(readapt(repeat_over_tasks(candidate, post.n_tasks)))
+
+    result = backtracking_line_search(evaluate, old_loss, target_kl, line_search_shrinking_factor, line_search_max_iter)
+    parameters = unflatten_params(theta_flat + result.step_fraction * full_step, theta_now) if result.accepted else theta_now
+    timings["line_search"] = time.perf_counter() - start
+    stats = {
+        "train/surrogate_loss": old_loss,
+        "train/kl": result.kl,
+        "train/surrogate_improvement": old_loss - result.loss,
+        "train/line_search_steps": result.n_steps,
+        "train/is_line_search_success": float(result.accepted),
+        "train/step_size": float(result.step_fraction * full_step.norm()),
+    }
+    return OuterStep(parameters, stats, timings)
