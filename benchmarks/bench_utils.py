@@ -8,6 +8,7 @@ import statistics
 import sys
 
 import torch as th
+from torch.utils.flop_counter import FlopCounterMode
 
 
 def machine_line() -> str:
@@ -53,3 +54,12 @@ def busy_and_stolen(before: list[int], after: list[int]) -> str:
     total = max(sum(delta), 1)
     busy = total - delta[3] - delta[4]
     return f"cores busy {100 * busy / total:.0f}% of the time, stolen by the host {100 * delta[7] / total:.1f}%"
+
+
+def _inplace_baddbmm_flops(self_shape, a_shape, b_shape, out_shape=None, **kwargs) -> int:
+    return 2 * a_shape[0] * a_shape[1] * a_shape[2] * b_shape[2]
+
+
+def flop_counter() -> FlopCounterMode:
+    """:return: torch's ``FlopCounterMode`` that also counts the in-place ``baddbmm_`` (torch's counts only ``baddbmm``)."""
+    return FlopCounterMode(display=False, custom_mapping={th.ops.aten.baddbmm_: _inplace_baddbmm_flops})

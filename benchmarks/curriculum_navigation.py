@@ -64,11 +64,11 @@ def train(args: argparse.Namespace) -> None:
     for iteration in range(1, args.iterations + 1):
         model.learn(total_timesteps=1, reset_num_timesteps=False)
         if iteration in args.checkpoints:
-            results = sb3_meta.evaluate_adaptation(model, env, box_grid, n_episodes=20, num_steps=1, seed=500 + iteration)
+            results = sb3_meta.evaluate_adaptation(model, env, box_grid, n_episodes=20, n_steps=1, seed=500 + iteration)
             checkpoints.append({"iteration": iteration, "pre": results.pre_mean.tolist(), "post": results.post_mean.tolist()})
     seconds = time.perf_counter() - start
     history = [np.asarray(h) for h in getattr(model.sampler, "history", [])]
-    final = sb3_meta.evaluate_adaptation(model, env, task_grid(-2, 2, 0.5), n_episodes=20, num_steps=1, seed=1000)
+    final = sb3_meta.evaluate_adaptation(model, env, task_grid(-2, 2, 0.5), n_episodes=20, n_steps=1, seed=1000)
     in_box = final.in_distribution
     summary = {
         "sampler": args.sampler,

@@ -63,10 +63,10 @@ class CurveRecorder(BaseCallback):
 
     def _record(self) -> None:
         # Called when the next iteration starts: the previous one (if it completed) is over, TRPO step included.
-        if self._returns is None or self.model.num_iterations == len(self.curve):
+        if self._returns is None or self.model.n_iterations == len(self.curve):
             return
         row = {
-            "iteration": self.model.num_iterations,
+            "iteration": self.model.n_iterations,
             "wall_s": time.perf_counter() - self._start,
             "timesteps": self.model.num_timesteps,
             "pre": self._returns[0],
@@ -84,7 +84,7 @@ class CurveRecorder(BaseCallback):
 
 
 def evaluate(model: sb3_meta.MAML, env_kwargs: dict, tasks: np.ndarray, seed: int) -> sb3_meta.AdaptationResults:
-    return sb3_meta.evaluate_adaptation(model, gym.make(ENV_ID, **env_kwargs), tasks, n_episodes=20, num_steps=1, seed=seed)
+    return sb3_meta.evaluate_adaptation(model, gym.make(ENV_ID, **env_kwargs), tasks, n_episodes=20, n_steps=1, seed=seed)
 
 
 def main() -> None:
@@ -125,8 +125,8 @@ def main() -> None:
     print(machine_line() + f", {args.workers} workers")
     print(command_line())
     print(
-        f"{ENV_ID}: {model.num_iterations} meta-iterations, {model.num_timesteps} env steps in {train_wall:.0f} s "
-        f"({train_wall / max(1, model.num_iterations):.1f} s per iteration); load average before "
+        f"{ENV_ID}: {model.n_iterations} meta-iterations, {model.num_timesteps} env steps in {train_wall:.0f} s "
+        f"({train_wall / max(1, model.n_iterations):.1f} s per iteration); load average before "
         f"{load_before[0]:.2f}, after {load_after[0]:.2f} (5-min {load_after[1]:.2f})"
     )
     print(f"evaluation: {args.eval_tasks} fresh target velocities, 20 episodes, one inner step, seed {10_000 + args.seed}")
@@ -157,7 +157,7 @@ def main() -> None:
                 "machine": machine_line(),
                 "load": {"before": load_before, "after": load_after},
                 "train_wall_s": train_wall,
-                "iterations": model.num_iterations,
+                "iterations": model.n_iterations,
                 "timesteps": model.num_timesteps,
                 "curve": recorder.curve,
                 "eval_tasks": tasks[:, 0].tolist(),

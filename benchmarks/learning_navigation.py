@@ -50,7 +50,7 @@ def main() -> None:
         train_for_iterations(model, args.iterations)
         seconds = time.perf_counter() - start
         results = sb3_meta.evaluate_adaptation(
-            model, "sb3_meta/Navigation2D-v0", eval_tasks, n_episodes=20, num_steps=1, seed=1000 + seed
+            model, "sb3_meta/Navigation2D-v0", eval_tasks, n_episodes=20, n_steps=1, seed=1000 + seed
         )
         pre, post = float(results.pre_mean.mean()), float(results.post_mean.mean())
         records.append(

@@ -6,7 +6,7 @@ preset's ``fast_lr``, 20 episodes per step) on the run config's evaluation tasks
 seed ``1000 + seed``, none seen in training), and their average return is measured after 0, 1, 2 and 3 steps:
 
 - ``MAML``: the run's final meta-policy;
-- ``pretrained``: the sweep's joint-training run (``num_inner_steps: 0``, one policy trained with the same TRPO step
+- ``pretrained``: the sweep's joint-training run (``n_inner_steps: 0``, one policy trained with the same TRPO step
   on the whole task distribution as a single task, as many updates as MAML's meta-iterations);
 - ``random``: a fresh policy with the run's seed (MAML's own initialisation), adapted the same way.
 
@@ -50,7 +50,7 @@ def returns_after_steps(model: MAML, config: RunConfig, seed: int, n_episodes: i
     env = config.make_env()
     out = []
     for steps in range(1, MAX_STEPS + 1):
-        result = evaluate_adaptation(model, env, tasks, n_episodes=n_episodes, num_steps=steps, seed=seed)
+        result = evaluate_adaptation(model, env, tasks, n_episodes=n_episodes, n_steps=steps, seed=seed)
         if steps == 1:
             out.append(float(result.pre_mean.mean()))
         out.append(float(result.post_mean.mean()))

@@ -40,7 +40,7 @@ def origin_figures(model: sb3_meta.MAML, eval_seeds: int) -> dict[str, float]:
     grid = sb3_meta.task_grid(-2, 2, 0.5)
     origin = np.all(grid == 0.0, axis=1)
     evaluations = [
-        sb3_meta.evaluate_adaptation(model, ENV_ID, grid, n_episodes=20, num_steps=1, seed=seed) for seed in range(eval_seeds)
+        sb3_meta.evaluate_adaptation(model, ENV_ID, grid, n_episodes=20, n_steps=1, seed=seed) for seed in range(eval_seeds)
     ]
     results = evaluations[0]
     in_box = results.in_distribution & ~origin

@@ -16,11 +16,20 @@ import pathlib
 import time
 
 import torch as th
-from bench_utils import command_line, machine_line, median_range, print_table
+from bench_utils import command_line, flop_counter, machine_line, median_range, print_table
 from speed_iteration import measure
-from torch.utils.flop_counter import FlopCounterMode
 
 import sb3_meta
+from sb3_meta.common.episodes import collect_episodes
+from sb3_meta.common.trpo import flatten_params
+from sb3_meta.maml.inner_loop import repeat_over_tasks
+from sb3_meta.maml.outer_step import (
+    PostAdaptationSurrogate,
+    fisher_product,
+    inner_jacobian_products,
+    meta_hessian_vector_product,
+    readaptation,
+)
 
 
 def bmm_rates(threads: int, samples: int, hidden: int, cold: bool, repeats: int = 30) -> list[float]:
@@ -42,6 +51,64 @@ def bmm_rates(threads: int, samples: int, hidden: int, cold: bool, repeats: int 
     return rates
 
 
+def phase_costs(model: sb3_meta.MAML, repeats: int = 5) -> list[list[str]]:
+    """
+    The outer step's phases on one iteration's data, each counted (matrix FLOPs) and timed alone: the surrogate's
+    gradient and the meta-gradient's ``J^T`` product, one Hessian-vector product of CG (``J v``, ``F u``, ``J^T w``;
+    CG takes ``cg_max_steps`` of them), and one line-search evaluation (the inner step taken again, the surrogate
+    and KL on the post-adaptation episodes).
+
+    :return: table rows: phase, GFLOP, milliseconds (median of ``repeats``), GFLOP/s per core, calls per iteration
+    """
+    tasks = model.sampler.sample_tasks(model.meta_batch_size)
+    inner, adapted = model.adapt_to_tasks(tasks, model.fast_batch_size, model.n_inner_steps)
+    post = collect_episodes(model.collection_env, model.policy_fn(adapted), tasks, model.fast_batch_size, model.rng.generator)
+    advantages = model.compute_advantages(post)
+    policy = model.policy
+    jacobians = inner_jacobian_products(policy, inner, model.fast_lr, model.first_order)
+    fisher = fisher_product(policy, adapted, post)
+    product = meta_hessian_vector_product(jacobians, fisher, adapted, model.cg_damping)
+    surrogate = PostAdaptationSurrogate(policy, adapted, post, advantages)
+    readapt = readaptation(policy, inner, model.fast_lr)
+    theta = policy.meta_parameters()
+    vector = th.randn(sum(p.numel() for p in theta.values()), generator=th.Generator().manual_seed(0))
+    tangent = {k: v.detach().expand_as(adapted[k]).contiguous() for k, v in theta.items()}
+    candidate = repeat_over_tasks(theta, post.n_tasks)
+    phases = {
+        "surrogate gradient at the adapted parameters": (
+            lambda: PostAdaptationSurrogate(policy, adapted, post, advantages),
+            1,
+        ),
+        "meta-gradient J^T g": (lambda: flatten_params(list(jacobians.vjp(surrogate.gradient).values()), 1), 1),
+        "CG: J v (one S product)": (lambda: jacobians.jvp(tangent), model.cg_max_steps),
+        "CG: F u": (lambda: fisher(tangent), model.cg_max_steps),
+        "CG: whole H v (J v, F u, J^T w)": (lambda: product(vector), model.cg_max_steps),
+        "line search: one evaluation": (lambda: surrogate.loss_and_kl(readapt(candidate)), None),
+    }
+    threads = th.get_num_threads()
+    rows = []
+    for name, (function, calls) in phases.items():
+        with flop_counter() as counter:
+            function()
+        seconds = []
+        for _ in range(repeats):
+            start = time.perf_counter()
+            function()
+            seconds.append(time.perf_counter() - start)
+        gflop = counter.get_total_flops() / 1e9
+        rate = [gflop / s / threads for s in seconds]
+        rows.append(
+            [
+                name,
+                f"{gflop:.2f}",
+                median_range([1e3 * s for s in seconds], "{:.1f}"),
+                median_range(rate, "{:.1f}"),
+                "-" if calls is None else str(calls),
+            ]
+        )
+    return rows
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--iterations", type=int, default=10)
@@ -52,13 +119,14 @@ def main() -> None:
     th.set_num_threads(args.threads)
     model = sb3_meta.MAML("MlpPolicy", "sb3_meta/Navigation2D-v0", seed=args.seed, device="cpu")
     model.learn(total_timesteps=1, reset_num_timesteps=False)  # warm-up
-    with FlopCounterMode(display=False) as counter:
+    with flop_counter() as counter:
         model.learn(total_timesteps=1, reset_num_timesteps=False)
     gflop = counter.get_total_flops() / 1e9
     phases = measure(first_order=False, sampler="uniform", iterations=args.iterations, warmup=1, seed=args.seed)
     seconds, trpo = phases["total"], phases["trpo_step"]
     rates = [gflop / s / args.threads for s in seconds]
     hidden = int(model.policy.net_arch[0])
+    phase_rows = phase_costs(model)
     bmm = {
         (samples, cold): bmm_rates(args.threads, samples, hidden, cold) for samples in (256, 2000) for cold in (False, True)
     }
@@ -82,10 +150,12 @@ def main() -> None:
             ),
         ],
     )
+    print("\nThe outer step's phases, each alone on one iteration's data (line search: 1-2 evaluations per iteration):")
+    print_table(["phase", "GFLOP", "ms", "GFLOP/s per core", "calls per iteration"], phase_rows)
     output = args.output or pathlib.Path(__file__).parent / "results" / f"outer_step_flops_{args.threads}.json"
     output.parent.mkdir(parents=True, exist_ok=True)
     payload = {"machine": machine_line(), "command": command_line(), "gflop_per_iteration": gflop, "seconds": seconds}
-    payload.update(trpo_step_seconds=trpo, gflops_per_core=rates, hidden=hidden)
+    payload.update(trpo_step_seconds=trpo, gflops_per_core=rates, hidden=hidden, phases=phase_rows)
     payload.update({f"bmm_{samples}_{'memory' if cold else 'cache'}_gflops": v for (samples, cold), v in bmm.items()})
     output.write_text(json.dumps(payload, indent=2))
 

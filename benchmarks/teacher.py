@@ -7,7 +7,8 @@ Each scenario is a synthetic task score of known shape over the normalised task 
 in for the discriminator, so the proposals, their assignment to tasks, the rewards' averaging and the SVPG step
 are the package's own code. Metrics per update, over the proposed tasks: the distance of their mean to the best
 point, the mean distance of the proposals to it, the fraction within 0.1 of it ("inside"), the proposals' spread
-(mean per-dimension std) and, for particles, their mean pairwise distance in the box.
+(mean per-dimension std) and, for particles, their mean pairwise distance in the box. The harness is
+:mod:`sb3_meta.samplers.teacher_benchmark`; this script runs it over samplers and seeds and prints the table.
 
     python benchmarks/teacher.py [--seeds 0 1 2] [--samplers uniform adr default ...]
     python benchmarks/teacher.py --diagnose     # why the ADR defaults learn slowly: measurements and ablations
@@ -16,7 +17,6 @@ point, the mean distance of the proposals to it, the fraction within 0.1 of it (
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import pathlib
 import time
@@ -26,84 +26,11 @@ from typing import Any
 import numpy as np
 import torch as th
 from bench_utils import command_line, machine_line, print_table
-from gymnasium import spaces
 
-from sb3_meta.common.episodes import EpisodeBatch
 from sb3_meta.samplers import SVPG, MetaADR, Uniform
 from sb3_meta.samplers.base import TaskSampler
-from sb3_meta.samplers.svpg import pairwise_squared_distances, stein_terms
-
-INSIDE_RADIUS = 0.1
-MOVE_EVERY = 100
-
-
-@dataclasses.dataclass(frozen=True)
-class Scenario:
-    """
-    A task score ``sum_k height_k exp(-||x - centre_k||^2 / (2 width^2)) + noise``; the best point is the centre of
-    the highest bump. With ``moving``, one bump jumps to the next of ``centres`` every :data:`MOVE_EVERY` updates.
-    """
-
-    dim: int
-    centres: tuple[tuple[float, ...], ...]
-    heights: tuple[float, ...] = (1.0,)
-    width: float = 0.25
-    noise: float = 0.0
-    moving: bool = False
-    updates: int = 200
-
-    def active(self, update: int) -> tuple[np.ndarray, np.ndarray]:
-        """:return: ``[k, d]`` centres and ``[k]`` heights of the bumps at ``update``."""
-        if self.moving:
-            return np.array([self.centres[(update // MOVE_EVERY) % len(self.centres)]]), np.ones(1)
-        return np.array(self.centres), np.array(self.heights)
-
-    def best(self, update: int) -> np.ndarray:
-        centres, heights = self.active(update)
-        return centres[int(np.argmax(heights))]
-
-    def score(self, tasks: np.ndarray, update: int, rng: np.random.Generator) -> np.ndarray:
-        centres, heights = self.active(update)
-        squared = ((tasks[:, None, :] - centres[None]) ** 2).sum(-1)
-        clean = (heights * np.exp(-squared / (2 * self.width**2))).sum(-1)
-        return clean + self.noise * rng.standard_normal(len(tasks))
-
-
-SCENARIOS = {
-    "bump-1d": Scenario(1, ((0.8,),)),
-    "bump-2d": Scenario(2, ((0.8, 0.3),)),
-    "bump-3d": Scenario(3, ((0.8, 0.3, 0.7),)),
-    "noisy-bump-2d": Scenario(2, ((0.8, 0.3),), noise=0.2),
-    "two-bumps-2d": Scenario(2, ((0.8, 0.25), (0.2, 0.75)), heights=(1.0, 0.6), width=0.15),
-    "moving-2d": Scenario(2, ((0.8, 0.3), (0.2, 0.7), (0.7, 0.8), (0.3, 0.2)), moving=True, updates=4 * MOVE_EVERY),
-}
-
-
-class SyntheticScore:
-    """Stands in for Meta-ADR's discriminator: the reward of a task's "post-adaptation transitions" is its score."""
-
-    def __init__(self, scenario: Scenario, seed: int) -> None:
-        self.scenario = scenario
-        self.update = 0
-        self.rng = np.random.default_rng(seed)
-
-    def reward(self, transitions: tuple[th.Tensor, th.Tensor, th.Tensor]) -> float:
-        # The fake episodes carry their task as the observation of their single step.
-        return float(self.scenario.score(transitions[0][:1].double().numpy(), self.update, self.rng)[0])
-
-    def accuracy(self, pre: Any, post: Any) -> float:
-        return float("nan")
-
-    def train(self, pre: Any, post: Any, n_updates: int) -> dict[str, float]:
-        return {"loss": 0.0}
-
-
-def fake_episodes(tasks: np.ndarray) -> EpisodeBatch:
-    """:return: one one-step episode per task whose observation is the task."""
-    n, d = tasks.shape
-    observations = th.as_tensor(tasks, dtype=th.float32).reshape(n, 1, 1, d)
-    return EpisodeBatch(tasks, observations, th.zeros(n, 1, 1, 1), th.zeros(n, 1, 1), observations, th.ones(n, 1, 1))
-
+from sb3_meta.samplers.svpg import stein_terms
+from sb3_meta.samplers.teacher_benchmark import INSIDE_RADIUS, SCENARIOS, Scenario, run_teacher, summarise
 
 #: name -> (description, factory(seed) of an unbound sampler, tasks per update)
 SAMPLERS: dict[str, tuple[str, Callable[[], TaskSampler], int]] = {
@@ -123,64 +50,6 @@ SAMPLERS: dict[str, tuple[str, Callable[[], TaskSampler], int]] = {
     "3-epochs": ("default, svpg_epochs 3", lambda: MetaADR(n_particles=6, svpg_epochs=3), 30),
 }
 DEFAULT_SAMPLERS = ["uniform", "adr", "default", "default-10x2"]
-
-
-def run_teacher(sampler: TaskSampler, scenario: Scenario, seed: int, n_tasks: int) -> dict[str, np.ndarray]:
-    """
-    Feed ``scenario``'s scores to ``sampler`` for ``scenario.updates`` updates.
-
-    :return: per-update metrics (arrays of length ``updates``)
-    """
-    sampler.bind(spaces.Box(0.0, 1.0, (scenario.dim,)))
-    sampler.seed(seed)
-    score = SyntheticScore(scenario, seed + 10_000)
-    if isinstance(sampler, MetaADR):
-        sampler.discriminator = score  # type: ignore[assignment]
-    metrics: dict[str, list[float]] = {k: [] for k in ("mean_error", "distance", "inside", "spread", "particle_distance")}
-    for update in range(scenario.updates):
-        score.update = update
-        tasks = sampler.sample_tasks(n_tasks)
-        batch = fake_episodes(tasks)
-        sampler.update(tasks, batch, batch)
-        distances = np.linalg.norm(tasks - scenario.best(update), axis=1)
-        metrics["mean_error"].append(float(np.linalg.norm(tasks.mean(axis=0) - scenario.best(update))))
-        metrics["distance"].append(float(distances.mean()))
-        metrics["inside"].append(float((distances < INSIDE_RADIUS).mean()))
-        metrics["spread"].append(float(tasks.std(axis=0).mean()))
-        if isinstance(sampler, MetaADR) and sampler.svpg is not None:
-            positions = th.as_tensor(sampler.svpg.states)
-            metrics["particle_distance"].append(float(pairwise_squared_distances(positions).sqrt().mean()))
-        else:
-            metrics["particle_distance"].append(float("nan"))
-    return {k: np.array(v) for k, v in metrics.items()}
-
-
-def recovery_updates(mean_error: np.ndarray, updates: int) -> list[float]:
-    """:return: per jump of the target, the updates until the proposals' mean is first within 0.1 of it (nan: never)."""
-    out = []
-    for start in range(MOVE_EVERY, updates, MOVE_EVERY):
-        hits = np.flatnonzero(mean_error[start : start + MOVE_EVERY] < INSIDE_RADIUS)
-        out.append(float(hits[0]) if len(hits) else float("nan"))
-    return out
-
-
-def summarise(runs: list[dict[str, np.ndarray]], scenario: Scenario) -> dict[str, float]:
-    """Means over seeds of the metrics over the last 10 updates (for the moving target: before each jump)."""
-    if scenario.moving:
-        windows = [slice(end - 10, end) for end in range(MOVE_EVERY, scenario.updates + 1, MOVE_EVERY)]
-    else:
-        windows = [slice(scenario.updates - 10, scenario.updates)]
-    summary = {
-        key: float(np.nanmean([np.mean([r[key][w] for w in windows]) for r in runs]))
-        if not all(np.isnan(r[key]).all() for r in runs)
-        else float("nan")
-        for key in runs[0]
-    }
-    if scenario.moving:
-        recoveries = [x for r in runs for x in recovery_updates(r["mean_error"], scenario.updates)]
-        summary["recovered"] = float(np.mean([not np.isnan(x) for x in recoveries]))
-        summary["recovery_updates"] = float(np.nanmedian(recoveries)) if any(not np.isnan(x) for x in recoveries) else np.nan
-    return summary
 
 
 def plot(curves: dict[str, dict[str, np.ndarray]], names: list[str], path: pathlib.Path) -> None:
@@ -268,11 +137,11 @@ def diagnose(seeds: list[int]) -> None:
 
             def spy(rewards: np.ndarray, critic_step: Any = critic_step, svpg: SVPG = svpg, recorded: list = recorded) -> Any:
                 advantages, losses = critic_step(rewards)
-                assert svpg._rollout is not None
+                assert svpg.rollout is not None
                 true_change = []
-                for index, rollout in enumerate(svpg._rollout):
+                for index, rollout in enumerate(svpg.rollout):
                     before = scenario.score(rollout["states"].astype(float), 0, np.random.default_rng(0))
-                    after = rewards[sum(len(r["dones"]) for r in svpg._rollout[:index]) :][: len(rollout["dones"])]
+                    after = rewards[sum(len(r["dones"]) for r in svpg.rollout[:index]) :][: len(rollout["dones"])]
                     true_change.append(after - before)
                 recorded.append((th.cat(advantages).numpy(), np.concatenate(true_change)))
                 return advantages, losses
@@ -283,7 +152,7 @@ def diagnose(seeds: list[int]) -> None:
             cosines, mean_norms = [], []
             for update in range(scenario.updates):
                 proposals = svpg.propose()
-                rollout = svpg._rollout
+                rollout = svpg.rollout
                 assert rollout is not None
                 if svpg.action_type == "continuous":
                     for index, particle in enumerate(rollout):
@@ -361,11 +230,11 @@ def _repulsion_share(svpg: SVPG, scenario: Scenario, update: int) -> float:
     snapshot = (svpg.rng.bit_generator.state, svpg.states.copy(), svpg.episode_steps.copy(), svpg.state_rewards.copy())
     proposals = svpg.propose()
     rewards = scenario.score(proposals, update, np.random.default_rng(0))
-    assert svpg._rollout is not None
+    assert svpg.rollout is not None
     advantages = [th.as_tensor(rewards[i * svpg.rollout_length : (i + 1) * svpg.rollout_length]) for i in range(6)]
     advantages = [a - th.cat(advantages).mean() for a in advantages]
     gradients = []
-    for index, rollout in enumerate(svpg._rollout):
+    for index, rollout in enumerate(svpg.rollout):
         actor = svpg.actor(index)
         log_probs = actor.distribution(th.as_tensor(rollout["states"])).log_prob(th.as_tensor(rollout["actions"])).sum(-1)
         grads = th.autograd.grad((log_probs * advantages[index]).sum(), list(actor.parameters()))

@@ -17,7 +17,7 @@ model.learn(total_timesteps=10_000_000, callback=StopTrainingOnMaxIterations(100
 model.save("runs/meta_adr_example/model.zip")
 plot_curriculum(model, path="runs/meta_adr_example/curriculum.png")
 
-results = evaluate_adaptation(model, env, task_grid(-2.0, 2.0, 0.5), n_episodes=20, num_steps=1, seed=0)
+results = evaluate_adaptation(model, env, task_grid(-2.0, 2.0, 0.5), n_episodes=20, n_steps=1, seed=0)
 results.save("runs/meta_adr_example/grid.csv")
 for key, value in results.summary().items():
     print(f"{key:24s} {value:8.2f}")

@@ -14,7 +14,7 @@ model = MAML("MlpPolicy", env, sampler=Uniform(), seed=0, verbose=1)
 model.learn(total_timesteps=10_000_000, callback=StopTrainingOnMaxIterations(100), progress_bar=True)
 model.save("runs/example/model.zip")
 
-results = evaluate_adaptation(model, env, task_grid(-2.0, 2.0, 0.5), n_episodes=20, num_steps=1, seed=0)
+results = evaluate_adaptation(model, env, task_grid(-2.0, 2.0, 0.5), n_episodes=20, n_steps=1, seed=0)
 results.save("runs/example/grid.csv")
 for key, value in results.summary().items():
     print(f"{key:24s} {value:8.2f}")

@@ -8,6 +8,7 @@ import pathlib
 import shlex
 import sys
 import time
+import warnings
 from collections.abc import Sequence
 from typing import Any, NoReturn
 
@@ -33,6 +34,7 @@ from sb3_meta.experiments.config import ConfigError, RunConfig, load_run_config
 from sb3_meta.experiments.runner import train_run
 from sb3_meta.experiments.sweep_cli import add_sweep_command, run_sweep_command
 from sb3_meta.presets import find_preset, sampler_factories
+from sb3_meta.utils.deprecation import warn_renamed
 
 DEFAULT_ENV = "sb3_meta/Navigation2D-v0"
 #: task envs that need no extra
@@ -79,6 +81,24 @@ class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
         return super()._get_help_string(action)
 
 
+class _RenamedFlag(argparse.Action):
+    """
+    The old spelling of a renamed option, hidden from ``--help``: it sets the new option's value, with a warning.
+
+    :param new_flag: the option's new spelling
+    """
+
+    def __init__(self, option_strings: list[str], dest: str, new_flag: str, **kwargs: Any) -> None:
+        super().__init__(option_strings, dest, help=argparse.SUPPRESS, **kwargs)
+        self.new_flag = new_flag
+
+    def __call__(
+        self, parser: argparse.ArgumentParser, namespace: argparse.Namespace, values: Any, option_string: str | None = None
+    ) -> None:
+        warn_renamed(option_string or self.option_strings[0], self.new_flag, f"{parser.prog} option")
+        setattr(namespace, self.dest, values)
+
+
 class _Parser(argparse.ArgumentParser):
     """An argument parser whose mistakes take one line and point to ``--help`` (not argparse's whole usage block)."""
 
@@ -109,11 +129,14 @@ def build_parser() -> argparse.ArgumentParser:
         ("--meta-batch-size", int, "tasks per iteration"),
         ("--fast-batch-size", int, "episodes per task and phase"),
         ("--fast-lr", float, "inner-loop learning rate"),
-        ("--num-inner-steps", int, "inner steps"),
+        ("--n-inner-steps", int, "inner steps"),
         ("--target-kl", float, "TRPO max KL"),
         ("--workers", int, "cores sampling uses: C threads for the MuJoCo families, worker processes for other envs"),
     ):
         train.add_argument(flag, type=kind, default=None, help=f"{text} (default: the env family's preset)")
+    train.add_argument(
+        "--num-inner-steps", dest="n_inner_steps", type=int, default=None, action=_RenamedFlag, new_flag="--n-inner-steps"
+    )
     train.add_argument("--first-order", action="store_true", default=None, help="first-order MAML")
     train.add_argument("--checkpoint-freq", type=int, default=None, help="meta-iterations between checkpoints (10)")
     train.add_argument(
@@ -186,7 +209,7 @@ _MAML_FLAGS = {
     "meta_batch_size": "meta_batch_size",
     "fast_batch_size": "fast_batch_size",
     "fast_lr": "fast_lr",
-    "num_inner_steps": "num_inner_steps",
+    "n_inner_steps": "n_inner_steps",
     "target_kl": "target_kl",
     "first_order": "first_order",
     "workers": "n_workers",
@@ -268,7 +291,7 @@ def evaluate(args: argparse.Namespace) -> pathlib.Path:
     model = sb3_meta.MAML.load(model_path, env=env, device="cpu")
     low, high, step = args.grid
     tasks = task_grid(low, high, step, dim=int(np.prod(get_task_env(env).task_space.shape)))
-    results = evaluate_adaptation(model, env, tasks, n_episodes=args.episodes, num_steps=args.steps, seed=args.seed)
+    results = evaluate_adaptation(model, env, tasks, n_episodes=args.episodes, n_steps=args.steps, seed=args.seed)
     stem = args.output or model_path.parent / "evaluation"
     written = [pathlib.Path(f"{stem}.csv"), pathlib.Path(f"{stem}.json")]
     for path in written:
@@ -359,7 +382,7 @@ def video(args: argparse.Namespace) -> pathlib.Path:
         args.task,
         args.output,
         n_post_episodes=args.post_episodes,
-        num_steps=args.steps,
+        n_steps=args.steps,
         seed=args.seed,
         size=tuple(args.size),
         fps=args.fps,
@@ -395,7 +418,14 @@ def _resume_command(argv: list[str], run_dir: pathlib.Path) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
+    with warnings.catch_warnings():
+        if not sys.warnoptions:
+            # Python shows a DeprecationWarning only from __main__: show a renamed option's or config key's.
+            warnings.filterwarnings("default", message="sb3-meta renamed", category=DeprecationWarning)
+        return _main(list(sys.argv[1:] if argv is None else argv))
+
+
+def _main(argv: list[str]) -> int:
     # argparse reads "--grid -2:2:0.5" as two options; glue the value to its flag.
     for index, token in enumerate(argv[:-1]):
         if token == "--grid":

@@ -56,7 +56,7 @@ REFERENCE_MAML_KWARGS: dict[str, Any] = {
     "meta_batch_size": 40,
     "fast_batch_size": 20,
     "fast_lr": 0.1,
-    "num_inner_steps": 1,
+    "n_inner_steps": 1,
     "first_order": False,
     "gamma": 0.99,
     "gae_lambda": 1.0,

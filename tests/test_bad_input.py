@@ -26,7 +26,7 @@ class DiscreteTaskEnv(TaskEnv):
         ({"fast_lr": 0.0}, "fast_lr"),
         ({"fast_lr": -1.0}, "fast_lr"),
         ({"target_kl": 0.0}, "target_kl"),
-        ({"num_inner_steps": -1}, "num_inner_steps"),
+        ({"n_inner_steps": -1}, "n_inner_steps"),
         ({"gamma": 1.5}, "gamma"),
         ({"line_search_shrinking_factor": 1.0}, "line_search_shrinking_factor"),
         ({"sampler": "uniform"}, "TaskSampler"),

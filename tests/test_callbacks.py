@@ -52,7 +52,7 @@ def test_stop_after_iterations_and_checkpoint(tmp_path):
     model = MAML("MlpPolicy", small_env(), meta_batch_size=2, fast_batch_size=2, seed=0)
     stopper = StopTrainingOnMaxIterations(3)
     model.learn(10**9, callback=[stopper, CheckpointCallback(save_freq=50, save_path=str(tmp_path))])
-    assert model.num_iterations == 3
+    assert model.n_iterations == 3
     assert any(p.suffix == ".zip" for p in tmp_path.iterdir())
 
 

@@ -34,7 +34,7 @@ def _zero_policy(model):
 def test_results_of_a_hand_made_policy(model):
     _zero_policy(model)
     goals = np.array([[0.3, 0.4], [-1.0, 0.0], [0.0, 0.0]])
-    results = evaluate_adaptation(model, small_env(horizon=10), goals, n_episodes=3, num_steps=0, seed=0)
+    results = evaluate_adaptation(model, small_env(horizon=10), goals, n_episodes=3, n_steps=0, seed=0)
     # Standing still at the origin for 10 steps earns -10 * distance; the origin goal ends at once.
     np.testing.assert_allclose(results.pre_mean, [-5.0, -10.0, 0.0], atol=1e-4)
     np.testing.assert_allclose(results.post_mean, results.pre_mean, atol=1e-4)
@@ -75,7 +75,7 @@ def test_results_of_a_policy_that_always_moves_toward_plus_x(model):
                 param.fill_(-20.0)
         model.policy.mean_net[-1].bias.copy_(th.tensor([5.0, 0.0]))  # clipped to a step of (+0.1, 0)
     goals = np.array([[0.5, 0.0], [0.0, 0.3], [-0.2, 0.0]])
-    results = evaluate_adaptation(model, small_env(horizon=10), goals, n_episodes=2, num_steps=0, seed=0)
+    results = evaluate_adaptation(model, small_env(horizon=10), goals, n_episodes=2, n_steps=0, seed=0)
     steps = 0.1 * np.arange(1, 11)
     expected = [
         -np.abs(steps[:5] - 0.5).sum(),  # reaches (0.5, 0) at step 5 and stops there

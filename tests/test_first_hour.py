@@ -87,6 +87,7 @@ def test_ctrl_c_prints_the_command_that_continues_the_run_to_the_same_end(tmp_pa
     assert main([*args, "--run-dir", str(tmp_path / "whole")]) == 0
     capsys.readouterr()
     calls = {"n": 0}
+    # internals are the point: Ctrl-C inside the third meta-iteration, where no public hook reaches
     real = MAML._meta_iteration
 
     def interrupted_third(self, callback):

@@ -40,13 +40,35 @@ def test_a_small_run_improves():
 
 
 @pytest.mark.parametrize(
-    "kwargs", [{"first_order": True}, {"num_inner_steps": 2}, {"gae_lambda": 0.95, "normalize_advantage": False}]
+    "kwargs", [{"first_order": True}, {"n_inner_steps": 2}, {"gae_lambda": 0.95, "normalize_advantage": False}]
 )
 def test_variants_train(kwargs):
     model = MAML("MlpPolicy", small_env(), seed=0, device="cpu", **SMALL, **kwargs)
     before = {k: v.clone() for k, v in model.policy.state_dict().items()}
     model.learn(1)
     assert any(not th.equal(before[k], v) for k, v in model.policy.state_dict().items())
+
+
+def test_two_inner_steps_are_two_steps_each_from_the_last_ones_parameters(model):
+    inner_steps, adapted = model.adapt_to_tasks(model.sampler.sample_tasks(3), 2, 2)
+    assert len(inner_steps) == 2
+    first, second = inner_steps
+    for name, value in model.policy.meta_parameters().items():
+        assert all(th.equal(task_value, value.detach()) for task_value in first.params[name]), name
+
+    def step_from(step):
+        params = {k: v.clone().requires_grad_(True) for k, v in step.params.items()}
+        return model.inner_update(params, step.batch, step.advantages, create_graph=False)
+
+    one_step = step_from(first)
+    # The second step starts where the first ended, on episodes of the once-adapted policy, and moves on from there.
+    for name in first.params:
+        th.testing.assert_close(second.params[name], one_step[name].detach(), rtol=0, atol=0, msg=name)
+    assert not th.equal(first.batch.actions, second.batch.actions)
+    two_steps = step_from(second)
+    for name in adapted:
+        th.testing.assert_close(adapted[name], two_steps[name].detach(), rtol=0, atol=0, msg=name)
+    assert any(not th.equal(adapted[name], one_step[name]) for name in adapted)
 
 
 def test_determinism_with_a_seed():
@@ -80,9 +102,11 @@ def test_adapt_returns_a_policy_for_evaluate_policy(model):
     assert not th.equal(adapted.log_std, model.policy.log_std)
     env = small_env()
     env.set_task(task)
-    mean_reward, _ = evaluate_policy(adapted, env, n_eval_episodes=2)
-    assert np.isfinite(mean_reward)
-    same = model.adapt(task, num_steps=0)
+    mean_reward, std_reward = evaluate_policy(adapted, env, n_eval_episodes=2)
+    meta_reward, _ = evaluate_policy(model.policy, env, n_eval_episodes=2)
+    # Deterministic actions from the origin: two equal episodes, of the adapted parameters and not the meta-policy's.
+    assert std_reward == 0.0 and mean_reward < 0.0 and mean_reward != meta_reward
+    same = model.adapt(task, n_steps=0)
     for a, b in zip(same.parameters(), model.policy.parameters()):
         assert th.equal(a, b)
 
@@ -101,13 +125,13 @@ def test_env_forms_and_sampler_wiring():
 
 def test_zero_inner_steps_is_joint_training_with_the_trpo_step(env):
     # The "pretrained" baseline: one policy, the TRPO step on episodes of the meta-policy itself, one batch per iteration.
-    model = MAML("MlpPolicy", env, seed=0, device="cpu", num_inner_steps=0, **SMALL)
+    model = MAML("MlpPolicy", env, seed=0, device="cpu", n_inner_steps=0, **SMALL)
     assert model.max_timesteps_per_iteration == SMALL["meta_batch_size"] * SMALL["fast_batch_size"] * 10
     capture = CaptureLogger()
     model.set_logger(capture)
     before = {k: v.clone() for k, v in model.policy.state_dict().items()}
     model.learn(2 * model.max_timesteps_per_iteration)
-    assert model.num_iterations == 2
+    assert model.n_iterations == 2
     assert 0 < model.num_timesteps <= 2 * model.max_timesteps_per_iteration
     for logged in capture.dumped:
         assert logged["rollout/pre_adaptation_return"] == logged["rollout/post_adaptation_return"]
@@ -116,5 +140,5 @@ def test_zero_inner_steps_is_joint_training_with_the_trpo_step(env):
     adapted = model.adapt([0.1, 0.2])  # no inner step: the meta-policy itself
     for name, value in model.policy.state_dict().items():
         assert th.equal(adapted.state_dict()[name], value), name
-    with pytest.raises(ValueError, match="num_inner_steps must be an integer >= 0"):
-        MAML("MlpPolicy", env, num_inner_steps=-1)
+    with pytest.raises(ValueError, match="n_inner_steps must be an integer >= 0"):
+        MAML("MlpPolicy", env, n_inner_steps=-1)

@@ -149,7 +149,7 @@ def test_line_search_rejects_worse_nonfinite_or_too_far_steps(bad):
 
 
 def test_inner_update_matches_a_hand_written_sgd_step(model):
-    result = model.adapt_to_tasks(model.sampler.sample_tasks(3), n_episodes=4, num_steps=1)
+    result = model.adapt_to_tasks(model.sampler.sample_tasks(3), n_episodes=4, n_steps=1)
     (step,) = result[0]
     batch, advantages, adapted = step.batch, step.advantages, result[1]
     for task in range(3):
@@ -167,7 +167,7 @@ def _double_problem(model):
     """A small float64 MAML problem: inner steps, adapted parameters and post-adaptation episodes."""
     model.policy.double()
     tasks = model.sampler.sample_tasks(2)
-    inner_data, adapted = model.adapt_to_tasks(tasks, 3, model.num_inner_steps)
+    inner_data, adapted = model.adapt_to_tasks(tasks, 3, model.n_inner_steps)
     post = collect_episodes(model.collection_env, model.policy_fn(adapted), tasks, 3, model.rng.generator)
 
     def to_double(batch):
@@ -204,10 +204,10 @@ def _use_curvature(model, kind):
 
 
 @pytest.mark.parametrize("kind", CURVATURE)
-@pytest.mark.parametrize("num_inner_steps", [1, 2])
-def test_hessian_vector_product_matches_third_order_reference_and_finite_differences(model, kind, num_inner_steps):
+@pytest.mark.parametrize("n_inner_steps", [1, 2])
+def test_hessian_vector_product_matches_third_order_reference_and_finite_differences(model, kind, n_inner_steps):
     _use_curvature(model, kind)
-    model.num_inner_steps = num_inner_steps
+    model.n_inner_steps = n_inner_steps
     model.cg_damping = 0.0
     inner_data, adapted, post = _double_problem(model)
     theta = {k: v.detach().clone().requires_grad_(True) for k, v in model.policy.meta_parameters().items()}
@@ -238,10 +238,10 @@ def test_hessian_vector_product_matches_third_order_reference_and_finite_differe
 
 
 @pytest.mark.parametrize("kind", CURVATURE)
-@pytest.mark.parametrize("num_inner_steps", [1, 2])
-def test_meta_gradient_chain_rule_matches_autograd_through_the_inner_steps(model, kind, num_inner_steps):
+@pytest.mark.parametrize("n_inner_steps", [1, 2])
+def test_meta_gradient_chain_rule_matches_autograd_through_the_inner_steps(model, kind, n_inner_steps):
     _use_curvature(model, kind)
-    model.num_inner_steps = num_inner_steps
+    model.n_inner_steps = n_inner_steps
     inner_data, adapted, post = _double_problem(model)
     theta_tasks = repeat_over_tasks(model.policy.meta_parameters(), post.n_tasks)
     graph = replay_inner_steps(model.policy, theta_tasks, inner_data, model.fast_lr, create_graph=True)

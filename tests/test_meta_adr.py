@@ -103,13 +103,14 @@ def test_discrete_task_mdp_steps_each_dimension_up_or_down_and_clips():
     proposals = svpg.propose()
     np.testing.assert_allclose(proposals[:2], [[0.55, 0.45], [0.6, 0.4]])
     np.testing.assert_allclose(proposals[2:], [[1.0, 0.0], [1.0, 0.0]])  # clipped; the second step is stuck: reset
-    assert svpg.episode_steps[1] == 0 and svpg._rollout[1]["dones"].tolist() == [False, True]
+    assert svpg.episode_steps[1] == 0 and svpg.rollout[1]["dones"].tolist() == [False, True]
 
 
 def test_previous_reward_baseline_credits_each_step_with_its_change_of_reward():
     svpg = SVPG(2, 1, rollout_length=3, normalize_advantage=False, seed=0)
     svpg.states[:] = 0.5  # no bound within reach: no reset
     svpg.propose()
+    # internals are the point: update() consumes the advantages of the critic step without returning them
     advantages, _ = svpg._critic_step(np.array([1.0, 3.0, 2.0, 5.0, 5.0, 4.0], dtype=np.float32))
     # First states have no reward yet (advantage 0); then r_t - r_{t-1}.
     th.testing.assert_close(advantages[0], th.tensor([0.0, 2.0, -1.0]))
@@ -195,7 +196,7 @@ def test_maml_with_meta_adr_trains_logs_and_resumes_identically():
         "curriculum/task_mean_1",
     ):
         assert key in capture.dumped[-1], key
-    assert len(model.sampler.history) == model.num_iterations and model.sampler.history[0].shape == (4, 2)
+    assert len(model.sampler.history) == model.n_iterations and model.sampler.history[0].shape == (4, 2)
 
     buffer = io.BytesIO()
     model.save(buffer)
@@ -218,7 +219,7 @@ def test_history_holds_only_completed_iterations():
     model = MAML("MlpPolicy", small_env(), sampler=sampler, meta_batch_size=4, fast_batch_size=2)
     model.learn(10**6, callback=StopTrainingOnMaxIterations(2))
     # The third iteration sampled tasks before the callback cancelled it: they were never trained on.
-    assert model.num_iterations == 2 and len(model.sampler.history) == 2
+    assert model.n_iterations == 2 and len(model.sampler.history) == 2
 
 
 def test_meta_adr_wrapper_as_env_and_warmup():

@@ -4,7 +4,6 @@ process is started (a script on stdin trains), Ctrl-C stops sampling at once, ba
 import os
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -20,8 +19,7 @@ from sb3_meta.envs import SubprocTaskVecEnv
 pytest.importorskip("mujoco")
 
 from sb3_meta.envs.mujoco.batch_vec_env import MujocoBatchTaskVecEnv  # noqa: E402 (needs mujoco)
-
-ROOT = Path(__file__).resolve().parents[1]
+from tests.vec_env_helpers import python_process  # noqa: E402
 
 
 def _children(pid: int) -> set[int]:
@@ -39,7 +37,7 @@ def _ant_parameters(**maml_kwargs) -> dict[str, th.Tensor]:
     env = gym.make("sb3_meta/AntVelocity-v0", max_episode_steps=8, healthy_z_range=(0.45, 1.0))
     model = MAML("MlpPolicy", env, meta_batch_size=3, fast_batch_size=2, seed=0, device="cpu", **maml_kwargs)
     model.learn(10**6, callback=StopTrainingOnMaxIterations(2))
-    assert model.num_iterations == 2
+    assert model.n_iterations == 2
     return {k: v.detach().clone() for k, v in model.policy.state_dict().items()}
 
 
@@ -83,22 +81,12 @@ class Ready(BaseCallback):
 
 model = MAML("MlpPolicy", "sb3_meta/AntVelocity-v0", n_workers=2, meta_batch_size=2, fast_batch_size=2, seed=0)
 model.learn(10**6, callback=[Ready(), StopTrainingOnMaxIterations(1)])
-print("TRAINED", model.num_iterations, len(multiprocessing.active_children()), flush=True)
+print("TRAINED", model.n_iterations, len(multiprocessing.active_children()), flush=True)
 """
 
 
 def test_a_script_read_from_stdin_trains_and_starts_no_process():
-    env = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1"}
-    process = subprocess.Popen(
-        [sys.executable, "-"],
-        cwd=ROOT,
-        env=env,
-        stdin=subprocess.PIPE,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    try:
+    with python_process("-", stdin=subprocess.PIPE) as process:
         process.stdin.write(_STDIN_SCRIPT)
         process.stdin.close()  # python - runs the script once its input ends
         assert process.stdout.readline().strip() == "SAMPLING", process.stderr.read()
@@ -106,10 +94,6 @@ def test_a_script_read_from_stdin_trains_and_starts_no_process():
         stdout = process.stdout.read()
         process.wait(timeout=120)
         stderr = process.stderr.read()
-    finally:
-        if process.poll() is None:
-            process.kill()
-            process.wait()
     assert process.returncode == 0, stderr
     assert stdout.split() == ["TRAINED", "1", "0"]
 
@@ -140,19 +124,11 @@ except KeyboardInterrupt:
 def test_ctrl_c_stops_engine_sampling_within_a_second(tmp_path):
     script = tmp_path / "sample_forever.py"
     script.write_text(_CTRL_C_SCRIPT)
-    env = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1"}
-    process = subprocess.Popen(
-        [sys.executable, str(script)], cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
-    )
-    try:
+    with python_process(str(script)) as process:
         assert process.stdout.readline().strip() == "READY", process.stderr.read()
         sent = time.time()
         process.send_signal(signal.SIGINT)
         stdout, stderr = process.communicate(timeout=30)
-    finally:
-        if process.poll() is None:
-            process.kill()
-            process.communicate()
     words = stdout.split()
     assert words[0] == "STOPPED", stderr
     assert float(words[1]) - sent < 1.0

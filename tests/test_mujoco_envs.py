@@ -144,13 +144,13 @@ def test_maze_reward_goal_and_observation(env_id):
     np.testing.assert_array_equal(info["goal"], TASKS[env_id])  # a free position is the goal itself
     np.testing.assert_allclose(obs[:2], env.start_position)
     _, reward, terminated, _, info = env.step(env.action_space.sample())
-    position = env._maze.data.qpos[:2]
+    position = env.maze_env.data.qpos[:2]  # the simulator's position, not the observation the reward is computed from
     assert reward == pytest.approx(np.exp(-np.linalg.norm(position - np.array(TASKS[env_id]))))
     assert info["reward_goal"] == reward and not terminated
     distance_env = make(env_id, reward_type="distance")
     distance_env.reset(seed=4, options={"task": TASKS[env_id]})
     _, reward, _, _, _ = distance_env.step(np.zeros(distance_env.action_space.shape))
-    assert reward == pytest.approx(-np.linalg.norm(distance_env._maze.data.qpos[:2] - np.array(TASKS[env_id])))
+    assert reward == pytest.approx(-np.linalg.norm(distance_env.maze_env.data.qpos[:2] - np.array(TASKS[env_id])))
 
 
 def test_goal_in_a_wall_moves_to_the_nearest_free_point():
@@ -161,7 +161,8 @@ def test_goal_in_a_wall_moves_to_the_nearest_free_point():
     np.testing.assert_allclose(env.get_task(), [-1.0, 0.2])
     np.testing.assert_allclose(env.project_goal([9.0, 0.0]), [1.5, 0.0])
     np.testing.assert_allclose(env.project_goal([0.7, 0.1]), [0.7, 0.1])
-    np.testing.assert_allclose(env._maze.model.site_pos[env._maze.target_site_id][:2], [-1.0, 0.5])
+    maze = env.maze_env
+    np.testing.assert_allclose(maze.model.site_pos[maze.target_site_id][:2], [-1.0, 0.5])  # the goal marker
 
 
 BATCHED = {
@@ -383,7 +384,7 @@ def test_small_maml_run_and_evaluation(env_id):
     sampler = Choice([[-1.0], [1.0]]) if "Direction-v0" in env_id and "Humanoid" not in env_id else None
     model = MAML("MlpPolicy", env, sampler=sampler, seed=0, device="cpu", policy_kwargs={"net_arch": [8]}, **TINY)
     model.learn(2 * 2 * 2 * 2 * 5)
-    assert model.num_iterations == 2
+    assert model.n_iterations == 2
     dim = env.unwrapped.task_space.shape[0]
     box = env.unwrapped.task_space
     tasks = task_grid(box.low, box.high, (box.high - box.low) / 2, dim=dim)

@@ -5,8 +5,6 @@ from __future__ import annotations
 import multiprocessing as mp
 import os
 import signal
-import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
@@ -19,10 +17,9 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_meta import MAML
 from sb3_meta.envs import SequentialTaskVecEnv, SubprocTaskVecEnv, WorkerError, make_task_vec_env
-from sb3_meta.envs.vec_task_env import PARALLEL_MIN_STEP_S
-from tests.vec_env_helpers import RAISE_AT, PointTaskEnv
+from sb3_meta.envs.vec_env_choice import PARALLEL_MIN_STEP_S
+from tests.vec_env_helpers import RAISE_AT, PointTaskEnv, python_process
 
-ROOT = Path(__file__).resolve().parents[1]
 HORIZON = 10
 
 
@@ -99,6 +96,7 @@ def test_close_after_a_receive_cut_short_ends_and_leaves_no_process():
     # middle as a length header and wait forever.
     vec_env = SubprocTaskVecEnv(PointTaskEnv(max_episode_steps=HORIZON), HORIZON, n_workers=2)
     vec_env.reset(np.array([[0.5], [-0.5]]), seed=0)
+    # internals are the point: a request sent to one worker and its answer half read, as Ctrl-C leaves them
     worker = vec_env._active[0]
     vec_env._send(worker, "step", np.zeros((1, 1)))
     assert worker.conn.poll(10)
@@ -169,7 +167,7 @@ def _learn(n_workers: int) -> tuple[dict[str, th.Tensor], list[int]]:
             return True
 
     model.learn(2 * 3 * 2 * HORIZON * 2, callback=RecordPids())
-    assert model.num_iterations == 2
+    assert model.n_iterations == 2
     return {k: v.detach().clone() for k, v in model.policy.state_dict().items()}, pids
 
 
@@ -207,20 +205,12 @@ if __name__ == "__main__":
 def test_ctrl_c_during_learn_leaves_no_process(tmp_path):
     script = tmp_path / "learn_forever.py"
     script.write_text(_CTRL_C_SCRIPT)
-    env = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1"}
-    process = subprocess.Popen(
-        [sys.executable, str(script)], cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
-    )
-    try:
+    with python_process(str(script)) as process:
         assert process.stdout.readline().strip() == "READY", process.stderr.read()
         children = _descendants(process.pid)
         assert len(children) >= 2  # the two workers (and the fork server they come from)
         process.send_signal(signal.SIGINT)
         _, stderr = process.communicate(timeout=20)
-    finally:
-        if process.poll() is None:
-            process.kill()
-            process.communicate()
     assert "KeyboardInterrupt" in stderr
     assert all(_wait_until(lambda p=p: _gone(p)) for p in children), children
 

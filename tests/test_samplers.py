@@ -40,7 +40,7 @@ def test_unbound_sampler_and_bad_counts():
 def test_a_new_sampler_only_adds_a_class():
     class Fixed(TaskSampler):
         def sample_tasks(self, n):
-            self._check_ready()
+            self._check_ready()  # a subclass's hook, as the built-in samplers use it: fails if unbound, seeds the RNG
             return np.tile(self.task_space.high, (n, 1))
 
     from stable_baselines3.common.callbacks import BaseCallback
@@ -55,5 +55,5 @@ def test_a_new_sampler_only_adds_a_class():
     recorder = TaskRecorder()
     model = MAML("MlpPolicy", Navigation2DEnv(max_episode_steps=5), sampler=Fixed(), meta_batch_size=2, fast_batch_size=2)
     model.learn(10, callback=recorder)
-    assert model.num_iterations == 1
+    assert model.n_iterations == 1
     np.testing.assert_array_equal(recorder.tasks, np.full((4, 2), 0.5))  # the sub-envs ran the sampler's tasks

@@ -42,7 +42,8 @@ def test_load_without_env_predicts_and_set_env_resumes(tmp_path):
     model.save(tmp_path / "m")
     assert (tmp_path / "m.zip").exists()
     loaded = MAML.load(tmp_path / "m")
-    assert loaded.predict(np.zeros(2, dtype=np.float32))[0].shape == (2,)
+    obs = np.array([0.1, -0.2], dtype=np.float32)
+    np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
     with pytest.raises(ValueError, match="no env"):
         loaded.learn(100)
     loaded.set_env(small_env())
@@ -121,11 +122,11 @@ def test_sb3_checkpoint_callback_saves_exact_resume_points_in_the_middle_of_an_i
     resumed_any = False
     for file in files:
         loaded = MAML.load(file, env=small_env(), device="cpu")
-        if not 0 < loaded.num_iterations < 4:
+        if not 0 < loaded.n_iterations < 4:
             continue
         assert loaded.num_timesteps < int(file.stem.split("_")[1])  # the iteration's start, not the save's step
-        loaded.learn(10**6, callback=StopTrainingOnMaxIterations(4 - loaded.num_iterations), reset_num_timesteps=False)
-        assert loaded.num_iterations == 4 and loaded.num_timesteps == plain.num_timesteps
+        loaded.learn(10**6, callback=StopTrainingOnMaxIterations(4 - loaded.n_iterations), reset_num_timesteps=False)
+        assert loaded.n_iterations == 4 and loaded.num_timesteps == plain.num_timesteps
         for name, value in loaded.policy.state_dict().items():
             assert th.equal(value, expected[name]), (file.name, name)
         if sampler == "meta-adr":

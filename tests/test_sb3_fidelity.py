@@ -68,17 +68,17 @@ def test_stop_save_load_continue_equals_uninterrupted(tmp_path, sampler_cls):
     stopped = make()
     checkpoints = MetaCheckpointCallback(save_freq=1, save_path=tmp_path / "ckpt", keep_last=2)
     stopped.learn(10**6, callback=[StopTrainingOnMaxIterations(2), checkpoints])
-    assert stopped.num_iterations == 2
+    assert stopped.n_iterations == 2
     stopped.save(tmp_path / "stopped.zip")
     for path in (tmp_path / "stopped.zip", list_checkpoints(tmp_path / "ckpt")[-1]):
         resumed = MAML.load(path, env=small_env())
         resumed.learn(10**6, callback=StopTrainingOnMaxIterations(2), reset_num_timesteps=False)
-        assert resumed.num_iterations == 4
+        assert resumed.n_iterations == 4
         assert th.equal(_params(resumed), _params(straight)), path.name
         assert len(resumed.sampler_history) == len(straight.sampler_history)
     # A checkpoint taken mid-run (after iteration 1) resumes exactly too.
     mid = MAML.load(list_checkpoints(tmp_path / "ckpt")[0], env=small_env())
-    assert mid.num_iterations == 1
+    assert mid.n_iterations == 1
     mid.learn(10**6, callback=StopTrainingOnMaxIterations(3), reset_num_timesteps=False)
     assert th.equal(_params(mid), _params(straight))
 
@@ -89,7 +89,7 @@ def test_a_cancelled_iteration_leaves_no_trace_in_the_rngs_or_the_sampler():
     rng_state = model.rng.generator.get_state().clone()
     svpg_states = model.sampler.svpg.states.copy()
     model.learn(10**6, callback=lambda _locals, _globals: False, reset_num_timesteps=False)
-    assert model.num_iterations == 1 and len(model.sampler_history) == 1
+    assert model.n_iterations == 1 and len(model.sampler_history) == 1
     assert th.equal(model.rng.generator.get_state(), rng_state)
     np.testing.assert_array_equal(model.sampler.svpg.states, svpg_states)
 
@@ -98,14 +98,14 @@ def test_checkpoints_keep_the_last_n_at_iteration_boundaries(tmp_path):
     model = MAML("MlpPolicy", small_env(horizon=3), meta_batch_size=2, fast_batch_size=2, seed=0)
     model.learn(10**6, callback=[StopTrainingOnMaxIterations(5), MetaCheckpointCallback(2, tmp_path, keep_last=1)])
     assert [p.name for p in list_checkpoints(tmp_path)] == ["maml_4_iterations.zip"]
-    assert MAML.load(tmp_path / "maml_4_iterations.zip").num_iterations == 4
+    assert MAML.load(tmp_path / "maml_4_iterations.zip").n_iterations == 4
     assert not list(tmp_path.glob("*.tmp*"))
     with pytest.raises(ValueError, match="save_freq"):
         MetaCheckpointCallback(0, tmp_path)
 
 
 class BarSpy(MetaProgressBarCallback):
-    def _on_training_end(self):
+    def _on_training_end(self):  # SB3's callback hook, extended as SB3's own callbacks do
         super()._on_training_end()
         self.final = (self.pbar.n, self.pbar.total, self.pbar.desc)
 
@@ -118,7 +118,7 @@ def test_progress_bar_ends_at_100_percent_and_shows_the_iteration(total_timestep
     model.learn(total_timesteps, callback=[StopTrainingOnMaxIterations(3), bar])
     n, total, desc = bar.final
     assert n == total == total_timesteps
-    assert f"iteration {model.num_iterations}" in desc and "post-adaptation" in desc
+    assert f"iteration {model.n_iterations}" in desc and "post-adaptation" in desc
 
 
 def test_iteration_printer_prints_one_line_every_k_iterations(capsys):

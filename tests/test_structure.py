@@ -1,4 +1,4 @@
-"""Layering: every module imports only from its own layer or lower ones, and the experiments modules form no circle."""
+"""Layering: every module imports only from its own layer or lower ones, and the package's import graph has no circle."""
 
 import ast
 import pathlib
@@ -60,18 +60,40 @@ def test_every_module_imports_only_its_layer_or_lower():
     assert not offenders
 
 
-def test_the_experiments_modules_import_one_another_without_a_circle():
-    folder = PACKAGE / "experiments"
-    modules = {_module_name(path) for path in folder.glob("*.py")} - {"sb3_meta.experiments"}
-    imports = {_module_name(path): imported_modules(path) & modules for path in folder.glob("*.py")}
+def test_the_package_import_graph_has_no_circle():
+    """Built from the source, function-level imports included: no module imports itself through others (an
+    import inside a function to dodge a circle would show here). The optional heavy dependencies that modules
+    import lazily (ray, mujoco, yaml) are outside the package and not part of the graph."""
+    paths = {_module_name(path): path for path in PACKAGE.rglob("*.py")}
+    imports = {name: {m for m in imported_modules(path) if m in paths and m != name} for name, path in paths.items()}
+    # Importing a package runs its __init__, which imports the modules it re-exports: an edge into a package
+    # stands for edges into all of those (a module's own package's __init__ is not run by importing the module).
+    packages = {name for name, path in paths.items() if path.name == "__init__.py"}
+
+    def targets(module: str) -> set[str]:
+        found: set[str] = set()
+        for imported in imports[module]:
+            if imported in packages and not module.startswith(f"{imported}."):
+                found |= {m for m in _reexported(imported) if m != module}
+            elif imported not in packages:
+                found.add(imported)
+        return found
+
+    def _reexported(package: str) -> set[str]:
+        out: set[str] = set()
+        for imported in imports[package]:
+            out |= _reexported(imported) if imported in packages else {imported}
+        return out
+
     done: set[str] = set()
 
-    def visit(module: str, path: tuple[str, ...]) -> None:
-        assert module not in path, " -> ".join((*path, module))
+    def visit(module: str, chain: tuple[str, ...]) -> None:
+        assert module not in chain, " -> ".join((*chain, module))
         if module not in done:
-            for imported in imports.get(module, set()):
-                visit(imported, (*path, module))
+            for imported in targets(module):
+                visit(imported, (*chain, module))
             done.add(module)
 
-    for module in modules:
+    for module in sorted(set(paths) - packages):
         visit(module, ())
+    assert len(done) > 60  # the graph really is the package's

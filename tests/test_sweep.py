@@ -306,13 +306,13 @@ def test_a_grid_over_task_families_and_method_variants(tmp_path):
             "label": "cheetah",
             "env": "sb3_meta/HalfCheetahDirection-v0",
             "env_kwargs": {"max_episode_steps": 5},
-            "evaluation": {"tasks": [[-1.0], [1.0]], "n_episodes": 2, "num_steps": 1},
+            "evaluation": {"tasks": [[-1.0], [1.0]], "n_episodes": 2, "n_steps": 1},
             "seeds": [7],
         },
     ]
     data["samplers"] = [
         {"label": "maml", "sampler": "preset"},
-        {"label": "joint", "sampler": "preset", "maml_kwargs": {"num_inner_steps": 0}},
+        {"label": "joint", "sampler": "preset", "maml_kwargs": {"n_inner_steps": 0}},
     ]
     data.pop("report")
     sweep = load_sweep_config(_write(tmp_path / "families.yaml", data))
@@ -323,7 +323,7 @@ def test_a_grid_over_task_families_and_method_variants(tmp_path):
     cheetah, joint = runs["cheetah/maml/seed7"], runs["cheetah/joint/seed7"]
     assert cheetah.env == "sb3_meta/HalfCheetahDirection-v0" and cheetah.sampler == "choice"
     assert cheetah.sampler_kwargs == {"tasks": [[-1.0], [1.0]]}
-    assert cheetah.maml_kwargs["num_inner_steps"] == 1 and joint.maml_kwargs["num_inner_steps"] == 0
+    assert cheetah.maml_kwargs["n_inner_steps"] == 1 and joint.maml_kwargs["n_inner_steps"] == 0
     assert cheetah.evaluation.tasks == [[-1.0], [1.0]] and runs["nav/maml/seed0"].evaluation.step == 1.0
     assert runs["nav/maml/seed0"].sampler == "uniform" and runs["nav/maml/seed0"].env == "sb3_meta/Navigation2D-v0"
     row = describe_sweeps([str(tmp_path / "families.yaml")])[0]
@@ -332,8 +332,8 @@ def test_a_grid_over_task_families_and_method_variants(tmp_path):
     with pytest.raises(ConfigError, match=r"distributions\[1\].seeds"):
         load_sweep_config(_write(tmp_path / "bad.yaml", data))
     data["distributions"][1]["seeds"] = [7]
-    data["samplers"][1]["maml_kwargs"] = {"num_inner_steps": -1}
-    with pytest.raises(ConfigError, match="num_inner_steps"):
+    data["samplers"][1]["maml_kwargs"] = {"n_inner_steps": -1}
+    with pytest.raises(ConfigError, match="n_inner_steps"):
         load_sweep_config(_write(tmp_path / "bad.yaml", data))
 
 

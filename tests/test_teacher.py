@@ -1,22 +1,19 @@
 """Teacher tests: Meta-ADR's particles, fed a synthetic task score through the sampler's own interface, must find
 its best region (fast versions of benchmarks/teacher.py)."""
 
-import pathlib
-import sys
+import dataclasses
 
 import numpy as np
 import pytest
 
 from sb3_meta import MetaADR, Uniform
-
-sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "benchmarks"))
-import teacher  # noqa: E402
+from sb3_meta.samplers import teacher_benchmark as teacher
 
 UPDATES = 150
 
 
 def _final_error(sampler, scenario_name, seed=0, n_tasks=30):
-    scenario = teacher.dataclasses.replace(teacher.SCENARIOS[scenario_name], updates=UPDATES)
+    scenario = dataclasses.replace(teacher.SCENARIOS[scenario_name], updates=UPDATES)
     metrics = teacher.run_teacher(sampler, scenario, seed, n_tasks)
     return metrics, float(metrics["mean_error"][-10:].mean())
 
@@ -40,7 +37,7 @@ def test_adr_defaults_and_uniform_do_not(scenario):
 def test_synthetic_score_reaches_the_sampler_unchanged():
     scenario = teacher.SCENARIOS["bump-2d"]
     sampler = MetaADR(n_particles=2, rollout_length=1)
-    metrics = teacher.run_teacher(sampler, teacher.dataclasses.replace(scenario, updates=1), 0, 2)
+    metrics = teacher.run_teacher(sampler, dataclasses.replace(scenario, updates=1), 0, 2)
     tasks = sampler.history[0]
     expected = scenario.score(tasks, 0, np.random.default_rng(0))
     # MetaADR's particles received exactly the synthetic scores of their proposals.

@@ -72,6 +72,7 @@ def test_no_headless_opengl_names_what_to_install(monkeypatch):
     monkeypatch.delenv("MUJOCO_GL", raising=False)
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    # internals are the point: the probe of every OpenGL backend fails, as on a machine with none installed
     monkeypatch.setattr(video, "_PROBE", "raise SystemExit(1)\n#{0}")
     with pytest.raises(video.HeadlessRenderingError, match="libosmesa6"):
         video.configure_headless_rendering()

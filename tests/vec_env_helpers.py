@@ -1,8 +1,15 @@
-"""A cheap task env without a batched implementation, for the parallel-sampling tests (importable by workers)."""
+"""A cheap task env without a batched implementation, for the parallel-sampling tests (importable by workers), and
+the start of a Python process for the tests that watch one (Ctrl-C, child processes)."""
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -10,6 +17,8 @@ from gymnasium import spaces
 
 from sb3_meta.envs import TaskEnv
 
+#: the repository root: a process started from it imports ``sb3_meta`` and ``tests`` from this checkout
+ROOT = Path(__file__).resolve().parents[1]
 #: a task whose first entry is at least this makes ``step`` raise (``set_task`` accepts tasks outside the box)
 RAISE_AT = 100.0
 
@@ -49,3 +58,24 @@ class PointTaskEnv(TaskEnv):
         self._x += 0.1 * float(np.clip(action, -1.0, 1.0)[0]) + 0.01 * float(self.np_random.normal())
         distance = abs(self._x - goal)
         return self._obs(), -distance, bool(distance < self.end_distance), False, {}
+
+
+@contextmanager
+def python_process(*args: str, **popen_kwargs: Any) -> Iterator[subprocess.Popen]:
+    """
+    Run ``python *args`` from the repository root with one OpenMP thread, its output piped as text.
+
+    :param args: the interpreter's arguments (a script's path, or ``-`` to read it from stdin)
+    :param popen_kwargs: further arguments of ``subprocess.Popen`` (``stdin=subprocess.PIPE``...)
+    :yield: the process; killed on leaving if it still runs, so that a failed assertion leaves no process behind
+    """
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1"}
+    process = subprocess.Popen(
+        [sys.executable, *args], cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **popen_kwargs
+    )
+    try:
+        yield process
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.communicate()

@@ -8,7 +8,7 @@ base:
   env: sb3_meta/AntNavigation-v0
   iterations: 1
   checkpoint_freq: 1
-  evaluation: {low: -7.0, high: 7.0, step: 0.5, n_episodes: 20, num_steps: 1, seed: 0}
+  evaluation: {low: -7.0, high: 7.0, step: 0.5, n_episodes: 20, n_steps: 1, seed: 0}
 distributions:
   - {label: pm3, env_kwargs: {task_low: -3.0, task_high: 3.0}}
 samplers:

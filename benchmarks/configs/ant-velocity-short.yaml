@@ -10,7 +10,7 @@ base:
   env: sb3_meta/AntVelocity-v0
   iterations: 10
   checkpoint_freq: 5
-  evaluation: {low: 0.0, high: 5.0, step: 0.25, n_episodes: 20, num_steps: 1, seed: 0}
+  evaluation: {low: 0.0, high: 5.0, step: 0.25, n_episodes: 20, n_steps: 1, seed: 0}
 distributions:
   - {label: v0-3, env_kwargs: {task_low: 0.0, task_high: 3.0}}
   - {label: v0-5, env_kwargs: {task_low: 0.0, task_high: 5.0}}

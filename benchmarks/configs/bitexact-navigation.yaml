@@ -5,7 +5,7 @@ name: bitexact-navigation
 description: The same run twice side by side (a and b), three seeds, 100 iterations, to check bit-exact reruns.
 base:
   env: sb3_meta/Navigation2D-v0
-  maml_kwargs: {meta_batch_size: 20, fast_batch_size: 20, fast_lr: 0.1, num_inner_steps: 1, target_kl: 0.01}
+  maml_kwargs: {meta_batch_size: 20, fast_batch_size: 20, fast_lr: 0.1, n_inner_steps: 1, target_kl: 0.01}
   iterations: 100
   checkpoint_freq: 10
 distributions:

@@ -10,7 +10,7 @@ base:
   checkpoint_freq: 1
   evaluation:
     n_episodes: 20
-    num_steps: 1
+    n_steps: 1
     seed: 0
     tasks:
       - [0.0]  # 0 deg

@@ -2,6 +2,8 @@
 # after, 3 seeds x 100 iterations on Navigation2D +-0.5 with uniform tasks, evaluated on the 81-goal grid. Run it
 # once with each code version and compare the grids' means with the seeds' spread
 # (benchmarks/results/outer-step-check/README.md has the commands).
+# It keeps the keys' names from before 0.2.0 (num_inner_steps, num_steps), which the code after reads too (with a
+# DeprecationWarning), so that both code versions run this one file.
 name: outer-step-check
 description: Navigation2D +-0.5, uniform, 3 seeds x 100 iterations, the 81-goal grid (the outer step before and after).
 base:

@@ -14,7 +14,7 @@ from sb3_meta.utils.checks import is_integer
 
 def _meta_iterations(model: Any) -> int:
     """:return: the meta-iterations done by ``model`` (a MAML, which ``common/`` must not import)"""
-    return int(model.num_iterations)
+    return int(model.n_iterations)
 
 
 class MetaProgressBarCallback(ProgressBarCallback):

@@ -25,14 +25,23 @@ def gaussian_kl(mean_p: th.Tensor, log_std_p: th.Tensor, mean_q: th.Tensor, log_
     return (log_std_q - log_std_p + 0.5 * (var_ratio + ((mean_p - mean_q) / log_std_q.exp()) ** 2) - 0.5).sum(dim=-1)
 
 
-def episode_mean(values: th.Tensor, masks: th.Tensor) -> th.Tensor:
+def episode_mean(values: th.Tensor, masks: th.Tensor, n_batch_dims: int | None = None, keepdim: bool = False) -> th.Tensor:
     """
+    The masked mean over episodes that pytorch-maml-rl uses everywhere: each episode's time average over its real
+    steps, then their mean, so that an episode that ends early weighs as much as a full-length one.
+
     :param values: ``[..., n_episodes, horizon]``
-    :param masks: same shape
-    :return: ``[...]``: mean over episodes of (sum over real steps / episode length)
+    :param masks: same shape, 1 on real steps
+    :param n_batch_dims: leading dimensions kept apart (``None``: all but the episode dimension); the dimensions
+        between them and the time dimension are all episodes
+    :param keepdim: keep the averaged dimensions with size 1 (to broadcast against ``values``)
+    :return: ``[...]`` (``keepdim``: ``values``' shape with the averaged dimensions of size 1)
     """
-    lengths = masks.sum(dim=-1).clamp(min=1.0)
-    return ((values * masks).sum(dim=-1) / lengths).mean(dim=-1)
+    lengths = masks.sum(dim=-1, keepdim=True).clamp(min=1.0)
+    per_episode = (values * masks).sum(dim=-1, keepdim=True) / lengths
+    episode_dims = (values.dim() - 2,) if n_batch_dims is None else tuple(range(n_batch_dims, values.dim() - 1))
+    mean = per_episode.mean(dim=episode_dims, keepdim=True) if episode_dims else per_episode
+    return mean if keepdim else mean.reshape(values.shape[: values.dim() - 1 - len(episode_dims)])
 
 
 def reinforce_loss(log_probs: th.Tensor, advantages: th.Tensor, masks: th.Tensor) -> th.Tensor:

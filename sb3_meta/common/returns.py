@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import torch as th
 
+from sb3_meta.common.policy_gradient import episode_mean
+
 
 def discount_matrix(horizon: int, discount: float, dtype: th.dtype = th.float32, device: th.device | str = "cpu") -> th.Tensor:
     """
@@ -60,12 +62,9 @@ def normalize_advantages(advantages: th.Tensor, masks: th.Tensor, n_batch_dims: 
     :param n_batch_dims: leading dimensions that index separate batches (1: one batch per task)
     :return: normalised advantages, zero on padding
     """
-    lengths = masks.sum(dim=-1, keepdim=True).clamp(min=1.0)
-    episode_dims = tuple(range(n_batch_dims, advantages.dim() - 1))
 
-    def episode_mean(values: th.Tensor) -> th.Tensor:
-        per_episode = (values * masks).sum(dim=-1, keepdim=True) / lengths
-        return per_episode.mean(dim=episode_dims, keepdim=True) if episode_dims else per_episode
+    def mean(values: th.Tensor) -> th.Tensor:
+        return episode_mean(values, masks, n_batch_dims, keepdim=True)
 
-    centered = (advantages - episode_mean(advantages)) * masks
-    return centered / (episode_mean(centered**2).sqrt() + eps)
+    centered = (advantages - mean(advantages)) * masks
+    return centered / (mean(centered**2).sqrt() + eps)

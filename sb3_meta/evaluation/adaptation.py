@@ -14,28 +14,30 @@ from sb3_meta.common.results import AdaptationResults
 from sb3_meta.envs.task_space import check_tasks, get_task_env
 from sb3_meta.envs.vec_task_env import TaskVecEnv
 from sb3_meta.maml.maml import MAML
+from sb3_meta.utils.deprecation import renamed_kwargs
 
 
+@renamed_kwargs(num_steps="n_steps")
 def evaluate_adaptation(
     model: MAML,
     env: gym.Env | str | None,
     tasks: Any,
     n_episodes: int = 20,
-    num_steps: int = 1,
+    n_steps: int = 1,
     seed: int | None = None,
     max_tasks_per_batch: int = 100,
     progress_bar: bool = False,
 ) -> AdaptationResults:
     """
     Evaluate the final meta-policy on each task: pre-adaptation returns on ``n_episodes`` episodes, which are
-    also the data of the first inner step; ``num_steps`` inner steps; post-adaptation returns on ``n_episodes``
+    also the data of the first inner step; ``n_steps`` inner steps; post-adaptation returns on ``n_episodes``
     fresh episodes. All tasks of a batch are evaluated in one batched pass.
 
     :param model: a trained :class:`~sb3_meta.MAML`
     :param env: the task env (id or instance; its wrappers' samplers are ignored), ``None`` for the model's
     :param tasks: ``[n, d]`` tasks, e.g. from :func:`task_grid`; tasks outside the training box are allowed
     :param n_episodes: episodes per task per inner step, and for the post-adaptation estimate
-    :param num_steps: inner steps (0 evaluates the meta-policy twice)
+    :param n_steps: inner steps (0 evaluates the meta-policy twice)
     :param seed: seed of the action noise and env resets (the model's own generator is left untouched)
     :param max_tasks_per_batch: tasks evaluated together (bounds memory)
     :param progress_bar: show a progress bar over tasks (tqdm)
@@ -43,10 +45,10 @@ def evaluate_adaptation(
     """
     if not isinstance(model, MAML):
         raise ValueError(f"evaluate_adaptation needs a sb3_meta MAML model, got {type(model).__name__}.")
-    if n_episodes < 1 or num_steps < 0 or max_tasks_per_batch < 1:
+    if n_episodes < 1 or n_steps < 0 or max_tasks_per_batch < 1:
         raise ValueError(
-            "Need n_episodes >= 1, num_steps >= 0 and max_tasks_per_batch >= 1, "
-            f"got {n_episodes}, {num_steps}, {max_tasks_per_batch}."
+            "Need n_episodes >= 1, n_steps >= 0 and max_tasks_per_batch >= 1, "
+            f"got {n_episodes}, {n_steps}, {max_tasks_per_batch}."
         )
     if isinstance(env, str):
         env = gym.make(env)
@@ -58,7 +60,7 @@ def evaluate_adaptation(
     rng = TorchRNG(seed)
     bar = tqdm(total=len(tasks), desc="evaluating tasks", unit="task", disable=not progress_bar)
     try:
-        stats = _evaluate_chunks(model, vec_env, tasks, n_episodes, num_steps, rng, max_tasks_per_batch, bar)
+        stats = _evaluate_chunks(model, vec_env, tasks, n_episodes, n_steps, rng, max_tasks_per_batch, bar)
     finally:
         bar.close()
         if own_vec_env:
@@ -73,7 +75,7 @@ def evaluate_adaptation(
         in_distribution=in_distribution,
         info={
             "n_episodes": n_episodes,
-            "num_steps": num_steps,
+            "n_steps": n_steps,
             "seed": seed,
             "training_box": [box.low.tolist(), box.high.tolist()],
         },
@@ -85,7 +87,7 @@ def _evaluate_chunks(
     vec_env: TaskVecEnv,
     tasks: np.ndarray,
     n_episodes: int,
-    num_steps: int,
+    n_steps: int,
     rng: TorchRNG,
     max_tasks_per_batch: int,
     bar: tqdm,
@@ -95,8 +97,8 @@ def _evaluate_chunks(
     for start in range(0, len(tasks), max_tasks_per_batch):
         chunk = tasks[start : start + max_tasks_per_batch]
         pre: EpisodeBatch | None
-        if num_steps > 0:
-            result = model.adapt_to_tasks(chunk, n_episodes, num_steps, vec_env=vec_env, rng=rng)
+        if n_steps > 0:
+            result = model.adapt_to_tasks(chunk, n_episodes, n_steps, vec_env=vec_env, rng=rng)
             assert result is not None
             inner_data, adapted = result
             pre = inner_data[0].batch

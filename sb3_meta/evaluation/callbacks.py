@@ -12,6 +12,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from sb3_meta.common.results import AdaptationResults
 from sb3_meta.envs.task_space import check_tasks, get_task_env
 from sb3_meta.evaluation.adaptation import evaluate_adaptation
+from sb3_meta.utils.deprecation import RenamedAttribute, renamed_kwargs
 
 
 class MetaEvalCallback(BaseCallback):
@@ -29,20 +30,24 @@ class MetaEvalCallback(BaseCallback):
     :param eval_tasks: ``[n_tasks, d]`` tasks, e.g. ``task_grid(-2, 2, 1)``
     :param eval_freq: timesteps between evaluations
     :param n_episodes: episodes per task per inner step, and for the post-adaptation estimate
-    :param num_steps: inner steps
+    :param n_steps: inner steps
     :param seed: seed of every evaluation (the same noise each time, so curves compare like with like)
     :param log_path: folder for ``evaluations.npz`` (None: not written)
     :param best_model_save_path: folder for ``best_model.zip`` (None: not saved)
     :param verbose: 1 prints each evaluation
     """
 
+    #: deprecated alias of ``n_steps``
+    num_steps = RenamedAttribute[int]("n_steps")
+
+    @renamed_kwargs(num_steps="n_steps")
     def __init__(
         self,
         eval_env: Any,
         eval_tasks: Any,
         eval_freq: int = 100_000,
         n_episodes: int = 20,
-        num_steps: int = 1,
+        n_steps: int = 1,
         seed: int = 0,
         log_path: str | pathlib.Path | None = None,
         best_model_save_path: str | pathlib.Path | None = None,
@@ -55,7 +60,7 @@ class MetaEvalCallback(BaseCallback):
         self.eval_tasks = check_tasks(eval_tasks, get_task_env(self.eval_env).task_space)
         self.eval_freq = eval_freq
         self.n_episodes = n_episodes
-        self.num_steps = num_steps
+        self.n_steps = n_steps
         self.eval_seed = seed
         self.log_path = pathlib.Path(log_path) if log_path is not None else None
         self.best_model_save_path = pathlib.Path(best_model_save_path) if best_model_save_path is not None else None
@@ -80,7 +85,7 @@ class MetaEvalCallback(BaseCallback):
             self.eval_env,
             self.eval_tasks,
             n_episodes=self.n_episodes,
-            num_steps=self.num_steps,
+            n_steps=self.n_steps,
             seed=self.eval_seed,
         )
         self._last_eval_timesteps = self.num_timesteps

@@ -24,6 +24,7 @@ from matplotlib.patches import Rectangle
 
 from sb3_meta.envs.task_space import check_task, get_task_env, set_task
 from sb3_meta.maml.maml import MAML
+from sb3_meta.utils.deprecation import renamed_kwargs
 
 _HEADLESS_BACKENDS = ("egl", "osmesa")
 _PROBE = "from mujoco.{0} import GLContext\ncontext = GLContext(16, 16)\ncontext.make_current()\ncontext.free()\n"
@@ -124,13 +125,14 @@ def _episode(env: gym.Env, policy: Any, seed: int, deterministic: bool) -> Itera
             return
 
 
+@renamed_kwargs(num_steps="n_steps")
 def record_adaptation(
     model: MAML,
     task: Any,
     path: str | pathlib.Path,
     n_post_episodes: int = 1,
     n_episodes: int | None = None,
-    num_steps: int | None = None,
+    n_steps: int | None = None,
     seed: int = 0,
     size: tuple[int, int] = (480, 480),
     fps: int = 30,
@@ -145,7 +147,7 @@ def record_adaptation(
     :param path: the ``.mp4`` file to write
     :param n_post_episodes: post-adaptation episodes to show
     :param n_episodes: episodes per inner step of the adaptation (default ``fast_batch_size``)
-    :param num_steps: inner steps (default ``num_inner_steps``)
+    :param n_steps: inner steps (default ``n_inner_steps``)
     :param seed: seed of the shown episodes' resets (episode ``k`` resets with ``seed + k``)
     :param size: (width, height) of a frame, in pixels
     :param fps: frames per second
@@ -172,7 +174,7 @@ def record_adaptation(
         env = gym.make(env_id, **kwargs)
     task_env = get_task_env(env)
     task_array = check_task(task, task_env.task_space)
-    adapted = model.adapt(task_array, n_episodes=n_episodes, num_steps=num_steps)
+    adapted = model.adapt(task_array, n_episodes=n_episodes, n_steps=n_steps)
     target = pathlib.Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
     writer = imageio_ffmpeg.write_frames(str(target), size, fps=fps, macro_block_size=1, quality=7)

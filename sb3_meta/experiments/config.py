@@ -22,10 +22,16 @@ from sb3_meta.envs.task_space import get_task_env
 from sb3_meta.maml.maml import MAML
 from sb3_meta.presets import find_preset, resolve_maml_kwargs, sampler_factories
 from sb3_meta.samplers.base import TaskSampler
+from sb3_meta.utils.deprecation import RenamedAttribute, rename_keys, renamed_kwargs
 
 #: MAML arguments a run config may set (the others are the run's own keys or execution settings)
 _NOT_MAML_KWARGS = {"self", "policy", "env", "sampler", "seed", "device", "verbose", "tensorboard_log", "_init_setup_model"}
 MAML_KWARGS = [name for name in inspect.signature(MAML.__init__).parameters if name not in _NOT_MAML_KWARGS]
+#: renamed keys of a run config, by section: old name -> new name (the old names work for one release)
+RENAMED_KEYS: dict[str, dict[str, str]] = {
+    "maml_kwargs": {"num_inner_steps": "n_inner_steps"},
+    "evaluation": {"num_steps": "n_steps"},
+}
 
 
 def _apply_preset(values: dict[str, Any], given: dict[str, Any]) -> None:
@@ -65,7 +71,7 @@ def _expect(source: str, key: str, value: Any, kind: type | tuple[type, ...], wh
 @dataclass
 class EvaluationConfig:
     """
-    How the final policy is evaluated: ``n_episodes`` episodes per task before adaptation, ``num_steps`` inner steps,
+    How the final policy is evaluated: ``n_episodes`` episodes per task before adaptation, ``n_steps`` inner steps,
     ``n_episodes`` fresh episodes after, on a grid ``{low, low + step, ..., high}`` per task dimension or on ``tasks``.
 
     :param low: grid lower corner (scalar or per dimension)
@@ -73,7 +79,7 @@ class EvaluationConfig:
     :param step: grid spacing
     :param tasks: explicit tasks ``[[...], ...]`` instead of a grid
     :param n_episodes: episodes per task and phase
-    :param num_steps: inner steps
+    :param n_steps: inner steps
     :param seed: seed of the evaluation
     """
 
@@ -82,8 +88,11 @@ class EvaluationConfig:
     step: float | list[float] | None = None
     tasks: list[list[float]] | None = None
     n_episodes: int = 20
-    num_steps: int = 1
+    n_steps: int = 1
     seed: int = 0
+
+    #: deprecated alias of ``n_steps``
+    num_steps = RenamedAttribute[int]("n_steps")
 
     def task_array(self, task_dim: int) -> np.ndarray:
         """:return: ``[n, task_dim]`` evaluation tasks."""
@@ -94,7 +103,8 @@ class EvaluationConfig:
     @classmethod
     def from_dict(cls, data: Any, source: str, task_dim: int) -> EvaluationConfig:
         key = "evaluation"
-        _expect(source, key, data, dict, "a mapping with grid (low, high, step) or tasks, n_episodes, num_steps, seed")
+        _expect(source, key, data, dict, "a mapping with grid (low, high, step) or tasks, n_episodes, n_steps, seed")
+        data = rename_old_keys({key: data}, source)[key]
         known = set(cls.__dataclass_fields__)
         unknown = sorted(set(data) - known)
         if unknown:
@@ -102,10 +112,10 @@ class EvaluationConfig:
         config = cls(**data)
         for name in ("n_episodes", "seed"):
             _expect(source, f"{key}.{name}", getattr(config, name), int, "an integer")
-        _expect(source, f"{key}.num_steps", config.num_steps, int, "an integer")
-        if config.n_episodes < 1 or config.num_steps < 0:
+        _expect(source, f"{key}.n_steps", config.n_steps, int, "an integer")
+        if config.n_episodes < 1 or config.n_steps < 0:
             raise ConfigError(
-                source, key, f"needs n_episodes >= 1 and num_steps >= 0, got {config.n_episodes}, {config.num_steps}"
+                source, key, f"needs n_episodes >= 1 and n_steps >= 0, got {config.n_episodes}, {config.n_steps}"
             )
         grid = [v is not None for v in (config.low, config.high, config.step)]
         if config.tasks is not None and any(grid):
@@ -121,6 +131,36 @@ class EvaluationConfig:
                 source, key, f"the evaluation grid is empty or not {task_dim}-dimensional (got shape {tasks.shape})"
             )
         return config
+
+
+# The dataclass's own __init__, taking the old keyword too (a decorator above @dataclass would see no __init__).
+EvaluationConfig.__init__ = renamed_kwargs(num_steps="n_steps")(EvaluationConfig.__init__)  # type: ignore[method-assign]
+
+
+def rename_old_keys(data: Any, source: str, prefix: str = "", warn: bool = True) -> Any:
+    """
+    Give the renamed keys of a run config (:data:`RENAMED_KEYS`) their new names.
+
+    :param data: a run config mapping (anything else is returned as it is, for the checks to reject)
+    :param source: the file, for the messages
+    :param prefix: where the run config sits in the file (e.g. ``"base."`` in an experiment config)
+    :param warn: warn once per old key (``False`` for a run folder's ``config.json``, which the package wrote)
+    :return: a shallow copy of ``data`` with the sections that hold old keys renamed
+    :raises ConfigError: if a section has both an old key and its new name
+    """
+    if not isinstance(data, dict):
+        return data
+    out = dict(data)
+    for section, renames in RENAMED_KEYS.items():
+        values = out.get(section)
+        if not isinstance(values, dict):
+            continue
+        for old, new in renames.items():
+            if old in values and new in values:
+                raise ConfigError(source, f"{prefix}{section}", f"give {new!r} only ({old!r} is its old name)")
+        # stacklevel: a config has no line of Python to point to; this names the file and key instead.
+        out[section] = rename_keys(values, renames, f"{source}: {prefix}{section}", warn=warn)
+    return out
 
 
 @dataclass
@@ -205,6 +245,7 @@ class RunConfig:
         unknown = sorted(set(data) - known)
         if unknown:
             raise ConfigError(source, unknown[0], f"unknown key (known: {', '.join(sorted(known))})")
+        data = rename_old_keys(data, source)
         values = {**cls().__dict__, **copy.deepcopy(data)}
         _expect(source, "env", values["env"], str, "an env id string")
         for key in ("env_kwargs", "sampler_kwargs", "maml_kwargs"):

@@ -21,7 +21,7 @@ from sb3_meta.common.plotting import plot_curriculum, plot_task_curve, plot_task
 from sb3_meta.common.threads import AdaptiveThreads
 from sb3_meta.envs.task_space import get_task_env
 from sb3_meta.evaluation.adaptation import evaluate_adaptation
-from sb3_meta.experiments.config import RunConfig
+from sb3_meta.experiments.config import RunConfig, rename_old_keys
 from sb3_meta.experiments.run_folder import FINISHED_FILE, is_finished
 from sb3_meta.maml.maml import MAML
 from sb3_meta.utils.files import write_text_atomic
@@ -84,6 +84,9 @@ def _check_same_run(run_dir: pathlib.Path, config: RunConfig) -> None:
     if saved_path.exists():
         saved = json.loads(saved_path.read_text())
         saved.pop("version", None)
+        # A folder written before keys were renamed holds their old names: the same run, resumed without a warning
+        # (the package wrote that file, not the user), rewritten with the new names when the run goes on.
+        saved = rename_old_keys(saved, str(saved_path), warn=False)
         if saved != config.to_dict():
             raise ValueError(
                 f"{run_dir} holds another run (its config.json differs from this config); choose another run folder "
@@ -144,7 +147,7 @@ def train_run(
         model = MAML.load(checkpoints[-1], env=config.make_env(), device=device, n_workers=n_workers)
     else:
         model = config.make_model(device=device, tensorboard_log=tensorboard_log, n_workers=n_workers)
-    resumed_from = model.num_iterations
+    resumed_from = model.n_iterations
     run_dir.mkdir(parents=True, exist_ok=True)
     write_text_atomic(run_dir / "config.json", json.dumps(config.to_dict(), indent=2))
 
@@ -154,7 +157,7 @@ def train_run(
     if tensorboard:
         formats.append(make_output_format("tensorboard", str(run_dir / "tensorboard")))
     model.set_logger(Logger(str(run_dir), formats))  # type: ignore[arg-type]
-    remaining = config.iterations - model.num_iterations
+    remaining = config.iterations - model.n_iterations
     if remaining > 0:
         callbacks = [
             StopTrainingOnMaxIterations(remaining),
@@ -176,7 +179,7 @@ def train_run(
         files += ["curriculum.csv", "curriculum.png"]
     summary = {
         "name": config.name or config.env.split("/")[-1],
-        "iterations": model.num_iterations,
+        "iterations": model.n_iterations,
         "resumed_from_iteration": resumed_from,
         **_last_returns(run_dir / "progress.csv"),
     }
@@ -195,7 +198,7 @@ def _evaluate(model: MAML, config: RunConfig, run_dir: pathlib.Path) -> dict[str
     protocol = config.evaluation
     tasks = protocol.task_array(int(get_task_env(env).task_space.shape[0]))
     results = evaluate_adaptation(
-        model, env, tasks, n_episodes=protocol.n_episodes, num_steps=protocol.num_steps, seed=protocol.seed
+        model, env, tasks, n_episodes=protocol.n_episodes, n_steps=protocol.n_steps, seed=protocol.seed
     )
     env.close()
     results.save(run_dir / "evaluation.csv")

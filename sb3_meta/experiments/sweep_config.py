@@ -8,7 +8,7 @@ An experiment config (YAML or JSON) is a base run config plus the axes of the gr
     base:                       # a run config (sb3_meta.experiments.config.RunConfig), without seed
       env: sb3_meta/Navigation2D-v0
       iterations: 200
-      evaluation: {low: -2.0, high: 2.0, step: 0.5, n_episodes: 20, num_steps: 1}
+      evaluation: {low: -2.0, high: 2.0, step: 0.5, n_episodes: 20, n_steps: 1}
     distributions:              # env kwargs merged into base.env_kwargs, one entry per training box
       - {label: pm0.3, env_kwargs: {task_low: -0.3, task_high: 0.3}}
     samplers:                   # a sampler name, or {label, sampler, sampler_kwargs, maml_kwargs}
@@ -18,7 +18,7 @@ An experiment config (YAML or JSON) is a base run config plus the axes of the gr
     report: {...}               # see sb3_meta.experiments.report
 
 A distribution may also name its own ``env``, ``evaluation`` and ``seeds`` (a grid over several task families);
-a sampler entry's ``maml_kwargs`` are merged into the base's (a method variant, e.g. ``num_inner_steps: 0`` for
+a sampler entry's ``maml_kwargs`` are merged into the base's (a method variant, e.g. ``n_inner_steps: 0`` for
 joint training), and the sampler name ``preset`` takes the env family's preset sampler (uniform where it has none).
 
 Every run of the grid is checked (as a :class:`~sb3_meta.experiments.config.RunConfig`) when the config is read,
@@ -36,7 +36,7 @@ import re
 from dataclasses import dataclass, field
 from typing import Any
 
-from sb3_meta.experiments.config import ConfigError, RunConfig, read_config_file
+from sb3_meta.experiments.config import ConfigError, RunConfig, read_config_file, rename_old_keys
 from sb3_meta.experiments.report_config import check_report_config
 from sb3_meta.utils.checks import is_integer, is_number
 
@@ -175,7 +175,10 @@ def _read_distributions(source: str, entries: Any) -> list[tuple[str, dict[str, 
         if not isinstance(env_kwargs, dict):
             raise ConfigError(source, f"{key}.env_kwargs", f"expected a mapping, got {env_kwargs!r}")
         _check_box(source, key, env_kwargs)
-        overrides = {name: copy.deepcopy(entry[name]) for name in ("env", "evaluation") if name in entry}
+        # Old key names are renamed here, once per file, so that the runs' checks below meet only new ones.
+        overrides = rename_old_keys(
+            {name: copy.deepcopy(entry[name]) for name in ("env", "evaluation") if name in entry}, source, f"{key}."
+        )
         if "seeds" in entry:
             overrides["seeds"] = _read_seeds(source, entry["seeds"], f"{key}.seeds")
         out.append((label, env_kwargs, overrides))
@@ -203,7 +206,8 @@ def _read_samplers(source: str, entries: Any) -> list[tuple[str, str, dict[str, 
         for name in ("sampler_kwargs", "maml_kwargs"):
             if not isinstance(entry.get(name) or {}, dict):
                 raise ConfigError(source, f"{key}.{name}", f"expected a mapping, got {entry[name]!r}")
-        out.append((label, entry["sampler"], entry.get("sampler_kwargs") or {}, entry.get("maml_kwargs") or {}))
+        maml_kwargs = rename_old_keys({"maml_kwargs": entry.get("maml_kwargs") or {}}, source, f"{key}.")["maml_kwargs"]
+        out.append((label, entry["sampler"], entry.get("sampler_kwargs") or {}, maml_kwargs))
     return out
 
 
@@ -261,6 +265,7 @@ def sweep_config_from_dict(data: Any, source: str, name: str) -> SweepConfig:
     for key in ("seed", "sampler", "sampler_kwargs"):
         if key in base:
             raise ConfigError(source, f"base.{key}", "is set by the axes (seeds, samplers); remove it from base")
+    base = rename_old_keys(base, source, "base.")
     distributions = _read_distributions(source, data["distributions"])
     samplers = _read_samplers(source, data["samplers"])
     seeds = _read_seeds(source, data["seeds"])

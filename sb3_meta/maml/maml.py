@@ -22,6 +22,7 @@ from sb3_meta.maml.meta_algorithm import MetaAlgorithm
 from sb3_meta.maml.outer_step import trpo_outer_step
 from sb3_meta.maml.policies import MetaPolicy
 from sb3_meta.samplers.base import TaskSampler
+from sb3_meta.utils.deprecation import RenamedAttribute, renamed_kwargs
 
 SelfMAML = TypeVar("SelfMAML", bound="MAML")
 
@@ -53,7 +54,7 @@ class MAML(MetaAlgorithm):
     :param meta_batch_size: tasks per meta-iteration
     :param fast_batch_size: episodes per task for each inner step and for the post-adaptation batch
     :param fast_lr: inner-loop learning rate
-    :param num_inner_steps: inner gradient steps; 0 trains one policy on the task distribution as a single task with
+    :param n_inner_steps: inner gradient steps; 0 trains one policy on the task distribution as a single task with
         the same TRPO step (joint training: the "pretrained" baseline of Finn et al. 2017), whose iterations collect
         only the post-adaptation batch, with the meta-policy
     :param first_order: ignore second derivatives through the inner step (FOMAML)
@@ -66,7 +67,7 @@ class MAML(MetaAlgorithm):
     :param line_search_shrinking_factor: step-fraction shrink factor of the line search
     :param line_search_max_iter: maximum step fractions tried by the line search
     :param n_workers: worker processes that step the sub-envs of envs without a batched implementation
-        (``None``: what is fastest for the env, see :func:`~sb3_meta.envs.vec_task_env.make_task_vec_env`)
+        (``None``: what is fastest for the env, see :func:`~sb3_meta.envs.vec_env_choice.make_task_vec_env`)
     :param vec_env_cls: the :class:`TaskVecEnv` class to collect with, as SB3's ``vec_env_cls`` (``None``: chosen
         from ``n_workers`` and the env)
     :param vec_env_kwargs: extra arguments of ``vec_env_cls``
@@ -80,7 +81,11 @@ class MAML(MetaAlgorithm):
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MetaPolicy}
     policy: MetaPolicy
+    _renamed_attributes: ClassVar[dict[str, str]] = {"num_inner_steps": "n_inner_steps"}
+    #: deprecated alias of :attr:`n_inner_steps`
+    num_inner_steps = RenamedAttribute[int]("n_inner_steps")
 
+    @renamed_kwargs(num_inner_steps="n_inner_steps")
     def __init__(
         self,
         policy: str | type[MetaPolicy],
@@ -89,7 +94,7 @@ class MAML(MetaAlgorithm):
         meta_batch_size: int = 20,
         fast_batch_size: int = 20,
         fast_lr: float = 0.1,
-        num_inner_steps: int = 1,
+        n_inner_steps: int = 1,
         first_order: bool = False,
         gamma: float = 0.99,
         gae_lambda: float = 1.0,
@@ -113,7 +118,7 @@ class MAML(MetaAlgorithm):
             meta_batch_size=meta_batch_size,
             fast_batch_size=fast_batch_size,
             fast_lr=fast_lr,
-            num_inner_steps=num_inner_steps,
+            n_inner_steps=n_inner_steps,
             gamma=gamma,
             gae_lambda=gae_lambda,
             target_kl=target_kl,
@@ -140,7 +145,7 @@ class MAML(MetaAlgorithm):
         self.meta_batch_size = meta_batch_size
         self.fast_batch_size = fast_batch_size
         self.fast_lr = fast_lr
-        self.num_inner_steps = num_inner_steps
+        self.n_inner_steps = n_inner_steps
         self.first_order = first_order
         self.gamma = gamma
         self.gae_lambda = gae_lambda
@@ -157,8 +162,8 @@ class MAML(MetaAlgorithm):
 
     @staticmethod
     def _check_hyperparameters(**values: Any) -> None:
-        for name in ("meta_batch_size", "fast_batch_size", "num_inner_steps", "cg_max_steps", "line_search_max_iter"):
-            value, least = values[name], 0 if name == "num_inner_steps" else 1
+        for name in ("meta_batch_size", "fast_batch_size", "n_inner_steps", "cg_max_steps", "line_search_max_iter"):
+            value, least = values[name], 0 if name == "n_inner_steps" else 1
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < least:
                 raise ValueError(f"{name} must be an integer >= {least}, got {value!r}.")
         for name in ("fast_lr", "target_kl"):
@@ -198,21 +203,22 @@ class MAML(MetaAlgorithm):
         """
         return inner_update(self.policy, params, batch, advantages, self.fast_lr, create_graph)
 
+    @renamed_kwargs(num_steps="n_steps")
     def adapt_to_tasks(
         self,
         tasks: np.ndarray,
         n_episodes: int,
-        num_steps: int,
+        n_steps: int,
         vec_env: TaskVecEnv | None = None,
         rng: TorchRNG | None = None,
         on_step: StepCallback | None = None,
     ) -> tuple[list[InnerStep], Params] | None:
         """
-        Collect episodes and take ``num_steps`` inner steps for each task, in one batched pass over tasks.
+        Collect episodes and take ``n_steps`` inner steps for each task, in one batched pass over tasks.
 
         :param tasks: ``[n_tasks, *task_shape]``
         :param n_episodes: episodes per task and inner step
-        :param num_steps: inner steps
+        :param n_steps: inner steps
         :param vec_env: env to collect with (default: the model's)
         :param rng: random generator (default: the model's)
         :param on_step: collection callback (see :func:`collect_episodes`); its step locals also hold
@@ -220,14 +226,14 @@ class MAML(MetaAlgorithm):
         :return: each step's episodes and advantages, and the adapted task-batched parameters (detached);
             ``None`` if ``on_step`` stopped the collection
         """
-        result = self._collect_and_adapt(tasks, n_episodes, num_steps, vec_env or self.collection_env, rng, on_step)
+        result = self._collect_and_adapt(tasks, n_episodes, n_steps, vec_env or self.collection_env, rng, on_step)
         return None if result is None else result[:2]
 
     def _collect_and_adapt(
         self,
         tasks: np.ndarray,
         n_episodes: int,
-        num_steps: int,
+        n_steps: int,
         vec_env: TaskVecEnv,
         rng: TorchRNG | None,
         on_step: StepCallback | None,
@@ -237,7 +243,7 @@ class MAML(MetaAlgorithm):
         params = repeat_over_tasks(self.policy.meta_parameters(), len(tasks))
         inner_steps: list[InnerStep] = []
         seconds = 0.0
-        for step in range(num_steps):
+        for step in range(n_steps):
             batch = collect_episodes(
                 vec_env,
                 self.policy_fn(params if step > 0 else None),
@@ -258,25 +264,26 @@ class MAML(MetaAlgorithm):
             seconds += time.perf_counter() - start
         return inner_steps, {k: v.detach() for k, v in params.items()}, seconds
 
-    def adapt(self, task: Any, n_episodes: int | None = None, num_steps: int | None = None) -> MetaPolicy:
+    @renamed_kwargs(num_steps="n_steps")
+    def adapt(self, task: Any, n_episodes: int | None = None, n_steps: int | None = None) -> MetaPolicy:
         """
         Adapt the meta-policy to one task with the inner loop.
 
         :param task: the task (any finite task of the env's task shape, also outside the training box)
         :param n_episodes: episodes per inner step (default ``fast_batch_size``)
-        :param num_steps: inner steps (default ``num_inner_steps``; 0 returns a copy of the meta-policy)
+        :param n_steps: inner steps (default ``n_inner_steps``; 0 returns a copy of the meta-policy)
         :return: a new policy with the adapted parameters, usable with ``predict`` and SB3's ``evaluate_policy``
             on an env whose task is set to ``task``
         """
         vec_env = self.collection_env
         task_array = check_task(task, vec_env.task_space)
         n_episodes = self.fast_batch_size if n_episodes is None else n_episodes
-        num_steps = self.num_inner_steps if num_steps is None else num_steps
-        if n_episodes < 1 or num_steps < 0:
-            raise ValueError(f"adapt needs n_episodes >= 1 and num_steps >= 0, got {n_episodes} and {num_steps}.")
+        n_steps = self.n_inner_steps if n_steps is None else n_steps
+        if n_episodes < 1 or n_steps < 0:
+            raise ValueError(f"adapt needs n_episodes >= 1 and n_steps >= 0, got {n_episodes} and {n_steps}.")
         adapted_policy = copy.deepcopy(self.policy)
-        if num_steps > 0:
-            result = self.adapt_to_tasks(task_array[None], n_episodes, num_steps)
+        if n_steps > 0:
+            result = self.adapt_to_tasks(task_array[None], n_episodes, n_steps)
             assert result is not None
             _, params = result
             adapted_policy.load_state_dict({k: v[0] for k, v in params.items()})
@@ -291,7 +298,7 @@ class MAML(MetaAlgorithm):
         :class:`~sb3_meta.common.callbacks.StopTrainingOnMaxIterations`, ``learn(n * max_timesteps_per_iteration,
         callback=StopTrainingOnMaxIterations(n))`` trains exactly ``n`` meta-iterations."""
         horizon = self.collection_env.horizon
-        return self.meta_batch_size * self.fast_batch_size * horizon * (self.num_inner_steps + 1)
+        return self.meta_batch_size * self.fast_batch_size * horizon * (self.n_inner_steps + 1)
 
     def learn(
         self: SelfMAML,
@@ -303,7 +310,7 @@ class MAML(MetaAlgorithm):
         progress_bar: bool = False,
     ) -> SelfMAML:
         """See :meth:`MetaAlgorithm.learn <sb3_meta.maml.meta_algorithm.MetaAlgorithm.learn>`; one meta-iteration
-        collects ``meta_batch_size * fast_batch_size * horizon * (num_inner_steps + 1)`` timesteps at most."""
+        collects ``meta_batch_size * fast_batch_size * horizon * (n_inner_steps + 1)`` timesteps at most."""
         return super().learn(total_timesteps, callback, log_interval, tb_log_name, reset_num_timesteps, progress_bar)
 
     def _run_meta_iteration(self, callback: BaseCallback, rng_state: dict[str, Any], sampler_state: Any) -> bool:
@@ -326,7 +333,7 @@ class MAML(MetaAlgorithm):
             return False
 
         start = time.perf_counter()
-        result = self._collect_and_adapt(tasks, self.fast_batch_size, self.num_inner_steps, self.collection_env, None, on_step)
+        result = self._collect_and_adapt(tasks, self.fast_batch_size, self.n_inner_steps, self.collection_env, None, on_step)
         if result is None:
             return cancel()
         inner_steps, adapted, adaptation_time = result

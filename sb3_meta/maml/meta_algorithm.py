@@ -11,7 +11,7 @@ import time
 import warnings
 from abc import abstractmethod
 from collections.abc import Callable, Iterable
-from typing import Any, TypeVar
+from typing import Any, ClassVar, TypeVar
 
 import gymnasium as gym
 import numpy as np
@@ -27,11 +27,13 @@ from sb3_meta.common.callbacks import MetaProgressBarCallback
 from sb3_meta.common.random import TorchRNG
 from sb3_meta.common.type_aliases import Params
 from sb3_meta.envs.task_space import get_task_env
-from sb3_meta.envs.vec_task_env import TaskVecEnv, make_task_vec_env
+from sb3_meta.envs.vec_env_choice import make_task_vec_env
+from sb3_meta.envs.vec_task_env import TaskVecEnv
 from sb3_meta.maml.policies import MetaPolicy
 from sb3_meta.samplers.base import TaskSampler
 from sb3_meta.samplers.uniform import Uniform
 from sb3_meta.samplers.wrappers import find_task_sampler_wrapper, strip_inert_wrappers
+from sb3_meta.utils.deprecation import RenamedAttribute, rename_keys
 from sb3_meta.utils.files import atomic_path
 
 SelfMetaAlgorithm = TypeVar("SelfMetaAlgorithm", bound="MetaAlgorithm")
@@ -59,6 +61,9 @@ class MetaAlgorithm(BaseAlgorithm):
     """
 
     policy: MetaPolicy
+    #: old name -> new name of the renamed attributes of a subclass, which a model saved before the rename has in its
+    #: data under the old name
+    _renamed_attributes: ClassVar[dict[str, str]] = {}
 
     def __init__(
         self,
@@ -154,6 +159,11 @@ class MetaAlgorithm(BaseAlgorithm):
         return env
 
     def _setup_model(self) -> None:
+        for old, new in self._renamed_attributes.items():
+            # SB3's load puts a saved model's data in __dict__: the file of a model saved before a rename is the
+            # user's data, so it loads as it is, without a warning.
+            if old in self.__dict__:
+                self.__dict__[new] = self.__dict__.pop(old)
         if not hasattr(self, "sampler"):
             raise ValueError("This file holds no task sampler state: it was not saved by sb3_meta's MAML.")
         self._setup_lr_schedule()
@@ -189,9 +199,12 @@ class MetaAlgorithm(BaseAlgorithm):
         return [*super()._excluded_save_params(), "rng", "_vec_env", "_iteration_start"]
 
     @property
-    def num_iterations(self) -> int:
+    def n_iterations(self) -> int:
         """Completed meta-iterations over the model's whole training (saved with it, like ``num_timesteps``)."""
         return self._n_updates
+
+    #: deprecated alias of :attr:`n_iterations`
+    num_iterations = RenamedAttribute[int]("n_iterations", settable=False)
 
     @property
     @abstractmethod
@@ -297,6 +310,7 @@ class MetaAlgorithm(BaseAlgorithm):
             raise ValueError(f"No saved model at {str(path)!r}.")
         if env is not None:
             env = cls._check_task_env(env)
+        kwargs = rename_keys(kwargs, cls._renamed_attributes, f"{cls.__name__}.load()")
         try:
             model = super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
         except ValueError as error:

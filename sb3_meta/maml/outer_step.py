@@ -135,7 +135,7 @@ def _flat_samples(tensor: th.Tensor) -> th.Tensor:
     return tensor.flatten(1, 2).flatten(2)
 
 
-class _SurrogateAtAdapted:
+class PostAdaptationSurrogate:
     """
     TRPO's surrogate on the post-adaptation episodes, relative to the adapted policies that collected them: its
     value and gradient there, and the value and mean KL of other adapted parameters (the line search's).
@@ -184,7 +184,7 @@ class _SurrogateAtAdapted:
         return float(loss), float(kl)
 
 
-def _readaptation(policy: MetaPolicy, inner_steps: list[InnerStep], fast_lr: float) -> Callable[[Params], Params]:
+def readaptation(policy: MetaPolicy, inner_steps: list[InnerStep], fast_lr: float) -> Callable[[Params], Params]:
     """:return: ``params -> adapted``: the inner steps of ``inner_steps`` taken again from other parameters."""
     plan = policy.curvature_plan()
     if plan is None:
@@ -243,7 +243,7 @@ def trpo_outer_step(
     """
     start = time.perf_counter()
     theta = policy.meta_parameters()
-    surrogate = _SurrogateAtAdapted(policy, adapted, post, post_advantages)
+    surrogate = PostAdaptationSurrogate(policy, adapted, post, post_advantages)
     jacobians = inner_jacobian_products(policy, inner_steps, fast_lr, first_order)
     # The meta-gradient by the chain rule through the inner steps: J^T times the gradient at the adapted parameters.
     meta_grads = jacobians.vjp(surrogate.gradient)
@@ -273,7 +273,7 @@ def trpo_outer_step(
     full_step = np.sqrt(2 * target_kl / curvature) * direction
     theta_flat = flatten_params(list(theta_now.values()))
 
-    readapt = _readaptation(policy, inner_steps, fast_lr)
+    readapt = readaptation(policy, inner_steps, fast_lr)
 
     def evaluate(fraction: float) -> tuple[float, float]:
         candidate = unflatten_params(theta_flat + fraction * full_step, theta_now)

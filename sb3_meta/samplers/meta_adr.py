@@ -64,21 +64,23 @@ class MetaADR(TaskSampler):
     :param high: upper bound, likewise
     """
 
-    #: the particles' configuration in the ADR code (https://github.com/montrealrobotics/active-domainrand)
-    ADR_DEFAULTS: ClassVar[dict[str, Any]] = {
-        "rollout_length": 5,
-        "horizon": 25,
-        "max_step_length": 0.05,
-        "temperature": 10.0,
-        "svpg_lr": 3e-4,
-        "svpg_gamma": 0.99,
-        "hidden_sizes": (100, 100),
-        "action_type": "continuous",
-        "svpg_critic_lr": None,
-        "normalize_advantage": False,
-        "svpg_baseline": "critic",
-        "svpg_epochs": 1,
+    #: the constructor arguments that configure the particles, by their :class:`SVPG` names
+    SVPG_ARGUMENTS: ClassVar[dict[str, str]] = {
+        "rollout_length": "rollout_length",
+        "horizon": "horizon",
+        "max_step_length": "max_step_length",
+        "temperature": "temperature",
+        "svpg_lr": "lr",
+        "svpg_gamma": "gamma",
+        "hidden_sizes": "hidden_sizes",
+        "action_type": "action_type",
+        "svpg_critic_lr": "critic_lr",
+        "normalize_advantage": "normalize_advantage",
+        "svpg_baseline": "baseline",
+        "svpg_epochs": "n_epochs",
     }
+    #: the particles' configuration in the ADR code (:attr:`SVPG.ADR_DEFAULTS`, under this class's argument names)
+    ADR_DEFAULTS: ClassVar[dict[str, Any]] = {name: SVPG.ADR_DEFAULTS[svpg] for name, svpg in SVPG_ARGUMENTS.items()}
 
     def __init__(
         self,
@@ -158,18 +160,7 @@ class MetaADR(TaskSampler):
         self.svpg = SVPG(
             self.n_particles,
             self.task_space.shape[0],
-            rollout_length=self.rollout_length,
-            horizon=self.horizon,
-            max_step_length=self.max_step_length,
-            temperature=self.temperature,
-            lr=self.svpg_lr,
-            gamma=self.svpg_gamma,
-            hidden_sizes=self.hidden_sizes,
-            action_type=self.action_type,
-            critic_lr=self.svpg_critic_lr,
-            normalize_advantage=self.normalize_advantage,
-            baseline=self.svpg_baseline,
-            n_epochs=self.svpg_epochs,
+            **{svpg: getattr(self, name) for name, svpg in self.SVPG_ARGUMENTS.items()},
             seed=int(self.rng.integers(2**31 - 1)),
         )
         self.discriminator = None

@@ -238,6 +238,12 @@ class SVPG:
         self.actor_optimizer = th.optim.Adam(self.actors.parameters(), lr=self.lr, foreach=True)
         self.critic_optimizer = th.optim.Adam(self.critics.parameters(), lr=self.critic_lr, foreach=True)
 
+    @property
+    def rollout(self) -> list[dict[str, np.ndarray]] | None:
+        """The steps of the last :meth:`propose`, one dict per particle (``states``, ``actions``, ``dones``,
+        ``next_state``), until :meth:`update` learns from them; ``None`` before a ``propose`` and after an update."""
+        return self._rollout
+
     def actor(self, index: int) -> ParticleActor | DiscreteParticleActor:
         """:return: particle ``index``'s actor."""
         return self.actors[index]  # type: ignore[return-value]

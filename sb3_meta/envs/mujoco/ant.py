@@ -24,7 +24,14 @@ from gymnasium.envs.mujoco.ant_v5 import AntEnv
 from gymnasium.spaces import Box
 from gymnasium.utils import EzPickle
 
-from sb3_meta.envs.mujoco.base import BatchStep, BatchSteppedTaskEnv, Fields
+from sb3_meta.envs.mujoco.base import (
+    BatchStep,
+    BatchSteppedTaskEnv,
+    BatchTransition,
+    Fields,
+    unhealthy_termination,
+    walker_info,
+)
 from sb3_meta.envs.mujoco.rewards import (
     clipped_contact_cost,
     control_cost,
@@ -92,7 +99,6 @@ class _AntTaskEnv(BatchSteppedTaskEnv, AntEnv):  # type: ignore[misc]  # step: a
             )
         self._init_task(task_low, task_high, task_shape, max_episode_steps, action_scale)
         self._body_id = self.data.body(self._main_body).id
-        self._dt = self.dt
 
     batch_fields = ("qpos", "qvel", "xpos", "cfrc_ext")
     uses_contact_forces = True
@@ -112,19 +118,11 @@ class _AntTaskEnv(BatchSteppedTaskEnv, AntEnv):  # type: ignore[misc]  # step: a
     def _batch_position(self, fields: Fields) -> np.ndarray:
         return fields("xpos")[:, self._body_id, :2]
 
-    def _batch_outcome(
-        self,
-        fields: Fields,
-        task_parameters: np.ndarray,
-        env_actions: np.ndarray,
-        before: np.ndarray,
-        after: np.ndarray,
-        with_info: bool,
-    ) -> BatchStep:
-        n = len(after)
-        xy_velocity = (after - before) / self._dt
-        task_term = self._task_terms(task_parameters, after, xy_velocity)
-        ctrl = control_cost(env_actions, self._ctrl_cost_weight)
+    def _batch_outcome(self, transition: BatchTransition, with_info: bool) -> BatchStep:
+        fields, xy_velocity = transition.fields, transition.velocity
+        n = len(xy_velocity)
+        task_term = self._task_terms(transition.task_parameters, transition.position, xy_velocity)
+        ctrl = control_cost(transition.env_actions, self._ctrl_cost_weight)
         low, high = self._contact_force_range
         cfrc_ext = fields("cfrc_ext")
         contact = clipped_contact_cost(cfrc_ext, self._contact_cost_weight, low, high)
@@ -132,15 +130,11 @@ class _AntTaskEnv(BatchSteppedTaskEnv, AntEnv):  # type: ignore[misc]  # step: a
         qpos, qvel = fields("qpos"), fields("qvel")
         min_z, max_z = self._healthy_z_range
         healthy = np.isfinite(qpos).all(axis=1) & np.isfinite(qvel).all(axis=1) & (min_z <= qpos[:, 2]) & (qpos[:, 2] <= max_z)
-        terminated = ~healthy if self._terminate_when_unhealthy else np.zeros(n, dtype=bool)
+        terminated = unhealthy_termination(healthy, self._terminate_when_unhealthy)
         info = None
         if with_info:
             info = {
-                "x_position": qpos[:, 0],
-                "y_position": qpos[:, 1],
-                "distance_from_origin": np.sqrt(qpos[:, 0] ** 2 + qpos[:, 1] ** 2),
-                "x_velocity": xy_velocity[:, 0],
-                "y_velocity": xy_velocity[:, 1],
+                **walker_info(qpos, xy_velocity),
                 self.task_info_key: task_term,
                 "reward_ctrl": -ctrl,
                 "reward_contact": -contact,
@@ -193,9 +187,6 @@ class AntVelocityEnv(_AntTaskEnv):
         super().__init__(
             task_low, task_high, (1,), max_episode_steps, action_scale, legacy_observation, contact_forces_at, **kwargs
         )
-
-    def _parameters_of(self, task: np.ndarray) -> np.ndarray:
-        return np.array([float(task[0])])
 
     @classmethod
     def _task_terms(cls, task_parameters: np.ndarray, xy_position: np.ndarray, xy_velocity: np.ndarray) -> np.ndarray:
@@ -253,7 +244,7 @@ class AntDirectionEnv(_AntTaskEnv):
         )
 
     def _parameters_of(self, task: np.ndarray) -> np.ndarray:
-        return heading(float(task[0])) if self.planar else np.array([float(task[0])])
+        return heading(float(task[0])) if self.planar else super()._parameters_of(task)
 
     @classmethod
     def _task_terms(cls, task_parameters: np.ndarray, xy_position: np.ndarray, xy_velocity: np.ndarray) -> np.ndarray:
@@ -291,9 +282,6 @@ class AntNavigationEnv(_AntTaskEnv):
         super().__init__(
             task_low, task_high, (2,), max_episode_steps, action_scale, legacy_observation, contact_forces_at, **kwargs
         )
-
-    def _parameters_of(self, task: np.ndarray) -> np.ndarray:
-        return np.array(task, dtype=np.float64)
 
     @classmethod
     def _task_terms(cls, task_parameters: np.ndarray, xy_position: np.ndarray, xy_velocity: np.ndarray) -> np.ndarray:

@@ -79,6 +79,8 @@ class MujocoTaskEnv(TaskEnv):
         self.action_scale = self._scale_action.scale
         self.action_space = self._scale_action.space
         self._steps = 0
+        # gymnasium's dt is a property that multiplies on every read; the reward reads it every step.
+        self._dt: float = self.dt  # type: ignore[attr-defined]
 
     def _start_task(self, task: np.ndarray) -> None:
         """Cache what the reward needs from ``task`` at the start of an episode."""
@@ -132,6 +134,41 @@ class BatchStep:
     info: dict[str, np.ndarray] | None  #: each ``info`` key of ``step`` with a leading ``[n]``, when asked for
 
 
+@dataclass(frozen=True)
+class BatchTransition:
+    """What one step of ``n`` copies of an env did: what its outcome (:meth:`BatchSteppedTaskEnv._batch_outcome`)
+    is computed from."""
+
+    fields: Fields  #: the copies' MjData fields after the physics
+    task_parameters: np.ndarray  #: ``[n, k]`` each copy's ``_task_parameters``
+    env_actions: np.ndarray  #: ``[n, n_actuators]`` the env-range actions sent to MuJoCo
+    position: np.ndarray  #: ``[n, ...]`` :meth:`~BatchSteppedTaskEnv._batch_position` after the step
+    velocity: np.ndarray  #: ``[n, ...]`` its change over the step divided by ``dt``
+
+
+def walker_info(qpos: np.ndarray, xy_velocity: np.ndarray, **after_position: np.ndarray) -> dict[str, np.ndarray]:
+    """
+    :param qpos: ``[n, nq]`` positions, the free joint's x and y first
+    :param xy_velocity: ``[n, 2]`` the velocity of the reward
+    :param after_position: entries that gymnasium lists between the position and the distance (Humanoid's tendons)
+    :return: the ``info`` entries of gymnasium's Ant-v5 and Humanoid-v5 on where the robot is and how fast it
+        moves, in gymnasium's order
+    """
+    return {
+        "x_position": qpos[:, 0],
+        "y_position": qpos[:, 1],
+        **after_position,
+        "distance_from_origin": np.sqrt(qpos[:, 0] ** 2 + qpos[:, 1] ** 2),
+        "x_velocity": xy_velocity[:, 0],
+        "y_velocity": xy_velocity[:, 1],
+    }
+
+
+def unhealthy_termination(healthy: np.ndarray, terminate_when_unhealthy: bool) -> np.ndarray:
+    """:return: ``[n]`` gymnasium's termination flags: an unhealthy state ends the episode, unless switched off"""
+    return ~healthy if terminate_when_unhealthy else np.zeros(len(healthy), dtype=bool)
+
+
 def stacked_fields(envs: Sequence[Any]) -> Fields:
     """:return: the :data:`Fields` of a list of envs, read from each env's own ``MjData`` (each field stacked once:
     the outcome and the observations read some of the same fields)"""
@@ -161,12 +198,13 @@ class BatchSteppedTaskEnv(MujocoTaskEnv):
     engine then gets them from the C step itself, whereas gymnasium's definition costs a copy of every
     simulation's ``MjData`` per step (about 40% more than Ant's physics). Everything else is the same either way.
 
-    A subclass implements :meth:`_parameters_of` (what the reward needs from a task), :meth:`_initial_state`
-    (gymnasium's reset noise), :meth:`_batch_position` (what the velocity is measured on), :meth:`_batch_outcome` and
-    :meth:`_batch_observations`, and lists the MjData fields its outcome reads in :attr:`batch_fields`.
+    A subclass implements :meth:`_initial_state` (gymnasium's reset noise), :meth:`_batch_position` (what the
+    velocity is measured on), :meth:`_batch_outcome` (from a :class:`BatchTransition`) and :meth:`_batch_observations`,
+    maybe :meth:`_parameters_of` (what the reward needs from a task, when not the task itself), and lists the MjData
+    fields its outcome reads in :attr:`batch_fields`.
     """
 
-    #: :func:`~sb3_meta.envs.vec_task_env.make_task_vec_env` collects from it with the ``mujoco.batch`` engine
+    #: :func:`~sb3_meta.envs.vec_env_choice.make_task_vec_env` collects from it with the ``mujoco.batch`` engine
     steps_in_mujoco_batch = True
     #: the MjData fields :meth:`_batch_outcome` and :meth:`_batch_observations` read
     batch_fields: tuple[str, ...] = ("qpos", "qvel")
@@ -177,8 +215,9 @@ class BatchSteppedTaskEnv(MujocoTaskEnv):
     _task_parameters: np.ndarray
 
     def _parameters_of(self, task: np.ndarray) -> np.ndarray:
-        """:return: ``[k]`` what the task terms need from ``task`` (e.g. a heading's unit vector)"""
-        raise NotImplementedError
+        """:return: ``[k]`` what the task terms need from ``task`` (e.g. a heading's unit vector); by default the
+        task itself"""
+        return np.array(task, dtype=np.float64)
 
     def _start_task(self, task: np.ndarray) -> None:
         self._task_parameters = self._parameters_of(task)
@@ -237,30 +276,30 @@ class BatchSteppedTaskEnv(MujocoTaskEnv):
         before = template._batch_position(stacked_fields(envs))
         for env, ctrl in zip(envs, env_actions):
             env._step_mujoco_simulation(ctrl, env.frame_skip)
-        fields = stacked_fields(envs)
         task_parameters = np.array([env._task_parameters for env in envs])
-        after = template._batch_position(fields)
-        return template._batch_outcome(fields, task_parameters, env_actions, before, after, with_info)
+        transition = template._transition(stacked_fields(envs), task_parameters, env_actions, before)
+        return template._batch_outcome(transition, with_info)
 
     def _batch_position(self, fields: Fields) -> np.ndarray:
         """:return: ``[n, ...]`` the position whose change over a step over ``dt`` is the velocity of the reward"""
         raise NotImplementedError
 
-    def _batch_outcome(
-        self,
-        fields: Fields,
-        task_parameters: np.ndarray,
-        env_actions: np.ndarray,
-        before: np.ndarray,
-        after: np.ndarray,
-        with_info: bool,
-    ) -> BatchStep:
+    def _transition(
+        self, fields: Fields, task_parameters: np.ndarray, env_actions: np.ndarray, before: np.ndarray
+    ) -> BatchTransition:
         """
         :param fields: the copies' MjData fields after the physics
         :param task_parameters: ``[n, k]`` each copy's ``_task_parameters``
         :param env_actions: ``[n, n_actuators]`` the env-range actions sent to MuJoCo
         :param before: ``[n, ...]`` :meth:`_batch_position` before the step
-        :param after: ``[n, ...]`` and after it
+        :return: the step's transition, for :meth:`_batch_outcome`
+        """
+        after = self._batch_position(fields)
+        return BatchTransition(fields, task_parameters, env_actions, after, (after - before) / self._dt)
+
+    def _batch_outcome(self, transition: BatchTransition, with_info: bool) -> BatchStep:
+        """
+        :param transition: what the step did
         :param with_info: also return the ``info`` terms
         :return: the step's outcome
         """

@@ -187,11 +187,9 @@ class MujocoBatchTaskVecEnv(TaskVecEnv):
                 self._recompute_contact_forces(active)
             self.physics_seconds += time.perf_counter() - start
             fields = self._fields(active, everyone)
-            after = self._template._batch_position(fields)
-            result = self._template._batch_outcome(
-                fields, self._task_parameters[rows], env_actions, self._position[rows], after, False
-            )
-            self._position[rows] = after
+            transition = self._template._transition(fields, self._task_parameters[rows], env_actions, self._position[rows])
+            result = self._template._batch_outcome(transition, False)
+            self._position[rows] = transition.position
             self._last_obs[rows] = result.observations
             rewards[rows] = result.rewards
             terminated[rows] = result.terminated

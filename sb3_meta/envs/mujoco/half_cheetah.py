@@ -14,7 +14,7 @@ import numpy as np
 from gymnasium.envs.mujoco.half_cheetah_v5 import HalfCheetahEnv
 from gymnasium.utils import EzPickle
 
-from sb3_meta.envs.mujoco.base import BatchStep, BatchSteppedTaskEnv, Fields
+from sb3_meta.envs.mujoco.base import BatchStep, BatchSteppedTaskEnv, BatchTransition, Fields
 from sb3_meta.envs.mujoco.rewards import control_cost, direction_reward, velocity_tracking_reward
 
 #: pytorch-maml-rl's ``0.5 * 1e-1``
@@ -45,7 +45,6 @@ class _HalfCheetahTaskEnv(BatchSteppedTaskEnv, HalfCheetahEnv):  # type: ignore[
         )
         self.legacy_observation = bool(legacy_observation)
         self._init_task(task_low, task_high, (1,), max_episode_steps, action_scale)
-        self._dt = self.dt
 
     @classmethod
     def _task_terms(cls, task_parameters: np.ndarray, x_velocity: np.ndarray) -> np.ndarray:
@@ -55,22 +54,15 @@ class _HalfCheetahTaskEnv(BatchSteppedTaskEnv, HalfCheetahEnv):  # type: ignore[
     def _batch_position(self, fields: Fields) -> np.ndarray:
         return fields("qpos")[:, 0]
 
-    def _batch_outcome(
-        self,
-        fields: Fields,
-        task_parameters: np.ndarray,
-        env_actions: np.ndarray,
-        before: np.ndarray,
-        after: np.ndarray,
-        with_info: bool,
-    ) -> BatchStep:
-        x_velocity = (after - before) / self._dt
-        forward = self._task_terms(task_parameters, x_velocity)
-        ctrl = control_cost(env_actions, self._ctrl_cost_weight)
+    def _batch_outcome(self, transition: BatchTransition, with_info: bool) -> BatchStep:
+        x_position, x_velocity = transition.position, transition.velocity
+        forward = self._task_terms(transition.task_parameters, x_velocity)
+        ctrl = control_cost(transition.env_actions, self._ctrl_cost_weight)
         info = None
         if with_info:
-            info = {"x_position": after, "x_velocity": x_velocity, "reward_forward": forward, "reward_ctrl": -ctrl}
-        return BatchStep(self._batch_observations(fields), forward - ctrl, np.zeros(len(after), dtype=bool), info)
+            info = {"x_position": x_position, "x_velocity": x_velocity, "reward_forward": forward, "reward_ctrl": -ctrl}
+        observations = self._batch_observations(transition.fields)
+        return BatchStep(observations, forward - ctrl, np.zeros(len(x_position), dtype=bool), info)
 
     def _batch_observations(self, fields: Fields) -> np.ndarray:
         qpos = fields("qpos")
@@ -103,9 +95,6 @@ class HalfCheetahVelocityEnv(_HalfCheetahTaskEnv):
     ) -> None:
         super().__init__(task_low, task_high, max_episode_steps, action_scale, legacy_observation, **kwargs)
 
-    def _parameters_of(self, task: np.ndarray) -> np.ndarray:
-        return np.array([float(task[0])])
-
     @classmethod
     def _task_terms(cls, task_parameters: np.ndarray, x_velocity: np.ndarray) -> np.ndarray:
         return velocity_tracking_reward(x_velocity, task_parameters[:, 0])
@@ -136,9 +125,6 @@ class HalfCheetahDirectionEnv(_HalfCheetahTaskEnv):
         **kwargs: Any,
     ) -> None:
         super().__init__(task_low, task_high, max_episode_steps, action_scale, legacy_observation, **kwargs)
-
-    def _parameters_of(self, task: np.ndarray) -> np.ndarray:
-        return np.array([float(task[0])])
 
     @classmethod
     def _task_terms(cls, task_parameters: np.ndarray, x_velocity: np.ndarray) -> np.ndarray:

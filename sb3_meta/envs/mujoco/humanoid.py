@@ -24,7 +24,15 @@ from gymnasium.envs.mujoco.humanoid_v5 import HumanoidEnv
 from gymnasium.spaces import Box
 from gymnasium.utils import EzPickle
 
-from sb3_meta.envs.mujoco.base import BatchStep, BatchSteppedTaskEnv, Fields, stacked_fields
+from sb3_meta.envs.mujoco.base import (
+    BatchStep,
+    BatchSteppedTaskEnv,
+    BatchTransition,
+    Fields,
+    stacked_fields,
+    unhealthy_termination,
+    walker_info,
+)
 from sb3_meta.envs.mujoco.rewards import control_cost, direction_reward, heading, impact_cost, mass_center_xy
 
 HUMANOID_LEGACY_SIZE = 376
@@ -82,7 +90,6 @@ class HumanoidDirectionEnv(BatchSteppedTaskEnv, HumanoidEnv):  # type: ignore[mi
         if self.legacy_observation:
             self.observation_space = Box(-np.inf, np.inf, shape=(HUMANOID_LEGACY_SIZE,), dtype=np.float64)
         self._init_task(task_low, task_high, (1,), max_episode_steps, action_scale)
-        self._dt = self.dt
 
     batch_fields = ("qpos", "qvel", "xipos", "cinert", "cvel", "qfrc_actuator", "cfrc_ext", "ten_length", "ten_velocity")
     uses_contact_forces = True
@@ -104,35 +111,22 @@ class HumanoidDirectionEnv(BatchSteppedTaskEnv, HumanoidEnv):  # type: ignore[mi
     def _batch_position(self, fields: Fields) -> np.ndarray:
         return mass_center_xy(self.model.body_mass, fields("xipos"))
 
-    def _batch_outcome(
-        self,
-        fields: Fields,
-        task_parameters: np.ndarray,
-        env_actions: np.ndarray,
-        before: np.ndarray,
-        after: np.ndarray,
-        with_info: bool,
-    ) -> BatchStep:
-        n = len(after)
-        xy_velocity = (after - before) / self._dt
-        forward = self._forward_reward_weight * direction_reward(xy_velocity, task_parameters)
-        ctrl = control_cost(env_actions, self._ctrl_cost_weight)
+    def _batch_outcome(self, transition: BatchTransition, with_info: bool) -> BatchStep:
+        fields, xy_velocity = transition.fields, transition.velocity
+        n = len(xy_velocity)
+        forward = self._forward_reward_weight * direction_reward(xy_velocity, transition.task_parameters)
+        ctrl = control_cost(transition.env_actions, self._ctrl_cost_weight)
         contact = impact_cost(fields("cfrc_ext"), self._contact_cost_weight, self._contact_cost_range[1])
         survive = self._healthy_reward
         qpos = fields("qpos")
         min_z, max_z = self._healthy_z_range
         healthy = (min_z < qpos[:, 2]) & (qpos[:, 2] < max_z)
-        terminated = ~healthy if self._terminate_when_unhealthy else np.zeros(n, dtype=bool)
+        terminated = unhealthy_termination(healthy, self._terminate_when_unhealthy)
         info = None
         if with_info:
+            tendons = {"tendon_length": fields("ten_length"), "tendon_velocity": fields("ten_velocity")}
             info = {
-                "x_position": qpos[:, 0],
-                "y_position": qpos[:, 1],
-                "tendon_length": fields("ten_length"),
-                "tendon_velocity": fields("ten_velocity"),
-                "distance_from_origin": np.sqrt(qpos[:, 0] ** 2 + qpos[:, 1] ** 2),
-                "x_velocity": xy_velocity[:, 0],
-                "y_velocity": xy_velocity[:, 1],
+                **walker_info(qpos, xy_velocity, **tendons),
                 "reward_survive": np.full(n, survive),
                 "reward_forward": forward,
                 "reward_ctrl": -ctrl,

@@ -138,6 +138,12 @@ class _MazeTaskEnv(TaskEnv, EzPickle):
         raise NotImplementedError
 
     @property
+    def maze_env(self) -> Any:
+        """The gymnasium-robotics maze env this env steps (read-only): its MuJoCo ``model`` and ``data`` hold the
+        agent's state and the goal marker (``model.site_pos[maze_env.target_site_id]``)."""
+        return self._maze
+
+    @property
     def _agent(self) -> Any:
         """The agent's MuJoCo env inside the maze: its observation starts with x, y, as the flat observation."""
         raise NotImplementedError

@@ -7,10 +7,10 @@ description: >-
   final policy after one step on the 9 x 9 goal grid [-2, 2]^2.
 base:
   env: sb3_meta/Navigation2D-v0
-  maml_kwargs: {meta_batch_size: 20, fast_batch_size: 20, fast_lr: 0.1, num_inner_steps: 1, target_kl: 0.01}
+  maml_kwargs: {meta_batch_size: 20, fast_batch_size: 20, fast_lr: 0.1, n_inner_steps: 1, target_kl: 0.01}
   iterations: 200
   checkpoint_freq: 10
-  evaluation: {low: -2.0, high: 2.0, step: 0.5, n_episodes: 20, num_steps: 1, seed: 0}
+  evaluation: {low: -2.0, high: 2.0, step: 0.5, n_episodes: 20, n_steps: 1, seed: 0}
 distributions:
   - {label: pm0.3, env_kwargs: {task_low: -0.3, task_high: 0.3}}
   - {label: pm0.5, env_kwargs: {task_low: -0.5, task_high: 0.5}}

@@ -8,7 +8,7 @@ base:
   maml_kwargs: {meta_batch_size: 2, fast_batch_size: 2}
   iterations: 3
   checkpoint_freq: 1
-  evaluation: {low: -1.0, high: 1.0, step: 1.0, n_episodes: 2, num_steps: 1, seed: 0}
+  evaluation: {low: -1.0, high: 1.0, step: 1.0, n_episodes: 2, n_steps: 1, seed: 0}
 distributions:
   - {label: pm0.5, env_kwargs: {task_low: -0.5, task_high: 0.5}}
   - {label: pm1.0, env_kwargs: {task_low: -1.0, task_high: 1.0}}

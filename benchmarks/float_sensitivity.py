@@ -1,0 +1,51 @@
+"""How much float32 rounding alone moves MAML-TRPO's parameters: the same seeded Navigation2D training twice, the
+second with the curvature products summed over blocks of another size (the same sums in another order), and the
+relative difference of the parameters after each meta-iteration (1 torch thread, so that nothing else differs).
+
+    python benchmarks/float_sensitivity.py --iterations 5 --block-sizes 256 512
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+import torch as th
+
+import sb3_meta
+import sb3_meta.common.mlp_curvature as mlp_curvature
+from sb3_meta.common.callbacks import StopTrainingOnMaxIterations
+
+
+def train(block_size: int, iterations: int, seed: int) -> list[th.Tensor]:
+    """:return: the flat parameters after each of ``iterations`` meta-iterations"""
+    mlp_curvature.BLOCK_SIZE = block_size
+    model = sb3_meta.MAML("MlpPolicy", "sb3_meta/Navigation2D-v0", seed=seed, device="cpu")
+    history = []
+    for _ in range(iterations):
+        model.learn(10**9, callback=StopTrainingOnMaxIterations(1), reset_num_timesteps=False)
+        history.append(th.cat([p.detach().flatten().clone() for p in model.policy.parameters()]))
+    return history
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--iterations", type=int, default=5)
+    parser.add_argument("--block-sizes", type=int, nargs=2, default=[256, 512])
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    th.set_num_threads(1)
+    default = mlp_curvature.BLOCK_SIZE
+    first, second = (train(size, args.iterations, args.seed) for size in args.block_sizes)
+    mlp_curvature.BLOCK_SIZE = default
+    print(
+        f"Navigation2D, seed {args.seed}, 1 torch thread: parameters with block sizes {args.block_sizes[0]} vs "
+        f"{args.block_sizes[1]}"
+    )
+    print(f"command: python {' '.join(sys.argv)}")
+    for iteration, (a, b) in enumerate(zip(first, second), start=1):
+        print(f"after iteration {iteration}: relative difference {float((a - b).norm() / a.norm()):.2e}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,120 @@
+"""Choosing the vectorised env MAML collects with: the env's own batched implementation, the MuJoCo batch engine,
+copies stepped in this process, or worker processes."""
+
+from __future__ import annotations
+
+import copy
+import time
+from typing import Any
+
+import gymnasium as gym
+
+from sb3_meta.envs.subproc_task_vec_env import SubprocTaskVecEnv
+from sb3_meta.envs.task_space import get_task_env
+from sb3_meta.envs.vec_task_env import (
+    TaskVecEnv,
+    find_horizon,
+    make_in_process_vec_env,
+    steps_in_batches,
+    wrappers_are_transparent,
+)
+from sb3_meta.utils.checks import is_integer
+from sb3_meta.utils.system import available_cores
+
+# An env step at least this long is worth worker processes for any env: their start-up (about a second) and one
+# message per worker per step then cost little. MuJoCo envs (25-250 us a step) always qualify, since a pure-Python
+# toy env under gymnasium's wrappers costs 10-50 us too and timing alone cannot tell them apart.
+PARALLEL_MIN_STEP_S = 100e-6
+
+
+def simulates_mujoco(env: gym.Env) -> bool:
+    """:return: whether the unwrapped env steps a MuJoCo model (``env.unwrapped.model`` is a ``mujoco.MjModel``)"""
+    return type(getattr(env.unwrapped, "model", None)).__module__.startswith("mujoco")
+
+
+def measure_step_seconds(env: gym.Env, n_steps: int = 5, repeats: int = 5) -> float:
+    """
+    Time ``env.step`` on a copy of ``env`` with random actions.
+
+    :param env: the env (left untouched)
+    :param n_steps: steps per timing
+    :param repeats: timings; the fastest counts, since other processes only ever slow a timing down
+    :return: seconds per step, or ``0.0`` if the env cannot be copied
+    """
+    try:
+        probe = copy.deepcopy(env)
+    except Exception:
+        return 0.0
+    try:
+        probe.reset(seed=0)
+        probe.action_space.seed(0)
+        best = float("inf")
+        for _ in range(repeats):
+            start = time.perf_counter()
+            for _ in range(n_steps):
+                _, _, terminated, truncated, _ = probe.step(probe.action_space.sample())
+                if terminated or truncated:
+                    probe.reset()
+            best = min(best, (time.perf_counter() - start) / n_steps)
+        return best
+    finally:
+        probe.close()
+
+
+def make_task_vec_env(
+    env: gym.Env,
+    n_workers: int | None = None,
+    vec_env_cls: type[TaskVecEnv] | None = None,
+    vec_env_kwargs: dict[str, Any] | None = None,
+) -> TaskVecEnv:
+    """
+    Build the vectorised env MAML collects with.
+
+    - ``vec_env_cls`` given: ``vec_env_cls(env, horizon, **vec_env_kwargs)`` (with ``n_workers`` added for a
+      :class:`~sb3_meta.envs.subproc_task_vec_env.SubprocTaskVecEnv` that does not set it);
+    - else the env's own batched implementation when its wrappers change nothing (see ``_TRANSPARENT_WRAPPERS``),
+      whatever ``n_workers`` says: it is faster than any number of processes;
+    - else, for sb3-meta's MuJoCo task envs with transparent wrappers, the sub-envs as rows of one
+      ``mujoco.batch.Batch`` on ``n_workers`` C threads
+      (:class:`~sb3_meta.envs.mujoco.batch_vec_env.MujocoBatchTaskVecEnv`; ``None``: one per available core);
+    - else ``n_workers=1``: copies stepped in this process (:func:`make_in_process_vec_env`: in batches with
+      :class:`BatchStepTaskVecEnv` where the env has ``step_batch``, else one by one);
+    - else ``n_workers > 1``: a :class:`~sb3_meta.envs.subproc_task_vec_env.SubprocTaskVecEnv` with that many
+      workers, each stepping its slice as ``n_workers=1`` would;
+    - else (``n_workers=None``): one worker per available core if there are several and the env is expensive:
+      it steps a MuJoCo model (:func:`simulates_mujoco`) or one ``env.step`` (timed on a copy with
+      :func:`measure_step_seconds`) takes at least ``PARALLEL_MIN_STEP_S``; sequential otherwise. The choice
+      changes only the speed: seeded runs give the same episodes either way.
+
+    :param env: a task env, possibly wrapped
+    :param n_workers: the cores sampling uses: C threads for the MuJoCo task envs, worker processes for other envs
+        without a batched implementation (``None``: automatic)
+    :param vec_env_cls: a :class:`TaskVecEnv` class built as ``vec_env_cls(env, horizon, **vec_env_kwargs)``
+    :param vec_env_kwargs: its extra arguments (also passed to the automatically chosen ``SubprocTaskVecEnv``)
+    :return: the vectorised env
+    """
+    if n_workers is not None and (not is_integer(n_workers) or n_workers < 1):
+        raise ValueError(f"n_workers={n_workers!r} must be an integer >= 1 (or None to choose automatically).")
+    task_env = get_task_env(env)
+    horizon = find_horizon(env)
+    kwargs = dict(vec_env_kwargs or {})
+    if vec_env_cls is not None:
+        if n_workers is not None and issubclass(vec_env_cls, SubprocTaskVecEnv):
+            kwargs.setdefault("n_workers", n_workers)
+        return vec_env_cls(env, horizon, **kwargs)  # type: ignore[call-arg]  # the documented constructor signature
+    make_batched = getattr(task_env, "make_vec_env", None)
+    if callable(make_batched) and wrappers_are_transparent(env):
+        vec_env: TaskVecEnv = make_batched(horizon=horizon)
+        return vec_env
+    if getattr(type(env.unwrapped), "steps_in_mujoco_batch", False) and steps_in_batches(env):
+        # Imported here: mujoco is an optional extra.
+        from sb3_meta.envs.mujoco.batch_vec_env import MujocoBatchTaskVecEnv
+
+        return MujocoBatchTaskVecEnv(env, horizon, n_threads=n_workers)
+    if n_workers is None:
+        cores = available_cores()
+        expensive = simulates_mujoco(env) or measure_step_seconds(env) >= PARALLEL_MIN_STEP_S
+        n_workers = cores if cores > 1 and expensive else 1
+    if n_workers == 1:
+        return make_in_process_vec_env(env, horizon)
+    return SubprocTaskVecEnv(env, horizon, n_workers=n_workers, **kwargs)
