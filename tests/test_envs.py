@@ -4,7 +4,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import sb3_meta
-from sb3_meta.envs import BatchedNavigation2D, Navigation2DEnv, get_task, make_task_vec_env, set_task
+from sb3_meta.envs import BatchedNavigation2D, Navigation2DEnv, get_task, make_task_vec_env, set_task, vec_env_choice
 from sb3_meta.envs.vec_task_env import SequentialTaskVecEnv
 
 SB3_META_IDS = [env_id for env_id in gym.registry if env_id.startswith("sb3_meta/")]
@@ -114,10 +114,12 @@ def test_batched_env_matches_plain_env():
         np.testing.assert_array_equal(np.array(obs_list), np.array(batched_obs)[: len(obs_list), i])
 
 
-def test_make_task_vec_env_picks_batched_or_sequential():
+def test_make_task_vec_env_picks_batched_or_sequential(monkeypatch):
     assert isinstance(make_task_vec_env(gym.make("sb3_meta/Navigation2D-v0")), BatchedNavigation2D)
     assert make_task_vec_env(gym.make("sb3_meta/Navigation2D-v0", max_episode_steps=7)).horizon == 7
     wrapped = gym.wrappers.TransformReward(gym.make("sb3_meta/Navigation2D-v0"), lambda r: 2 * r)
+    # The choice times one step of the env; on a loaded machine a cheap step can time slow, so fix the timing.
+    monkeypatch.setattr(vec_env_choice, "measure_step_seconds", lambda env: vec_env_choice.PARALLEL_MIN_STEP_S / 10)
     assert isinstance(make_task_vec_env(wrapped), SequentialTaskVecEnv)
 
 
