@@ -22,6 +22,7 @@ from sb3_meta.maml.meta_algorithm import MetaAlgorithm
 from sb3_meta.maml.outer_step import trpo_outer_step
 from sb3_meta.maml.policies import MetaPolicy
 from sb3_meta.samplers.base import TaskSampler
+from sb3_meta.utils.checks import is_integer
 from sb3_meta.utils.deprecation import RenamedAttribute, renamed_kwargs
 
 SelfMAML = TypeVar("SelfMAML", bound="MAML")
@@ -164,7 +165,7 @@ class MAML(MetaAlgorithm):
     def _check_hyperparameters(**values: Any) -> None:
         for name in ("meta_batch_size", "fast_batch_size", "n_inner_steps", "cg_max_steps", "line_search_max_iter"):
             value, least = values[name], 0 if name == "n_inner_steps" else 1
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < least:
+            if not is_integer(value) or value < least:
                 raise ValueError(f"{name} must be an integer >= {least}, got {value!r}.")
         for name in ("fast_lr", "target_kl"):
             if not (isinstance(values[name], (int, float)) and np.isfinite(values[name]) and values[name] > 0):

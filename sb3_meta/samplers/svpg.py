@@ -21,6 +21,8 @@ import torch as th
 from torch import nn
 from torch.nn.utils import parameters_to_vector, vector_to_parameters
 
+from sb3_meta.utils.checks import is_integer
+
 
 def pairwise_squared_distances(points: th.Tensor) -> th.Tensor:
     """:return: ``[n, n]`` matrix of ``||x_i - x_j||^2`` for ``points [n, p]``."""
@@ -427,7 +429,7 @@ def discounted_returns_with_bootstrap(rewards: th.Tensor, dones: th.Tensor, boot
 
 def check_svpg_options(action_type: str, critic_lr: float | None, baseline: str, n_epochs: int) -> None:
     """Raise ``ValueError`` naming a bad ``action_type``, ``critic_lr``, ``baseline`` or ``n_epochs``."""
-    if isinstance(n_epochs, bool) or not isinstance(n_epochs, (int, np.integer)) or n_epochs < 1:
+    if not is_integer(n_epochs) or n_epochs < 1:
         raise ValueError(f"n_epochs must be an integer >= 1, got {n_epochs!r}.")
     if baseline not in ("critic", "previous_reward"):
         raise ValueError(f"baseline must be 'critic' or 'previous_reward', got {baseline!r}.")
@@ -441,10 +443,10 @@ def check_svpg_arguments(
     n_particles: int, rollout_length: int, horizon: int, max_step_length: float, temperature: float, lr: float, gamma: float
 ) -> None:
     """Raise ``ValueError`` naming the first bad SVPG argument."""
-    if isinstance(n_particles, bool) or not isinstance(n_particles, (int, np.integer)) or n_particles < 2:
+    if not is_integer(n_particles) or n_particles < 2:
         raise ValueError(f"n_particles must be an integer >= 2 (the Stein kernel needs pairs), got {n_particles!r}.")
     for name, count in (("rollout_length", rollout_length), ("horizon", horizon)):
-        if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 1:
+        if not is_integer(count) or count < 1:
             raise ValueError(f"{name} must be an integer >= 1, got {count!r}.")
     positive: tuple[tuple[str, float], ...] = (
         ("max_step_length", max_step_length),
