@@ -77,6 +77,11 @@ def test_tiny_sweep_runs_the_grid_and_reports(tiny_sweep):
     assert summary.count("\n") == 2 + 4  # header, rule, 2 distributions x 2 samplers
     report = (output / "report" / "report.md").read_text()
     assert "Converged:** a seed converged when" in report and "pm0.5: -2.0" in report
+    # report.json keeps each seed's value (for intervals), summary.csv one value per cell.
+    for row in json.loads((output / "report" / "report.json").read_text())["summary"]:
+        assert len(row["all_post_seeds"]) == row["seeds"] == 2
+        assert row["all_post_mean"] == pytest.approx(sum(row["all_post_seeds"]) / 2)
+    assert "_seeds" not in (output / "report" / "summary.csv").read_text()
 
 
 def test_second_run_does_no_work(tiny_sweep):

@@ -99,6 +99,8 @@ def summarise(cell: Cell, report: dict[str, Any]) -> dict[str, Any]:
         values = [r.summary().get(f"{part}/post_mean") for r in cell.results]
         mean, std = mean_std([v for v in values if v is not None])
         row[f"{part}_post_mean"], row[f"{part}_post_std"] = mean, std
+        # Per seed too, so that intervals and rank statistics can be computed from report.json alone.
+        row[f"{part}_post_seeds"] = [None if v is None else float(v) for v in values]
     row["all_pre_mean"], row["all_pre_std"] = mean_std([float(r.pre_mean.mean()) for r in cell.results])
     row["all_gain_mean"] = mean_std([float(r.adaptation_gain.mean()) for r in cell.results])[0]
     # The seed-to-seed spread task by task (the paper's "variance" between seeds), averaged over tasks.

@@ -75,7 +75,8 @@ def write_report(
     rows = [summarise(cell, sweep.report) for cell in cells]
     files: dict[str, pathlib.Path] = {}
     files["summary.csv"] = folder / "summary.csv"
-    write_csv(files["summary.csv"], rows)
+    # One value per cell in the CSV; the per-seed lists stay in report.json.
+    write_csv(files["summary.csv"], [{k: v for k, v in row.items() if not k.endswith("_seeds")} for row in rows])
     summary_md = summary_markdown(rows)
     files["summary.md"] = folder / "summary.md"
     files["summary.md"].write_text(summary_md)

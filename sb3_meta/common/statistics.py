@@ -1,0 +1,144 @@
+"""Statistics for comparisons over seeds that a reviewer accepts: means with bootstrap confidence intervals, the
+interquartile mean, the probability of improvement, and a verdict that needs the interval of a difference to
+exclude zero.
+
+After Agarwal et al. (2021), "Deep Reinforcement Learning at the Edge of the Statistical Precipice"
+(https://arxiv.org/abs/2108.13264): few seeds call for interval estimates, not point estimates; the interquartile
+mean is robust to one outlying seed; the probability of improvement says how often one method beats the other.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import stats
+
+#: the interquartile mean needs this many values to mean something (with fewer it drops half of very few seeds)
+MIN_VALUES_FOR_IQM = 5
+
+
+@dataclass(frozen=True)
+class Interval:
+    """
+    An estimate with its confidence interval.
+
+    :param estimate: the statistic on the data (a mean, or a difference of means)
+    :param low: lower bound of the interval (``nan`` with fewer than 2 values: no interval)
+    :param high: upper bound
+    :param confidence: the interval's confidence level
+    """
+
+    estimate: float
+    low: float
+    high: float
+    confidence: float = 0.95
+
+    def excludes_zero(self) -> bool:
+        """:return: whether the whole interval lies on one side of zero"""
+        return bool(self.low > 0 or self.high < 0)
+
+    def __str__(self) -> str:
+        if np.isnan(self.low):
+            return f"{self.estimate:.2f} (no interval)"
+        return f"{self.estimate:.2f} [{self.low:.2f}, {self.high:.2f}]"
+
+
+def _values(values: Sequence[float] | np.ndarray, name: str) -> np.ndarray:
+    array = np.asarray(values, dtype=np.float64).ravel()
+    if array.size == 0:
+        raise ValueError(f"{name} is empty: a statistic needs at least one value.")
+    if not np.all(np.isfinite(array)):
+        raise ValueError(f"{name} holds non-finite values ({array.tolist()}): drop failed runs before comparing.")
+    return array
+
+
+def mean_interval(
+    values: Sequence[float] | np.ndarray, confidence: float = 0.95, n_resamples: int = 10_000, seed: int = 0
+) -> Interval:
+    """
+    The mean with a bootstrap confidence interval (scipy's ``stats.bootstrap``, percentile method, which stays
+    defined for the few values of a seed sweep).
+
+    :param values: one value per seed
+    :param confidence: confidence level
+    :param n_resamples: bootstrap resamples
+    :param seed: seed of the resampling (the same data and seed give the same interval)
+    """
+    array = _values(values, "values")
+    mean = float(array.mean())
+    if array.size < 2 or np.all(array == array[0]):
+        return Interval(mean, *((np.nan, np.nan) if array.size < 2 else (mean, mean)), confidence)
+    result = stats.bootstrap(
+        (array,), np.mean, confidence_level=confidence, n_resamples=n_resamples, method="percentile", rng=seed
+    )
+    return Interval(mean, float(result.confidence_interval.low), float(result.confidence_interval.high), confidence)
+
+
+def difference_interval(
+    values: Sequence[float] | np.ndarray,
+    baseline: Sequence[float] | np.ndarray,
+    confidence: float = 0.95,
+    n_resamples: int = 10_000,
+    seed: int = 0,
+) -> Interval:
+    """
+    ``mean(values) - mean(baseline)`` with a bootstrap confidence interval, the two samples resampled independently
+    (separate seeds of two methods are not paired).
+
+    :param values: one value per seed of the method
+    :param baseline: one value per seed of the baseline
+    """
+    a, b = _values(values, "values"), _values(baseline, "baseline")
+    difference = float(a.mean() - b.mean())
+    if a.size < 2 or b.size < 2:
+        return Interval(difference, np.nan, np.nan, confidence)
+    if np.all(a == a[0]) and np.all(b == b[0]):
+        return Interval(difference, difference, difference, confidence)
+    result = stats.bootstrap(
+        (a, b),
+        lambda x, y, axis=-1: np.mean(x, axis=axis) - np.mean(y, axis=axis),
+        confidence_level=confidence,
+        n_resamples=n_resamples,
+        method="percentile",
+        paired=False,
+        rng=seed,
+    )
+    return Interval(difference, float(result.confidence_interval.low), float(result.confidence_interval.high), confidence)
+
+
+def interquartile_mean(values: Sequence[float] | np.ndarray) -> float:
+    """
+    The mean of the middle 50% of the values (scipy's ``trim_mean`` cutting a quarter at each end).
+
+    :raises ValueError: with fewer than :data:`MIN_VALUES_FOR_IQM` values
+    """
+    array = _values(values, "values")
+    if array.size < MIN_VALUES_FOR_IQM:
+        raise ValueError(f"the interquartile mean needs at least {MIN_VALUES_FOR_IQM} values, got {array.size}.")
+    return float(stats.trim_mean(array, 0.25))
+
+
+def probability_of_improvement(values: Sequence[float] | np.ndarray, baseline: Sequence[float] | np.ndarray) -> float:
+    """
+    ``P(X > Y) + P(X = Y) / 2`` for ``X`` a seed of the method and ``Y`` one of the baseline, over all pairs (the
+    Mann-Whitney statistic divided by the number of pairs): 0.5 is no difference, 1 always better.
+    """
+    a, b = _values(values, "values"), _values(baseline, "baseline")
+    greater = (a[:, None] > b[None, :]).sum()
+    ties = (a[:, None] == b[None, :]).sum()
+    return float((greater + 0.5 * ties) / (a.size * b.size))
+
+
+def verdict(difference: Interval, higher_is_better: bool = True) -> str:
+    """
+    :param difference: the interval of ``method - baseline``
+    :param higher_is_better: whether a larger value is an improvement (returns) or not (losses, spreads)
+    :return: ``"better"`` or ``"worse"`` when the interval excludes zero, ``"not significant"`` otherwise (also
+        when there is no interval)
+    """
+    if np.isnan(difference.low) or not difference.excludes_zero():
+        return "not significant"
+    above = difference.low > 0
+    return "better" if above == higher_is_better else "worse"
