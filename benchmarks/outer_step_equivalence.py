@@ -24,7 +24,6 @@ import sb3_meta
 from sb3_meta.common.episodes import EpisodeBatch, collect_episodes
 from sb3_meta.envs import make_task_vec_env, vec_task_env
 from sb3_meta.maml.inner_loop import InnerStep
-from sb3_meta.maml.outer_step import trpo_outer_step
 
 
 def _load(name: str, path: pathlib.Path):
@@ -70,20 +69,7 @@ def compare(before: pathlib.Path, inner_steps: int, seed: int) -> tuple[float, i
     steps = [InnerStep(_double(s.batch), s.advantages.double(), {k: v.double() for k, v in s.params.items()}) for s in steps]
     advantages = model.compute_advantages(post)
     theta = {k: v.detach().clone() for k, v in model.policy.state_dict().items()}
-    new = trpo_outer_step(
-        model.policy,
-        steps,
-        adapted,
-        post,
-        advantages,
-        fast_lr=model.fast_lr,
-        first_order=model.first_order,
-        damping=model.cg_damping,
-        target_kl=model.target_kl,
-        cg_max_steps=model.cg_max_steps,
-        line_search_shrinking_factor=model.line_search_shrinking_factor,
-        line_search_max_iter=model.line_search_max_iter,
-    )
+    new = model.outer_step(steps, adapted, post, advantages)
     old_stats = model._trpo_step(
         [old_maml.InnerStep(s.batch, s.advantages, s.params) for s in steps], adapted, post, advantages
     )

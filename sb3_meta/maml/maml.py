@@ -19,7 +19,7 @@ from sb3_meta.envs.task_space import check_task
 from sb3_meta.envs.vec_task_env import TaskVecEnv
 from sb3_meta.maml.inner_loop import InnerStep, compute_advantages, inner_losses, inner_update, repeat_over_tasks
 from sb3_meta.maml.meta_algorithm import MetaAlgorithm
-from sb3_meta.maml.outer_step import trpo_outer_step
+from sb3_meta.maml.outer_step import OuterStep, trpo_outer_step
 from sb3_meta.maml.policies import MetaPolicy
 from sb3_meta.samplers.base import TaskSampler
 from sb3_meta.utils.checks import is_integer
@@ -314,6 +314,34 @@ class MAML(MetaAlgorithm):
         collects ``meta_batch_size * fast_batch_size * horizon * (n_inner_steps + 1)`` timesteps at most."""
         return super().learn(total_timesteps, callback, log_interval, tb_log_name, reset_num_timesteps, progress_bar)
 
+    def outer_step(
+        self, inner_steps: list[InnerStep], adapted: Params, post: EpisodeBatch, post_advantages: th.Tensor
+    ) -> OuterStep:
+        """
+        The outer TRPO step with this model's settings (:func:`~sb3_meta.maml.outer_step.trpo_outer_step`); the
+        policy is left as it is.
+
+        :param inner_steps: the iteration's inner steps (:meth:`adapt_to_tasks`)
+        :param adapted: the adapted task-batched parameters that collected ``post``
+        :param post: the post-adaptation episodes
+        :param post_advantages: their advantages (:meth:`compute_advantages`)
+        :return: the new meta-parameters, the logger's statistics and the phases' timings
+        """
+        return trpo_outer_step(
+            self.policy,
+            inner_steps,
+            adapted,
+            post,
+            post_advantages,
+            fast_lr=self.fast_lr,
+            first_order=self.first_order,
+            damping=self.cg_damping,
+            target_kl=self.target_kl,
+            cg_max_steps=self.cg_max_steps,
+            line_search_shrinking_factor=self.line_search_shrinking_factor,
+            line_search_max_iter=self.line_search_max_iter,
+        )
+
     def _run_meta_iteration(self, callback: BaseCallback, rng_state: dict[str, Any], sampler_state: Any) -> bool:
         callback.on_rollout_start()
         tasks = self.sampler.sample_tasks(self.meta_batch_size)
@@ -368,20 +396,7 @@ class MAML(MetaAlgorithm):
         start = time.perf_counter()
         curriculum_stats = self.sampler.update(tasks, pre, post)
         curriculum_time = time.perf_counter() - start
-        step = trpo_outer_step(
-            self.policy,
-            inner_steps,
-            adapted,
-            post,
-            post_advantages,
-            fast_lr=self.fast_lr,
-            first_order=self.first_order,
-            damping=self.cg_damping,
-            target_kl=self.target_kl,
-            cg_max_steps=self.cg_max_steps,
-            line_search_shrinking_factor=self.line_search_shrinking_factor,
-            line_search_max_iter=self.line_search_max_iter,
-        )
+        step = self.outer_step(inner_steps, adapted, post, post_advantages)
         with th.no_grad():
             for name, param in self.policy.meta_parameters().items():
                 param.copy_(step.parameters[name])
