@@ -231,7 +231,14 @@ def test_report_only_aggregates(tiny_sweep, capsys):
 
 def test_judge_claims_partial_runs_and_distributions_without_tasks():
     def row(distribution, sampler, out_post, seeds=5):
-        return {"distribution": distribution, "sampler": sampler, "seeds": seeds, "out_post_mean": out_post}
+        per_seed = [out_post + spread for spread in (-0.2, -0.1, 0.0, 0.1, 0.2)[:seeds]]
+        return {
+            "distribution": distribution,
+            "sampler": sampler,
+            "seeds": seeds,
+            "out_post_mean": out_post,
+            "out_post_seeds": per_seed,
+        }
 
     claim = {"claim": "better out", "kind": "better", "sampler": "adr", "baseline": "uniform", "metric": "out_post_mean"}
     rows = [
@@ -247,6 +254,30 @@ def test_judge_claims_partial_runs_and_distributions_without_tasks():
     assert "1 distribution(s) not run yet" in partial["measured"]
     (none,) = judge_claims([claim], rows[2:])
     assert none["verdict"] == "no evaluation task to compare on"
+
+
+def test_better_needs_the_interval_of_the_difference_above_zero():
+    def row(sampler, seeds):
+        return {
+            "distribution": "a",
+            "sampler": sampler,
+            "seeds": len(seeds),
+            "in_post_mean": sum(seeds) / len(seeds),
+            "in_post_seeds": seeds,
+        }
+
+    claim = {"claim": "better in", "kind": "better", "sampler": "adr", "baseline": "uniform", "metric": "in_post_mean"}
+    # Higher mean, but the seeds overlap: not significant, so not reproduced.
+    (overlapping,) = judge_claims([claim], [row("uniform", [-30.0, -20.0, -10.0]), row("adr", [-28.0, -18.0, -6.0])])
+    assert overlapping["verdict"] == "not reproduced" and "not significant" in overlapping["measured"]
+    (apart,) = judge_claims([claim], [row("uniform", [-30.0, -29.0, -31.0]), row("adr", [-10.0, -11.0, -9.0])])
+    assert (
+        apart["verdict"] == "reproduced"
+        and ": better" in apart["measured"]
+        and "significantly better on 1 of 1" in apart["measured"]
+    )
+    (single,) = judge_claims([claim], [row("uniform", [-30.0]), row("adr", [-10.0])])
+    assert single["verdict"] == "not reproduced" and "fewer than two seeds" in single["measured"]
 
 
 def test_one_seed_has_no_spread_over_seeds():

@@ -5,6 +5,9 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from sb3_meta.common.statistics import difference_interval
+from sb3_meta.common.statistics import verdict as interval_verdict
+
 
 def judge_claims(claims: list[dict[str, Any]], rows: list[dict[str, Any]]) -> list[dict[str, str]]:
     """
@@ -12,9 +15,11 @@ def judge_claims(claims: list[dict[str, Any]], rows: list[dict[str, Any]]) -> li
 
     - ``converged`` (``distribution``, ``sampler``, ``expected``): reproduced when the converged count equals
       ``expected``, else not reproduced;
-    - ``better`` (``sampler``, ``baseline``, ``metric``, optional ``distributions``): ``sampler``'s mean ``metric``
-      is higher than ``baseline``'s on every distribution (reproduced), on some (partly) or on none (not
-      reproduced);
+    - ``better`` (``sampler``, ``baseline``, ``metric``, optional ``distributions``): ``sampler``'s ``metric`` is
+      better than ``baseline``'s on a distribution when the 95% bootstrap interval of the difference of their means
+      over seeds lies above zero (:func:`~sb3_meta.common.statistics.difference_interval`; "not significant"
+      otherwise, and with fewer than two seeds a side); reproduced when better on every distribution, partly on
+      some, not reproduced on none;
     - ``lower_seed_std`` (``sampler``, ``baseline``): the same for a lower task seed std (seed-to-seed spread).
 
     A claim whose runs are not finished is "not run yet", or its verdict says "so far" while some are missing; a
@@ -53,9 +58,13 @@ def judge_claims(claims: list[dict[str, Any]], rows: list[dict[str, Any]]) -> li
                 no_tasks.append(distribution)  # e.g. no evaluation task lies outside a box that covers the grid
                 continue
             compared += 1
-            won = a > b if kind == "better" else a < b
+            if kind == "better":
+                won, part = _significantly_better(ours, theirs, metric)
+                parts.append(f"{distribution}: {a:.2f} vs {b:.2f}{part}")
+            else:
+                won = a < b
+                parts.append(f"{distribution}: {a:.2f} vs {b:.2f}")
             wins += int(won)
-            parts.append(f"{distribution}: {a:.2f} vs {b:.2f}")
         single = f"{', '.join(one_seed)}: one seed, no seed-to-seed spread"
         if compared == 0:
             if not_run:
@@ -74,6 +83,23 @@ def judge_claims(claims: list[dict[str, Any]], rows: list[dict[str, Any]]) -> li
         if not_run:
             verdict += f" so far ({len(distributions) - not_run} of {len(distributions)} distributions run)"
         label = metric.replace("_", " ")
-        measured = f"{claim['sampler']} vs {claim['baseline']} ({label}): better on {wins} of {compared}; " + "; ".join(parts)
+        better = "significantly better" if kind == "better" else "better"
+        measured = f"{claim['sampler']} vs {claim['baseline']} ({label}): {better} on {wins} of {compared}; " + "; ".join(
+            parts
+        )
         out.append({"claim": claim["claim"], "measured": measured, "verdict": verdict})
     return out
+
+
+def _significantly_better(ours: dict[str, Any], theirs: dict[str, Any], metric: str) -> tuple[bool, str]:
+    """
+    :return: whether the 95% interval of ``mean(ours) - mean(theirs)`` over seeds lies above zero, and the text
+        that reports it (the interval and "better" or "not significant")
+    """
+    key = metric.removesuffix("_mean") + "_seeds"
+    values = [[v for v in row.get(key) or [] if v is not None and math.isfinite(v)] for row in (ours, theirs)]
+    if min(len(v) for v in values) < 2:
+        return False, " (fewer than two seeds a side: not significant)"
+    interval = difference_interval(*values)
+    judged = interval_verdict(interval)
+    return judged == "better", f", difference {interval}: {judged}"
