@@ -100,6 +100,6 @@ def _significantly_better(ours: dict[str, Any], theirs: dict[str, Any], metric: 
     values = [[v for v in row.get(key) or [] if v is not None and math.isfinite(v)] for row in (ours, theirs)]
     if min(len(v) for v in values) < 2:
         return False, " (fewer than two seeds a side: not significant)"
-    interval = difference_interval(*values)
+    interval = difference_interval(values[0], values[1])
     judged = interval_verdict(interval)
     return judged == "better", f", difference {interval}: {judged}"
