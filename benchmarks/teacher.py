@@ -2,13 +2,16 @@
 
 Each scenario is a synthetic task score of known shape over the normalised task box ``[0, 1]^d``: a static bump
 (1D, 2D, 3D, off-centre), a noisy bump, two bumps of different heights, and a bump that jumps every 100 updates
-(a learner whose weak region moves). A sampler gets it through its own interface: ``sample_tasks(n)``, then
-``update(tasks, pre, post)`` with a one-step fake episode per task; for Meta-ADR a :class:`SyntheticScore` stands
-in for the discriminator, so the proposals, their assignment to tasks, the rewards' averaging and the SVPG step
-are the package's own code. Metrics per update, over the proposed tasks: the distance of their mean to the best
-point, the mean distance of the proposals to it, the fraction within 0.1 of it ("inside"), the proposals' spread
-(mean per-dimension std) and, for particles, their mean pairwise distance in the box. The harness is
-:mod:`sb3_meta.samplers.teacher_benchmark`; this script runs it over samplers and seeds and prints the table.
+(a learner whose weak region moves); and ``frontier-2d``, a simulated student that can learn only next to what it
+already masters (TeachMyAgent-style). A sampler gets it through its own interface: ``sample_tasks(n)``, then
+``update(tasks, pre, post)`` with a one-step fake episode per task carrying its returns; for Meta-ADR a
+:class:`SyntheticScore` stands in for the discriminator, so the proposals, their assignment to tasks, the rewards'
+averaging and the SVPG step are the package's own code. Metrics per update, over the proposed tasks: the distance
+of their mean to the best point, the mean distance of the proposals to it, the fraction within 0.1 of it
+("inside"; for the student: the fraction on its learnable frontier), the proposals' spread (mean per-dimension std),
+for particles their mean pairwise distance in the box, and for the student the share of its test set mastered. The
+harness is :mod:`sb3_meta.samplers.teacher_benchmark`; this script runs it over samplers and seeds and prints the
+table.
 
     python benchmarks/teacher.py [--seeds 0 1 2] [--samplers uniform adr default ...]
     python benchmarks/teacher.py --diagnose     # why the ADR defaults learn slowly: measurements and ablations
@@ -27,35 +30,55 @@ import numpy as np
 import torch as th
 from bench_utils import command_line, machine_line, print_table
 
-from sb3_meta.samplers import SVPG, MetaADR, Uniform
+from sb3_meta.common.statistics import MIN_VALUES_FOR_IQM, interquartile_mean, mean_interval, probability_of_improvement
+from sb3_meta.samplers import ALPGMM, SVPG, BoundaryADR, MetaADR, PrioritizedTasks, Uniform
 from sb3_meta.samplers.base import TaskSampler
 from sb3_meta.samplers.svpg import stein_terms
-from sb3_meta.samplers.teacher_benchmark import INSIDE_RADIUS, SCENARIOS, Scenario, run_teacher, summarise
+from sb3_meta.samplers.teacher_benchmark import (
+    INSIDE_RADIUS,
+    SCENARIOS,
+    FrontierScenario,
+    Scenario,
+    run_teacher,
+    summarise,
+)
 
-#: name -> (description, factory(seed) of an unbound sampler, tasks per update)
-SAMPLERS: dict[str, tuple[str, Callable[[], TaskSampler], int]] = {
-    "uniform": ("Uniform", Uniform, 30),
-    "adr": ("MetaADR.adr_defaults(n_particles=6)", lambda: MetaADR.adr_defaults(n_particles=6), 30),
-    "default": ("MetaADR(n_particles=6), the new default", lambda: MetaADR(n_particles=6), 30),
-    "default-10x2": ("MetaADR() as in MAML: 10 particles, 20 tasks", MetaADR, 20),
+
+def boundary_adr(scenario: Scenario | FrontierScenario) -> BoundaryADR:
+    """BoundaryADR starts from the student's mastered region, or from the box's centre for a score: what a user who
+    knows an easy task would do. Thresholds on the scores' [0, 1] scale."""
+    if isinstance(scenario, FrontierScenario):
+        return BoundaryADR(threshold_low=0.2, threshold_high=0.7, initial_task=list(scenario.start), buffer_size=5)
+    return BoundaryADR(threshold_low=0.2, threshold_high=0.5, buffer_size=5)
+
+
+#: name -> (description, factory(scenario) of an unbound sampler, tasks per update)
+SAMPLERS: dict[str, tuple[str, Callable[[Scenario | FrontierScenario], TaskSampler], int]] = {
+    "uniform": ("Uniform", lambda _: Uniform(), 30),
+    "adr": ("MetaADR.adr_defaults(n_particles=6)", lambda _: MetaADR.adr_defaults(n_particles=6), 30),
+    "default": ("MetaADR(n_particles=6), the new default", lambda _: MetaADR(n_particles=6), 30),
+    "default-10x2": ("MetaADR() as in MAML: 10 particles, 20 tasks", lambda _: MetaADR(), 20),
+    "alp-gmm": ("ALPGMM() (fit every 5 updates, AIC over 2-10 components)", lambda _: ALPGMM(), 30),
+    "boundary-adr": ("BoundaryADR(0.2, 0.5 or 0.7, buffer_size=5) from an easy task", boundary_adr, 30),
+    "prioritized": ("PrioritizedTasks() (score: gain)", lambda _: PrioritizedTasks(), 30),
     "adr-lr1e-2-t1": (
         "ADR defaults, svpg_lr 1e-2, temperature 1",
-        lambda: MetaADR.adr_defaults(n_particles=6, svpg_lr=1e-2, temperature=1.0),
+        lambda _: MetaADR.adr_defaults(n_particles=6, svpg_lr=1e-2, temperature=1.0),
         30,
     ),
-    "step-0.05": ("default, max_step_length 0.05", lambda: MetaADR(n_particles=6, max_step_length=0.05), 30),
-    "temperature-1": ("default, temperature 1", lambda: MetaADR(n_particles=6, temperature=1.0), 30),
-    "critic-baseline": ("default, svpg_baseline 'critic'", lambda: MetaADR(n_particles=6, svpg_baseline="critic"), 30),
-    "continuous": ("default, action_type 'continuous'", lambda: MetaADR(n_particles=6, action_type="continuous"), 30),
-    "3-epochs": ("default, svpg_epochs 3", lambda: MetaADR(n_particles=6, svpg_epochs=3), 30),
+    "step-0.05": ("default, max_step_length 0.05", lambda _: MetaADR(n_particles=6, max_step_length=0.05), 30),
+    "temperature-1": ("default, temperature 1", lambda _: MetaADR(n_particles=6, temperature=1.0), 30),
+    "critic-baseline": ("default, svpg_baseline 'critic'", lambda _: MetaADR(n_particles=6, svpg_baseline="critic"), 30),
+    "continuous": ("default, action_type 'continuous'", lambda _: MetaADR(n_particles=6, action_type="continuous"), 30),
+    "3-epochs": ("default, svpg_epochs 3", lambda _: MetaADR(n_particles=6, svpg_epochs=3), 30),
 }
-DEFAULT_SAMPLERS = ["uniform", "adr", "default", "default-10x2"]
+DEFAULT_SAMPLERS = ["uniform", "adr", "default", "default-10x2", "alp-gmm", "boundary-adr", "prioritized"]
 
 
 def plot(curves: dict[str, dict[str, np.ndarray]], names: list[str], path: pathlib.Path) -> None:
     from matplotlib.figure import Figure
 
-    shown = ["bump-2d", "bump-3d", "two-bumps-2d", "moving-2d"]
+    shown = ["bump-2d", "bump-3d", "two-bumps-2d", "moving-2d", "frontier-2d"]
     figure = Figure(figsize=(16, 6.5))
     axes = figure.subplots(2, len(shown), squeeze=False)
     for column, scenario in enumerate(shown):
@@ -63,13 +86,16 @@ def plot(curves: dict[str, dict[str, np.ndarray]], names: list[str], path: pathl
             key = f"{scenario}/{name}"
             if key not in curves:
                 continue
-            for row, metric in enumerate(("mean_error", "inside")):
+            metrics = ("mastered", "inside") if scenario == "frontier-2d" else ("mean_error", "inside")
+            for row, metric in enumerate(metrics):
                 axes[row, column].plot(curves[key][metric], label=name, lw=1.2)
         axes[0, column].set_title(scenario)
         axes[0, column].axhline(INSIDE_RADIUS, color="grey", ls=":", lw=1)
         axes[1, column].set_xlabel("update")
     axes[0, 0].set_ylabel("|mean proposal - best point|")
     axes[1, 0].set_ylabel(f"fraction of proposals within {INSIDE_RADIUS}")
+    axes[0, -1].set_ylabel("share of the test set mastered")
+    axes[1, -1].set_ylabel("fraction of tasks on the frontier")
     axes[0, -1].legend(fontsize=7)
     figure.suptitle("Teacher benchmark (mean over seeds; moving target jumps every 100 updates)")
     figure.tight_layout()
@@ -79,20 +105,36 @@ def plot(curves: dict[str, dict[str, np.ndarray]], names: list[str], path: pathl
 
 def benchmark(args: argparse.Namespace) -> None:
     rows, results, curves = [], {}, {}
+    per_seed: dict[tuple[str, str], list[float]] = {}
     start = time.perf_counter()
     for scenario_name, scenario in SCENARIOS.items():
         for name in args.samplers:
             description, factory, n_tasks = SAMPLERS[name]
-            runs = [run_teacher(factory(), scenario, seed, n_tasks) for seed in args.seeds]
+            runs = [run_teacher(factory(scenario), scenario, seed, n_tasks) for seed in args.seeds]
             summary = summarise(runs, scenario)
             results[f"{scenario_name}/{name}"] = summary
-            curves[f"{scenario_name}/{name}"] = {k: np.mean([r[k] for r in runs], axis=0) for k in ("mean_error", "inside")}
-            at = "before jumps" if scenario.moving else f"at {scenario.updates}"
+            curves[f"{scenario_name}/{name}"] = {
+                k: np.mean([r[k] for r in runs], axis=0) for k in ("mean_error", "inside", "mastered")
+            }
+            moving = isinstance(scenario, Scenario) and scenario.moving
+            at = "before jumps" if moving else f"at {scenario.updates}"
             recovery = (
                 f"{summary['recovered']:.0%} in {summary['recovery_updates']:.0f}"
-                if scenario.moving and not np.isnan(summary["recovery_updates"])
-                else ("never" if scenario.moving else "-")
+                if moving and not np.isnan(summary["recovery_updates"])
+                else ("never" if moving else "-")
             )
+            key = "mastered" if isinstance(scenario, FrontierScenario) else "inside"
+            per_seed[(scenario_name, name)] = [summarise([r], scenario)[key] for r in runs]
+            interval = mean_interval(per_seed[(scenario_name, name)])
+            baseline = per_seed.get((scenario_name, "uniform"))
+            versus = (
+                f"{probability_of_improvement(per_seed[(scenario_name, name)], baseline):.2f}"
+                if baseline is not None and name != "uniform"
+                else "-"
+            )
+            values = per_seed[(scenario_name, name)]
+            iqm = interquartile_mean(values) if len(values) >= MIN_VALUES_FOR_IQM else float("nan")
+            summary[f"{key}_low"], summary[f"{key}_high"], summary[f"{key}_iqm"] = interval.low, interval.high, iqm
             rows.append(
                 [
                     scenario_name,
@@ -104,6 +146,10 @@ def benchmark(args: argparse.Namespace) -> None:
                     f"{summary['spread']:.3f}",
                     f"{summary['particle_distance']:.3f}",
                     recovery,
+                    "-" if np.isnan(summary["mastered"]) else f"{summary['mastered']:.2f}",
+                    f"{key} {interval}",
+                    f"{iqm:.2f}" if not np.isnan(iqm) else "-",
+                    versus,
                 ]
             )
             print(" | ".join(rows[-1]), flush=True)
@@ -115,7 +161,7 @@ def benchmark(args: argparse.Namespace) -> None:
     for name in args.samplers:
         print(f"  {name}: {SAMPLERS[name][0]}, {SAMPLERS[name][2]} tasks per update")
     headers = ["scenario", "sampler", "window", "|mean - best|", "mean distance", "inside", "spread", "particle dist."]
-    headers.append("recovered")
+    headers += ["recovered", "mastered", "95% CI over seeds", "IQM", "P(> uniform)"]
     print_table(headers, rows)
     args.output.parent.mkdir(parents=True, exist_ok=True)
     args.output.write_text(json.dumps({"seeds": args.seeds, "seconds": seconds, "results": results}, indent=2))

@@ -11,7 +11,18 @@ from sb3_meta.common.threads import AdaptiveThreads
 from sb3_meta.envs.registration import register_envs
 from sb3_meta.evaluation import MetaEvalCallback, evaluate_adaptation
 from sb3_meta.maml import MAML, MetaPolicy
-from sb3_meta.samplers import Choice, MetaADR, MetaADRTaskWrapper, TaskSampler, TaskSamplerWrapper, Uniform, UniformTaskWrapper
+from sb3_meta.samplers import (
+    ALPGMM,
+    BoundaryADR,
+    Choice,
+    MetaADR,
+    MetaADRTaskWrapper,
+    PrioritizedTasks,
+    TaskSampler,
+    TaskSamplerWrapper,
+    Uniform,
+    UniformTaskWrapper,
+)
 
 with open(os.path.join(os.path.dirname(__file__), "version.txt")) as file_handler:
     __version__ = file_handler.read().strip()
@@ -21,15 +32,18 @@ if "sb3_meta/Navigation2D-v0" not in gym.registry:
 register_envs()
 
 __all__ = [
+    "ALPGMM",
     "MAML",
     "AdaptationResults",
     "AdaptiveThreads",
+    "BoundaryADR",
     "Choice",
     "EpisodeBatch",
     "MetaADR",
     "MetaADRTaskWrapper",
     "MetaEvalCallback",
     "MetaPolicy",
+    "PrioritizedTasks",
     "StopTrainingOnMaxIterations",
     "TaskSampler",
     "TaskSamplerWrapper",

@@ -21,9 +21,12 @@ from typing import Any
 
 import torch as th
 
+from sb3_meta.samplers.alp_gmm import ALPGMM
 from sb3_meta.samplers.base import TaskSampler
+from sb3_meta.samplers.boundary_adr import BoundaryADR
 from sb3_meta.samplers.choice import Choice
 from sb3_meta.samplers.meta_adr import MetaADR
+from sb3_meta.samplers.prioritized import PrioritizedTasks
 from sb3_meta.samplers.uniform import Uniform
 
 #: activation names a JSON config may use in policy_kwargs
@@ -32,7 +35,15 @@ ACTIVATIONS: dict[str, type[th.nn.Module]] = {"tanh": th.nn.Tanh, "relu": th.nn.
 
 def sampler_factories() -> dict[str, Callable[..., TaskSampler]]:
     """:return: the samplers a preset or a run config can name, name -> factory taking their ``sampler_kwargs``"""
-    return {"uniform": Uniform, "meta-adr": MetaADR, "meta-adr-adr-defaults": MetaADR.adr_defaults, "choice": Choice}
+    return {
+        "uniform": Uniform,
+        "meta-adr": MetaADR,
+        "meta-adr-adr-defaults": MetaADR.adr_defaults,
+        "choice": Choice,
+        "alp-gmm": ALPGMM,
+        "boundary-adr": BoundaryADR,
+        "prioritized": PrioritizedTasks,
+    }
 
 
 def resolve_maml_kwargs(maml_kwargs: dict[str, Any]) -> dict[str, Any]:

@@ -83,6 +83,17 @@ class TaskSampler(ABC):
             self.seed()
         return self.task_space
 
+    def to_unit(self, tasks: np.ndarray) -> np.ndarray:
+        """:return: ``tasks`` mapped from the task box to ``[0, 1]^d`` (where teachers keep their state)"""
+        assert self.task_space is not None
+        return (np.asarray(tasks, dtype=np.float64) - self.task_space.low) / (self.task_space.high - self.task_space.low)
+
+    def from_unit(self, unit: np.ndarray) -> np.ndarray:
+        """:return: points of ``[0, 1]^d`` mapped to the task box, float64"""
+        assert self.task_space is not None
+        low, high = self.task_space.low.astype(np.float64), self.task_space.high.astype(np.float64)
+        return low + (high - low) * np.asarray(unit, dtype=np.float64)
+
     @abstractmethod
     def sample_tasks(self, n: int) -> np.ndarray:
         """
