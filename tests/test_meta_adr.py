@@ -12,6 +12,7 @@ from gymnasium import spaces
 from sb3_meta import MAML, MetaADR, MetaADRTaskWrapper
 from sb3_meta.common.callbacks import StopTrainingOnMaxIterations
 from sb3_meta.samplers import SVPG, TransitionDiscriminator
+from sb3_meta.samplers.discriminator import log_probability_reward, mean_logit_reward, smoothed_labels
 from sb3_meta.samplers.svpg import median_bandwidth, pairwise_squared_distances, rbf_kernel, stein_direction
 from tests.conftest import CaptureLogger, small_env
 
@@ -161,6 +162,61 @@ def test_discriminator_separates_different_transitions_and_not_identical_ones():
     assert 0.4 < same.accuracy(transitions(0.0), transitions(0.0)) < 0.6
 
 
+def _linear_discriminator(**kwargs):
+    """A discriminator on (s, a, s') in 1-D with no hidden layer and logit = s: weights fixed by hand."""
+    discriminator = TransitionDiscriminator(3, hidden_sizes=(), seed=0, **kwargs)
+    with th.no_grad():
+        discriminator.network[0].weight.copy_(th.tensor([[1.0, 0.0, 0.0]]))
+        discriminator.network[0].bias.zero_()
+    return discriminator
+
+
+def _transitions(states):
+    states = th.tensor(states).reshape(-1, 1)
+    return states, th.zeros_like(states), th.zeros_like(states)
+
+
+def test_reward_forms_by_hand():
+    logits = th.tensor([0.0, math.log(3.0)])  # D = 0.5 and 0.75
+    assert log_probability_reward(logits) == pytest.approx(math.log(0.625 / 0.5))
+    assert mean_logit_reward(logits) == pytest.approx(math.log(3.0) / 2)
+    # The paper's form saturates at log 2 for confident logits; the mean logit keeps ranking them.
+    assert log_probability_reward(th.tensor([20.0])) == pytest.approx(log_probability_reward(th.tensor([40.0])), abs=1e-6)
+    assert mean_logit_reward(th.tensor([20.0, 40.0])) == pytest.approx(30.0)
+    assert log_probability_reward(th.tensor([-100.0])) == pytest.approx(math.log(1e-8) - math.log(0.5))
+
+    paper, logit = _linear_discriminator(), _linear_discriminator(reward_form="mean_logit")
+    assert paper.reward_form == "log_probability" and paper.label_smoothing == 0.0  # the defaults are the paper's
+    transitions = _transitions([0.0, math.log(3.0)])
+    assert paper.reward(transitions) == pytest.approx(math.log(1.25))
+    assert logit.reward(transitions) == pytest.approx(math.log(3.0) / 2)
+
+
+def test_label_smoothing_targets_and_loss_by_hand():
+    th.testing.assert_close(smoothed_labels(2, 3, 0.2), th.tensor([0.1, 0.1, 0.9, 0.9, 0.9]))
+    assert th.equal(smoothed_labels(2, 2, 0.0), th.cat([th.zeros(2), th.ones(2)]))
+    # Pre transitions all have logit -1, post ones +1; BCE with targets eps/2 and 1 - eps/2 is, for both classes,
+    # -((1 - eps/2) log sigmoid(1) + (eps/2) log sigmoid(-1)), taken before the Adam step.
+    pre, post = _transitions([-1.0] * 5), _transitions([1.0] * 5)
+    for eps in (0.0, 0.2):
+        loss = _linear_discriminator(label_smoothing=eps, batch_size=4).train(pre, post, n_updates=1)["loss"]
+        expected = -((1 - eps / 2) * math.log(1 / (1 + math.exp(-1))) + (eps / 2) * math.log(1 / (1 + math.exp(1))))
+        assert loss == pytest.approx(expected, rel=1e-6)
+
+
+def test_discriminator_reset_rebuilds_network_and_optimizer():
+    discriminator = TransitionDiscriminator(6, hidden_sizes=(8,), seed=0)
+    pre, post = (tuple(th.randn(50, 2, generator=th.Generator().manual_seed(i)) for _ in range(3)) for i in (0, 1))
+    discriminator.train(pre, post, n_updates=3)
+    trained = [p.clone() for p in discriminator.network.parameters()]
+    discriminator.reset(7)
+    fresh = TransitionDiscriminator(6, hidden_sizes=(8,), seed=0)
+    fresh.reset(7)
+    for a, b, c in zip(discriminator.network.parameters(), fresh.network.parameters(), trained):
+        assert th.equal(a, b) and not th.equal(a, c)
+    assert discriminator.optimizer.state_dict()["state"] == {}
+
+
 def test_proposals_cover_exactly_the_requested_tasks():
     sampler = MetaADR.adr_defaults(n_particles=10, rollout_length=5)  # continuous steps: no proposal repeats
     sampler.bind(small_env().task_space)
@@ -214,6 +270,54 @@ def test_maml_with_meta_adr_trains_logs_and_resumes_identically():
         assert th.equal(a, b)
 
 
+def test_meta_adr_discriminator_options_train_log_and_resume_identically(deterministic_torch):
+    def make(env):
+        sampler = MetaADR(
+            n_particles=2,
+            rollout_length=2,
+            hidden_sizes=(8,),
+            discriminator_hidden_sizes=(8,),
+            discriminator_updates=3,
+            reward_form="mean_logit",
+            label_smoothing=0.2,
+            discriminator_reset_every=2,
+        )
+        return MAML("MlpPolicy", env, sampler=sampler, meta_batch_size=4, fast_batch_size=2, seed=0)
+
+    model = make(small_env(5))
+    capture = CaptureLogger()
+    model.set_logger(capture)
+    model.learn(10**6, callback=StopTrainingOnMaxIterations(3))
+    rewards = model.sampler.last_task_rewards
+    assert rewards.shape == (4,)
+    dumped = capture.dumped[-1]
+    assert dumped["curriculum/reward_spread"] == pytest.approx(rewards.std())
+    assert (dumped["curriculum/reward_min"], dumped["curriculum/reward_max"]) == (rewards.min(), rewards.max())
+    assert 0.0 <= dumped["curriculum/discriminator_accuracy"] <= 1.0
+
+    buffer = io.BytesIO()
+    model.save(buffer)
+    buffer.seek(0)
+    loaded = MAML.load(buffer, env=small_env(5))
+    assert (loaded.sampler.reward_form, loaded.sampler.label_smoothing, loaded.sampler.discriminator_reset_every) == (
+        "mean_logit",
+        0.2,
+        2,
+    )
+    assert loaded.sampler.discriminator.label_smoothing == 0.2
+    for run in (model, loaded):
+        run.learn(10**6, callback=StopTrainingOnMaxIterations(3), reset_num_timesteps=False)
+    for (name, a), b in zip(model.policy.state_dict().items(), loaded.policy.state_dict().values()):
+        assert th.equal(a, b), name
+    for a, b in zip(model.sampler.discriminator.network.parameters(), loaded.sampler.discriminator.network.parameters()):
+        assert th.equal(a, b)
+    np.testing.assert_array_equal(model.sampler.last_task_rewards, loaded.sampler.last_task_rewards)
+    # Rebuilt before training at iterations 2 and 4: Adam has taken only the 3 + 3 steps of iterations 4 and 5.
+    for run in (model, loaded):
+        steps = {int(state["step"]) for state in run.sampler.discriminator.optimizer.state.values()}
+        assert run.n_iterations == 6 and steps == {6}
+
+
 def test_history_holds_only_completed_iterations():
     sampler = MetaADR(n_particles=2, hidden_sizes=(8,))
     model = MAML("MlpPolicy", small_env(), sampler=sampler, meta_batch_size=4, fast_batch_size=2)
@@ -239,11 +343,23 @@ def test_meta_adr_wrapper_as_env_and_warmup():
         ({"svpg_lr": 0.0}, "lr"),
         ({"discriminator_lr": 0.0}, "discriminator_lr"),
         ({"rollout_length": 0}, "rollout_length"),
+        ({"reward_form": "logit"}, "reward_form must be one of 'log_probability', 'mean_logit', got 'logit'"),
+        ({"label_smoothing": 1.0}, r"label_smoothing must be a number in \[0, 1\), got 1.0"),
+        ({"label_smoothing": -0.1}, "label_smoothing"),
+        ({"discriminator_reset_every": 0}, "discriminator_reset_every must be an integer >= 1"),
+        ({"discriminator_reset_every": 2.5}, "discriminator_reset_every"),
     ],
 )
 def test_meta_adr_bad_arguments(kwargs, message):
     with pytest.raises(ValueError, match=message):
         MetaADR(**kwargs)
+
+
+def test_discriminator_bad_arguments():
+    with pytest.raises(ValueError, match="reward_form"):
+        TransitionDiscriminator(6, reward_form="probability")
+    with pytest.raises(ValueError, match="label_smoothing"):
+        TransitionDiscriminator(6, label_smoothing=float("nan"))
 
 
 def test_meta_adr_needs_a_box_task_space():

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from scipy import stats
 
 from sb3_meta.common.statistics import (
     Interval,
@@ -9,7 +10,9 @@ from sb3_meta.common.statistics import (
     interquartile_mean,
     mean_interval,
     probability_of_improvement,
+    variance_ratio_interval,
     verdict,
+    welch_difference_interval,
 )
 
 
@@ -53,3 +56,23 @@ def test_difference_interval_and_its_verdict():
 def test_bad_values_name_the_problem(bad):
     with pytest.raises(ValueError, match="empty|non-finite"):
         mean_interval(bad)
+
+
+def test_welch_interval_from_summary_statistics_matches_scipy_on_the_values():
+    a, b = np.array([-30.0, -25.0, -28.0, -35.0, -22.0]), np.array([-31.0, -33.0, -29.0, -30.0])
+    expected = stats.ttest_ind(a, b, equal_var=False).confidence_interval(0.95)
+    interval = welch_difference_interval(a.mean(), a.std(), 5, b.mean(), b.std(), 4)  # np.std: ddof 0
+    assert interval.estimate == pytest.approx(a.mean() - b.mean())
+    assert (interval.low, interval.high) == pytest.approx((expected.low, expected.high))
+    sample = welch_difference_interval(a.mean(), a.std(ddof=1), 5, b.mean(), b.std(ddof=1), 4, ddof=1)
+    assert (sample.low, sample.high) == pytest.approx((expected.low, expected.high))
+    assert np.isnan(welch_difference_interval(1.0, 0.0, 1, 0.0, 1.0, 5).low)
+
+
+def test_variance_ratio_interval_against_the_f_distribution():
+    # Ratio 4 with 5 and 5 seeds: F(4, 4) quantiles 0.104 and 9.605 give [4 / 9.605, 4 / 0.104].
+    interval = variance_ratio_interval(2.0, 5, 1.0, 5)
+    assert interval.estimate == pytest.approx(4.0)
+    assert interval.low == pytest.approx(4 / stats.f.ppf(0.975, 4, 4)) and interval.low == pytest.approx(0.4165, abs=1e-3)
+    assert interval.high == pytest.approx(4 / stats.f.ppf(0.025, 4, 4)) and interval.high == pytest.approx(38.42, abs=0.01)
+    assert interval.low < 1 < interval.high  # 4x the spread, yet not significant with 5 seeds each

@@ -108,6 +108,61 @@ def difference_interval(
     return Interval(difference, float(result.confidence_interval.low), float(result.confidence_interval.high), confidence)
 
 
+def welch_difference_interval(
+    mean: float,
+    std: float,
+    n: int,
+    baseline_mean: float,
+    baseline_std: float,
+    baseline_n: int,
+    confidence: float = 0.95,
+    ddof: int = 0,
+) -> Interval:
+    """
+    ``mean - baseline_mean`` with Welch's t confidence interval, from summary statistics only: for reports that kept
+    each cell's mean and spread over seeds but not the seeds' values (where the values are at hand, prefer
+    :func:`difference_interval`).
+
+    :param mean: the method's mean over its ``n`` seeds
+    :param std: their standard deviation, computed with ``ddof``
+    :param n: number of seeds
+    :param baseline_mean: likewise for the baseline
+    :param baseline_std: likewise
+    :param baseline_n: likewise
+    :param confidence: confidence level
+    :param ddof: the delta degrees of freedom the stds were computed with (0: ``np.std``'s default, as in the sweep
+        reports; 1: the sample standard deviation)
+    """
+    difference = float(mean - baseline_mean)
+    if n < 2 or baseline_n < 2:
+        return Interval(difference, np.nan, np.nan, confidence)
+    # The squared standard errors, from the sample variances s^2 = std^2 (n - ddof) / (n - 1).
+    var_a = std**2 * (n - ddof) / (n - 1) / n
+    var_b = baseline_std**2 * (baseline_n - ddof) / (baseline_n - 1) / baseline_n
+    se = float(np.sqrt(var_a + var_b))
+    if se == 0:
+        return Interval(difference, difference, difference, confidence)
+    dof = (var_a + var_b) ** 2 / (var_a**2 / (n - 1) + var_b**2 / (baseline_n - 1))
+    half = float(stats.t.ppf(0.5 + confidence / 2, dof)) * se
+    return Interval(difference, difference - half, difference + half, confidence)
+
+
+def variance_ratio_interval(std: float, n: int, baseline_std: float, baseline_n: int, confidence: float = 0.95) -> Interval:
+    """
+    ``std^2 / baseline_std^2`` with the F-distribution confidence interval of a ratio of two normal variances (the
+    ``ddof`` of the stds cancels when both use the same one and the same ``n``; pass sample stds otherwise).
+
+    :return: the ratio's interval; below 1 throughout means a significantly smaller spread
+    """
+    if n < 2 or baseline_n < 2 or baseline_std == 0:
+        return Interval(np.nan, np.nan, np.nan, confidence)
+    ratio = float(std**2 / baseline_std**2)
+    tail = (1 - confidence) / 2
+    low = ratio / float(stats.f.ppf(1 - tail, n - 1, baseline_n - 1))
+    high = ratio / float(stats.f.ppf(tail, n - 1, baseline_n - 1))
+    return Interval(ratio, low, high, confidence)
+
+
 def interquartile_mean(values: Sequence[float] | np.ndarray) -> float:
     """
     The mean of the middle 50% of the values (scipy's ``trim_mean`` cutting a quarter at each end).

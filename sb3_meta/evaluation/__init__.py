@@ -2,6 +2,14 @@
 
 from sb3_meta.evaluation.adaptation import evaluate_adaptation
 from sb3_meta.evaluation.callbacks import MetaEvalCallback
+from sb3_meta.evaluation.curriculum_diagnostics import CurriculumDiagnosticsCallback
 from sb3_meta.evaluation.video import AdaptationVideo, configure_headless_rendering, record_adaptation
 
-__all__ = ["AdaptationVideo", "MetaEvalCallback", "configure_headless_rendering", "evaluate_adaptation", "record_adaptation"]
+__all__ = [
+    "AdaptationVideo",
+    "CurriculumDiagnosticsCallback",
+    "MetaEvalCallback",
+    "configure_headless_rendering",
+    "evaluate_adaptation",
+    "record_adaptation",
+]

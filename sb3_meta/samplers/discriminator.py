@@ -10,7 +10,52 @@ import numpy as np
 import torch as th
 from torch import nn
 
+from sb3_meta.utils.checks import is_number
+
 Transitions = tuple[th.Tensor, th.Tensor, th.Tensor]
+
+
+def log_probability_reward(logits: th.Tensor) -> float:
+    """
+    The paper's reward, ``log(mean sigmoid(logit)) - log(0.5)``: in ``(-inf, log 2]``, positive when the transitions
+    look post-adaptation. It saturates: as the discriminator grows confident on post transitions, every task's
+    reward tends to ``log 2`` and the differences between tasks shrink with ``1 - D``.
+
+    :param logits: ``[n]`` the discriminator's logits of one task's post-adaptation transitions
+    """
+    mean = float(th.sigmoid(logits).mean())
+    return math.log(max(mean, 1e-8)) - math.log(0.5)
+
+
+def mean_logit_reward(logits: th.Tensor) -> float:
+    """
+    ``mean logit``: the mean log-odds of "post-adaptation", 0 where the discriminator cannot tell; unbounded, so a
+    confident discriminator still ranks the tasks by how far apart their pre/post transitions look.
+
+    :param logits: ``[n]`` the discriminator's logits of one task's post-adaptation transitions
+    """
+    return float(logits.mean())
+
+
+#: the particle rewards a discriminator can give, by name (see :meth:`TransitionDiscriminator.reward`)
+REWARD_FORMS = {"log_probability": log_probability_reward, "mean_logit": mean_logit_reward}
+
+
+def check_discriminator_options(reward_form: str, label_smoothing: float) -> None:
+    """:raises ValueError: unless ``reward_form`` is one of :data:`REWARD_FORMS` and ``0 <= label_smoothing < 1``"""
+    if reward_form not in REWARD_FORMS:
+        raise ValueError(f"reward_form must be one of {', '.join(repr(f) for f in REWARD_FORMS)}, got {reward_form!r}.")
+    if not (is_number(label_smoothing) and 0 <= label_smoothing < 1):
+        raise ValueError(f"label_smoothing must be a number in [0, 1), got {label_smoothing!r}.")
+
+
+def smoothed_labels(n_pre: int, n_post: int, label_smoothing: float) -> th.Tensor:
+    """
+    :return: BCE targets of ``n_pre`` pre-adaptation then ``n_post`` post-adaptation transitions: ``eps / 2`` and
+        ``1 - eps / 2`` with ``eps = label_smoothing`` (0 and 1 without smoothing), which keep the optimal logit
+        finite, at ``log((1 - eps / 2) / (eps / 2))``
+    """
+    return th.cat([th.full((n_pre,), label_smoothing / 2), th.full((n_post,), 1 - label_smoothing / 2)])
 
 
 class TransitionDiscriminator:
@@ -24,6 +69,10 @@ class TransitionDiscriminator:
     :param lr: Adam learning rate
     :param batch_size: transitions drawn per class for each update
     :param seed: seed of initialisation and minibatch draws
+    :param reward_form: the particle reward of a task's post-adaptation transitions: ``"log_probability"`` (the
+        paper's ``log(mean D) - log 0.5``, :func:`log_probability_reward`) or ``"mean_logit"``
+        (:func:`mean_logit_reward`)
+    :param label_smoothing: ``eps`` of the BCE targets ``eps / 2`` (pre) and ``1 - eps / 2`` (post), in ``[0, 1)``
     """
 
     def __init__(
@@ -33,7 +82,10 @@ class TransitionDiscriminator:
         lr: float = 3e-3,
         batch_size: int = 320,
         seed: int | None = None,
+        reward_form: str = "log_probability",
+        label_smoothing: float = 0.0,
     ) -> None:
+        check_discriminator_options(reward_form, label_smoothing)
         if batch_size < 1:
             raise ValueError(f"discriminator_batch_size must be at least 1, got {batch_size}.")
         if not (np.isfinite(lr) and lr > 0):
@@ -42,8 +94,14 @@ class TransitionDiscriminator:
         self.hidden_sizes = tuple(hidden_sizes)
         self.lr = lr
         self.batch_size = batch_size
+        self.reward_form = reward_form
+        self.label_smoothing = label_smoothing
         self.rng = np.random.default_rng(seed)
         self._build(int(self.rng.integers(2**31 - 1)))
+
+    def reset(self, torch_seed: int) -> None:
+        """Forget what was learnt: a new network (initialised from ``torch_seed``) and a new optimiser."""
+        self._build(torch_seed)
 
     def _build(self, torch_seed: int) -> None:
         layers: list[nn.Module] = []
@@ -72,28 +130,30 @@ class TransitionDiscriminator:
 
     def reward(self, transitions: Transitions) -> float:
         """
-        The particle reward of a task, ``log(mean D(s, a, s')) - log(0.5)`` over its post-adaptation transitions:
-        positive when they look post-adaptation, i.e. when adaptation changes behaviour noticeably.
+        The particle reward of a task from its post-adaptation transitions, in the form ``reward_form``: positive
+        when they look post-adaptation, i.e. when adaptation changes behaviour noticeably.
         """
-        mean = float(self.probabilities(transitions).mean())
-        return math.log(max(mean, 1e-8)) - math.log(0.5)
+        with th.no_grad():
+            return REWARD_FORMS[self.reward_form](self.logits(transitions))
 
     def train(self, pre: Transitions, post: Transitions, n_updates: int) -> dict[str, float]:
         """
-        ``n_updates`` Adam steps of BCE on ``batch_size`` pre (label 0) and post (label 1) transitions each.
+        ``n_updates`` Adam steps of BCE on ``batch_size`` pre (label 0) and post (label 1) transitions each, the
+        targets smoothed by ``label_smoothing``.
 
-        :return: loss and accuracy of the last minibatch
+        :return: loss and accuracy (against the hard labels) of the last minibatch
         """
         pre_x, post_x = self.features(pre), self.features(post)
+        labels = th.cat([th.zeros(self.batch_size), th.ones(self.batch_size)])
+        targets = smoothed_labels(self.batch_size, self.batch_size, self.label_smoothing)
         loss = th.zeros(())
         accuracy = 0.0
         for _ in range(n_updates):
             pre_batch = pre_x[self.rng.integers(len(pre_x), size=self.batch_size)]
             post_batch = post_x[self.rng.integers(len(post_x), size=self.batch_size)]
             inputs = th.cat([pre_batch, post_batch])
-            labels = th.cat([th.zeros(self.batch_size), th.ones(self.batch_size)])
             logits = self.network(inputs).squeeze(-1)
-            loss = nn.functional.binary_cross_entropy_with_logits(logits, labels)
+            loss = nn.functional.binary_cross_entropy_with_logits(logits, targets)
             self.optimizer.zero_grad()
             loss.backward()
             self.optimizer.step()
@@ -124,5 +184,6 @@ class TransitionDiscriminator:
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:
-        self.__dict__.update(state)
+        # A discriminator pickled before these options existed goes on as it trained then.
+        self.__dict__.update({"reward_form": "log_probability", "label_smoothing": 0.0, **state})
         self._build(0)

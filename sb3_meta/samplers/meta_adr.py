@@ -10,8 +10,9 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 from sb3_meta.samplers.base import TaskSampler
-from sb3_meta.samplers.discriminator import TransitionDiscriminator
+from sb3_meta.samplers.discriminator import TransitionDiscriminator, check_discriminator_options
 from sb3_meta.samplers.svpg import SVPG, check_svpg_arguments, check_svpg_options
+from sb3_meta.utils.checks import is_integer
 
 if TYPE_CHECKING:
     from sb3_meta.common.episodes import EpisodeBatch
@@ -23,6 +24,12 @@ class MetaADR(TaskSampler):
     pre-adaptation from post-adaptation transitions rewards each proposal with
     ``r_i = log(mean D(s, a, s') over task i's post-adaptation transitions) - log(0.5)``, computed before the
     discriminator trains on this iteration's data. No extra rollouts: only MAML's own episodes are used.
+
+    Discriminator: it tells pre- from post-adaptation transitions and saturates within a few tens of meta-iterations
+    (accuracy 0.95-1.0 on Navigation2D); the paper's reward is bounded by ``log 2``, which a confident discriminator
+    gives to every task alike. The options that bear on that: ``reward_form="mean_logit"`` (a score that does not
+    saturate), ``label_smoothing``, fewer ``discriminator_updates`` per iteration and ``discriminator_reset_every``;
+    the defaults are the paper's. ``benchmarks/discriminator_reward.py`` measures them.
 
     Proposals and tasks: per meta-iteration MAML asks for ``n`` tasks and the particles propose exactly what it
     needs. If ``n <= n_particles * rollout_length``, the ``n`` rollout steps are spread over the particles
@@ -59,6 +66,12 @@ class MetaADR(TaskSampler):
     :param discriminator_lr: Adam learning rate of the discriminator
     :param discriminator_batch_size: transitions per class in a discriminator minibatch
     :param discriminator_updates: discriminator minibatch updates per meta-iteration
+    :param reward_form: the particle reward of a task: ``"log_probability"`` (the paper's ``log(mean D) - log 0.5``)
+        or ``"mean_logit"`` (the mean of the discriminator's logit over the task's post-adaptation transitions)
+    :param label_smoothing: ``eps`` of the discriminator's BCE targets ``eps / 2`` (pre) and ``1 - eps / 2`` (post),
+        in ``[0, 1)``
+    :param discriminator_reset_every: rebuild the discriminator's network and optimiser every this many
+        meta-iterations, after it has rewarded that iteration's tasks and before it trains on them (``None``: never)
     :param warmup_iterations: meta-iterations of uniform sampling (discriminator training only) before SVPG starts
     :param low: lower bound of the task box (``None``: the env's ``task_space``)
     :param high: upper bound, likewise
@@ -101,6 +114,9 @@ class MetaADR(TaskSampler):
         discriminator_lr: float = 3e-3,
         discriminator_batch_size: int = 320,
         discriminator_updates: int = 10,
+        reward_form: str = "log_probability",
+        label_smoothing: float = 0.0,
+        discriminator_reset_every: int | None = None,
         warmup_iterations: int = 0,
         low: float | np.ndarray | None = None,
         high: float | np.ndarray | None = None,
@@ -114,6 +130,12 @@ class MetaADR(TaskSampler):
             raise ValueError(
                 f"discriminator_batch_size and discriminator_updates must be >= 1, got {discriminator_batch_size} "
                 f"and {discriminator_updates}."
+            )
+        check_discriminator_options(reward_form, label_smoothing)
+        reset_every = discriminator_reset_every
+        if reset_every is not None and (not is_integer(reset_every) or reset_every < 1):
+            raise ValueError(
+                f"discriminator_reset_every must be an integer >= 1 (meta-iterations) or None, got {reset_every!r}."
             )
         if warmup_iterations < 0:
             raise ValueError(f"warmup_iterations must be >= 0, got {warmup_iterations}.")
@@ -134,14 +156,24 @@ class MetaADR(TaskSampler):
         self.discriminator_lr = discriminator_lr
         self.discriminator_batch_size = discriminator_batch_size
         self.discriminator_updates = discriminator_updates
+        self.reward_form = reward_form
+        self.label_smoothing = label_smoothing
+        self.discriminator_reset_every = discriminator_reset_every
         self.warmup_iterations = warmup_iterations
         self.svpg: SVPG | None = None
         self.discriminator: TransitionDiscriminator | None = None
         self.iteration = 0
         #: tasks of every completed meta-iteration (task units), for plots of the curriculum
         self.history: list[np.ndarray] = []
+        #: the reward of each task of the last update (before averaging over a proposal's tasks), for diagnostics
+        self.last_task_rewards: np.ndarray | None = None
         self._assignment: np.ndarray | None = None
         self._n_proposals = 0
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        # A MetaADR pickled before these options existed goes on as it trained then.
+        defaults = {"reward_form": "log_probability", "label_smoothing": 0.0, "discriminator_reset_every": None}
+        self.__dict__.update({**defaults, "last_task_rewards": None, **state})
 
     @classmethod
     def adr_defaults(cls, **overrides: Any) -> MetaADR:
@@ -199,8 +231,31 @@ class MetaADR(TaskSampler):
             tasks = task_space.low + (task_space.high - task_space.low) * proposals[self._assignment]
         return tasks
 
+    def task_rewards(self, post_episodes: EpisodeBatch) -> np.ndarray:
+        """
+        :param post_episodes: post-adaptation episodes of this iteration's tasks
+        :return: ``[n_tasks]`` each task's reward from the discriminator as it is now: before :meth:`update`, the
+            rewards that update gives (the discriminator trains only after rewarding); no random draw is made
+        :raises RuntimeError: before the first update, which builds the discriminator
+        """
+        if self.discriminator is None:
+            raise RuntimeError("MetaADR has no discriminator before its first update (which builds it).")
+        return np.array([self.discriminator.reward(post_episodes.transitions(i)) for i in range(post_episodes.n_tasks)])
+
+    def _reset_due(self) -> bool:
+        """:return: whether this update rebuilds the discriminator (every ``discriminator_reset_every`` iterations)"""
+        every = self.discriminator_reset_every
+        return every is not None and self.iteration > 0 and self.iteration % every == 0
+
     def update(self, tasks: np.ndarray, pre_episodes: EpisodeBatch, post_episodes: EpisodeBatch) -> dict[str, Any]:
-        """Reward the proposals with the discriminator, then train it, then take the SVPG step."""
+        """
+        Reward the proposals with the discriminator, then train it, then take the SVPG step.
+
+        Logs ``curriculum/discriminator_accuracy``, the discriminator's accuracy on this iteration's pre/post
+        transitions *before* it trains on them (held out: it has never seen them), the per-task rewards'
+        ``curriculum/reward_mean``, ``reward_spread`` (their standard deviation), ``reward_min`` and ``reward_max``
+        (the rewards themselves are kept in :attr:`last_task_rewards`), and the particles' and tasks' spread.
+        """
         assert self.svpg is not None and self.task_space is not None
         if self.discriminator is None:
             obs, action, _ = post_episodes.transitions(0)
@@ -211,15 +266,25 @@ class MetaADR(TaskSampler):
                 self.discriminator_lr,
                 self.discriminator_batch_size,
                 seed=int(self.rng.integers(2**31 - 1)) if self.rng is not None else None,
+                reward_form=self.reward_form,
+                label_smoothing=self.label_smoothing,
             )
-        task_rewards = np.array([self.discriminator.reward(post_episodes.transitions(i)) for i in range(len(tasks))])
+        task_rewards = self.task_rewards(post_episodes)
         pre_all, post_all = pre_episodes.transitions(), post_episodes.transitions()
         accuracy = self.discriminator.accuracy(pre_all, post_all)
+        if self._reset_due():
+            # Drawn from the sampler's generator, which is saved with it: a resumed run rebuilds the same network.
+            assert self.rng is not None
+            self.discriminator.reset(int(self.rng.integers(2**31 - 1)))
         training = self.discriminator.train(pre_all, post_all, self.discriminator_updates)
+        self.last_task_rewards = task_rewards
         stats: dict[str, Any] = {
             "curriculum/discriminator_loss": training["loss"],
             "curriculum/discriminator_accuracy": accuracy,
             "curriculum/reward_mean": float(task_rewards.mean()),
+            "curriculum/reward_spread": float(task_rewards.std()),
+            "curriculum/reward_min": float(task_rewards.min()),
+            "curriculum/reward_max": float(task_rewards.max()),
         }
         if self._assignment is not None:
             counts = np.bincount(self._assignment, minlength=self._n_proposals)
