@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import fcntl
 import io
 import json
@@ -28,10 +29,12 @@ from sb3_meta.experiments.progress import Progress
 from sb3_meta.experiments.run_folder import ERROR_FILE, FINISHED_FILE
 from sb3_meta.experiments.sweep import run_sweep
 from sb3_meta.experiments.sweep_config import list_sweep_configs, load_sweep_config, package_config_dir
+from sb3_meta.experiments.tables import comparison_rows
 from sb3_meta.experiments.verdicts import judge_claims
 
 REPORT_FILES = ["summary.csv", "summary.md", "tasks.csv", "claims.md", "report.md", "report.json", "heatmaps.png"]
 REPORT_FILES += ["seeds_uniform.png", "seeds_meta-adr.png", "negative_adaptation_uniform.png", "curriculum_meta-adr.png"]
+REPORT_FILES += ["comparison.csv", "comparison.md"]
 
 
 def _tiny() -> dict:
@@ -82,6 +85,28 @@ def test_tiny_sweep_runs_the_grid_and_reports(tiny_sweep):
         assert len(row["all_post_seeds"]) == row["seeds"] == 2
         assert row["all_post_mean"] == pytest.approx(sum(row["all_post_seeds"]) / 2)
     assert "_seeds" not in (output / "report" / "summary.csv").read_text()
+    # The comparison over seeds: each meta-adr cell against uniform's cell of the same distribution.
+    comparison = (output / "report" / "comparison.md").read_text()
+    assert "P(> uniform)" in comparison and "### Comparison over seeds" in report
+    rows = {
+        (r["distribution"], r["sampler"], r["tasks"]): r for r in csv.DictReader(open(output / "report" / "comparison.csv"))
+    }
+    ours, theirs = rows[("pm0.5", "meta-adr", "all")], rows[("pm0.5", "uniform", "all")]
+    assert float(ours["difference"]) == pytest.approx(float(ours["mean"]) - float(theirs["mean"]))
+    assert 0.0 <= float(ours["probability_of_improvement"]) <= 1.0 and theirs["verdict"] == ""
+
+
+def test_comparison_rows_against_hand_computed_values():
+    rows = [
+        {"distribution": "d", "sampler": "uniform", "all_post_seeds": [0.0, 0.0, 0.0, 0.0, 0.0]},
+        {"distribution": "d", "sampler": "teacher", "all_post_seeds": [1.0, 2.0, 3.0, 4.0, 50.0]},
+    ]
+    uniform, teacher = comparison_rows(rows)
+    assert uniform["mean"] == 0.0 and "verdict" not in uniform
+    assert teacher["mean"] == pytest.approx(12.0) and teacher["iqm"] == pytest.approx(3.0)  # the outlier seed cut
+    assert teacher["probability_of_improvement"] == 1.0 and teacher["verdict"] == "better"
+    assert teacher["difference_low"] > 0 and teacher["ci_low"] <= 12.0 <= teacher["ci_high"]
+    assert comparison_rows([{**rows[1], "all_post_seeds": [1.0, 2.0]}])[0]["iqm"] != comparison_rows(rows)[1]["iqm"]
 
 
 def test_second_run_does_no_work(tiny_sweep):

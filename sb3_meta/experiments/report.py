@@ -39,7 +39,16 @@ from sb3_meta.experiments.convergence import (
 )
 from sb3_meta.experiments.figures import write_figures
 from sb3_meta.experiments.sweep_config import SweepConfig, default_output
-from sb3_meta.experiments.tables import markdown_table, summary_markdown, task_rows, task_table, write_csv
+from sb3_meta.experiments.tables import (
+    DEFAULT_BASELINE,
+    comparison_markdown,
+    comparison_rows,
+    markdown_table,
+    summary_markdown,
+    task_rows,
+    task_table,
+    write_csv,
+)
 from sb3_meta.experiments.verdicts import judge_claims
 
 __all__ = [
@@ -80,6 +89,13 @@ def write_report(
     summary_md = summary_markdown(rows)
     files["summary.md"] = folder / "summary.md"
     files["summary.md"].write_text(summary_md)
+    comparison = comparison_rows(rows)
+    comparison_md = comparison_markdown(comparison) if comparison else ""
+    if comparison:
+        files["comparison.csv"] = folder / "comparison.csv"
+        write_csv(files["comparison.csv"], comparison)
+        files["comparison.md"] = folder / "comparison.md"
+        files["comparison.md"].write_text(comparison_md)
     every_task = task_rows(cells)
     if every_task:
         files["tasks.csv"] = folder / "tasks.csv"
@@ -111,6 +127,12 @@ def write_report(
     text = [f"# {sweep.name}\n", sweep.description.strip() + "\n" if sweep.description else ""]
     text.append(f"Post-adaptation returns of the final policies (mean ± std over seeds).\n\n**Converged:** {definition}.\n")
     text.append(summary_md)
+    if comparison:
+        text.append(
+            "### Comparison over seeds\n\nMean with its 95% bootstrap interval over seeds, the interquartile mean (5 "
+            f"seeds or more), and against {DEFAULT_BASELINE}: the probability of improvement and the 95% interval of the "
+            'difference; the verdict is "better" or "worse" only when that interval excludes zero.\n\n' + comparison_md
+        )
     text += table_md
     if claims:
         text.append(f"### Claims\n\n{claims_md}")
@@ -125,6 +147,7 @@ def write_report(
     print(f"[report] {sweep.name}: {sum(len(c.results) for c in cells)} runs aggregated", file=stream)
     print(f"Converged: {definition}.", file=stream)
     print(summary_md, file=stream, end="")
+    print(comparison_md, file=stream, end="")
     if claims:
         print(claims_md, file=stream, end="")
     print(f"[report] wrote {folder}/report.md and {len(files) - 1} other files", file=stream, flush=True)

@@ -9,7 +9,18 @@ from typing import Any
 
 import numpy as np
 
+from sb3_meta.common.statistics import (
+    MIN_VALUES_FOR_IQM,
+    difference_interval,
+    interquartile_mean,
+    mean_interval,
+    probability_of_improvement,
+    verdict,
+)
 from sb3_meta.experiments.aggregate import Cell, merge_seeds
+
+#: the sampler a report compares the others with, when it has runs
+DEFAULT_BASELINE = "uniform"
 
 
 def format_mean_std(mean: float, std: float | None = None) -> str:
@@ -46,6 +57,74 @@ def summary_markdown(rows: list[dict[str, Any]]) -> str:
             [row["distribution"], row["sampler"], str(row["seeds"]), converged]
             + [format_mean_std(row[f"{part}_post_mean"], row[f"{part}_post_std"]) for part in ("in", "out", "all")]
             + [format_mean_std(row["all_pre_mean"], row["all_pre_std"]), format_mean_std(row["task_seed_std"])]
+        )
+    return markdown_table(header, body)
+
+
+def comparison_rows(rows: list[dict[str, Any]], baseline: str = DEFAULT_BASELINE) -> list[dict[str, Any]]:
+    """
+    The rliable-style comparison (Agarwal et al. 2021) of each cell's post-adaptation returns over seeds, per part of
+    the evaluation tasks (in / out of the training distribution, all): the mean with its 95% bootstrap interval, the
+    interquartile mean (with at least :data:`~sb3_meta.common.statistics.MIN_VALUES_FOR_IQM` seeds), and against
+    ``baseline``'s cell of the same distribution the probability of improvement, the 95% interval of the difference
+    and its verdict ("better" / "worse" only when the interval excludes zero).
+
+    :param rows: the summary rows, with their per-seed values (``<part>_post_seeds``)
+    :param baseline: the sampler label compared with
+    """
+    by_cell = {(row["distribution"], row["sampler"]): row for row in rows}
+    out = []
+    for row in rows:
+        for part in ("in", "out", "all"):
+            values = [v for v in row.get(f"{part}_post_seeds", []) if v is not None]
+            if not values:
+                continue
+            interval = mean_interval(values)
+            entry: dict[str, Any] = {
+                "distribution": row["distribution"],
+                "sampler": row["sampler"],
+                "tasks": part,
+                "seeds": len(values),
+                "mean": interval.estimate,
+                "ci_low": interval.low,
+                "ci_high": interval.high,
+                "iqm": interquartile_mean(values) if len(values) >= MIN_VALUES_FOR_IQM else math.nan,
+            }
+            other = by_cell.get((row["distribution"], baseline))
+            theirs = [v for v in (other or {}).get(f"{part}_post_seeds", []) if v is not None]
+            if row["sampler"] != baseline and theirs:
+                difference = difference_interval(values, theirs)
+                entry.update(
+                    probability_of_improvement=probability_of_improvement(values, theirs),
+                    difference=difference.estimate,
+                    difference_low=difference.low,
+                    difference_high=difference.high,
+                    verdict=verdict(difference),
+                )
+            out.append(entry)
+    return out
+
+
+def comparison_markdown(rows: list[dict[str, Any]], baseline: str = DEFAULT_BASELINE) -> str:
+    """:return: :func:`comparison_rows` as a Markdown table"""
+
+    def number(value: Any) -> str:
+        return "-" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value:.2f}"
+
+    def interval(low: Any, high: Any) -> str:
+        return "-" if low is None or math.isnan(low) else f"[{low:.2f}, {high:.2f}]"
+
+    header = ["p(τ)", "sampler", "tasks", "seeds", "mean", "95% CI", "IQM", f"P(> {baseline})"]
+    header += [f"difference to {baseline} [95% CI]", "verdict"]
+    body = []
+    for row in rows:
+        difference = "-"
+        if "difference" in row:
+            difference = f"{row['difference']:.2f} {interval(row['difference_low'], row['difference_high'])}"
+        body.append(
+            [row["distribution"], row["sampler"], row["tasks"], str(row["seeds"]), number(row["mean"])]
+            + [interval(row["ci_low"], row["ci_high"]), number(row["iqm"]), number(row.get("probability_of_improvement"))]
+            + [difference, row.get("verdict", "-")]
         )
     return markdown_table(header, body)
 
