@@ -28,6 +28,7 @@ from stable_baselines3.common.logger import configure
 
 import sb3_meta
 from sb3_meta.common.results import task_grid
+from sb3_meta.common.statistics import difference_interval, mean_interval, probability_of_improvement, verdict
 
 SAMPLERS = {
     "uniform": lambda: sb3_meta.Uniform(),
@@ -115,6 +116,36 @@ def _spearman(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.corrcoef(ranks[0], ranks[1])[0, 1])
 
 
+def interval_table(table: dict[str, dict]) -> None:
+    """Print, per box and sampler, the grid returns' mean with its 95% bootstrap interval over seeds, the probability
+    of improvement over uniform and the interval of the difference with its verdict (from the per-seed values that
+    ``--aggregate`` keeps in its JSON)."""
+    rows = []
+    for name, entry in table.items():
+        box, sampler = name.split("/")
+        baseline = table.get(f"{box}/uniform", {})
+        for key in ("grid_post_in_box", "grid_post_out_of_box", "grid_post_all"):
+            if key not in entry:
+                continue
+            values = entry[key]["values"]
+            cells = [
+                box.removeprefix("box+-").replace("box", "+-"),
+                sampler,
+                key.removeprefix("grid_post_"),
+                str(mean_interval(values)),
+            ]
+            theirs = baseline.get(key, {}).get("values")
+            if sampler != "uniform" and theirs:
+                difference = difference_interval(values, theirs)
+                cells += [f"{probability_of_improvement(values, theirs):.2f}", str(difference), verdict(difference)]
+            else:
+                cells += ["-", "-", "-"]
+            rows.append(cells)
+    print("95% bootstrap intervals over seeds; verdict 'better' needs the difference's interval above zero")
+    print("(with 3 seeds a side the percentile bootstrap has few distinct resamples: its intervals are too narrow)")
+    print_table(["box", "sampler", "goals", "mean [95% CI]", "P(> uniform)", "difference [95% CI]", "verdict"], rows)
+
+
 def aggregate(args: argparse.Namespace) -> None:
     import pandas as pd
     from matplotlib.figure import Figure
@@ -150,6 +181,7 @@ def aggregate(args: argparse.Namespace) -> None:
     print(machine_line())
     print(command_line())
     print_table(headers, rows)
+    interval_table(table)
     args.output.write_text(json.dumps(table, indent=2))
 
     # Curriculum figures: proposals over a run (seed 0) and the logged curriculum statistics (mean over seeds).
@@ -196,9 +228,13 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--runs", type=pathlib.Path, default=pathlib.Path("runs/curriculum"))
     parser.add_argument("--aggregate", action="store_true")
+    parser.add_argument("--intervals", action="store_true", help="only the interval table, from --output's JSON")
     parser.add_argument("--output", type=pathlib.Path, default=pathlib.Path("benchmarks/results/curriculum_navigation.json"))
     parser.add_argument("--figure", type=pathlib.Path, default=pathlib.Path("docs/images/curriculum_navigation.png"))
     args = parser.parse_args()
+    if args.intervals:
+        interval_table(json.loads(args.output.read_text()))
+        return
     if args.aggregate:
         aggregate(args)
     else:
