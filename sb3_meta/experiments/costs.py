@@ -29,22 +29,26 @@ SECONDS_PER_ITERATION: dict[str, tuple[float, str]] = {
         "HalfCheetahVelocity: as HalfCheetahDirection measured (the same physics, batch sizes and episode lengths)",
     ),
     "sb3_meta/AntVelocity-v0": (
-        36.0,
-        "AntVelocity: from measured parts, with the mujoco.batch engine: 160,000 steps at its 1-thread rate of 5,264 "
-        "steps/s (benchmarks/throughput.py, 30.4 s) plus the 1-thread inner and TRPO steps of 5.6 s; before the engine, "
-        "41-44 s measured (benchmarks/configs/ant-velocity-short.yaml, two runs side by side); evaluation not counted",
+        40.5,
+        "AntVelocity: measured with the mujoco.batch engine, 4 iterations of benchmarks/configs/ant-velocity-short.yaml "
+        "(uniform and Meta-ADR side by side on this 2-core machine, one torch thread and one physics thread each, "
+        "nothing else running): 39-45 s per iteration, median 40.5 (sampling 33-38 s for 160,000 steps, TRPO step "
+        "5 s); evaluation not counted",
     ),
-    "sb3_meta/AntDirection-v0": (36.0, "AntDirection: as AntVelocity (the same Ant physics and batch sizes)"),
+    "sb3_meta/AntDirection-v0": (40.5, "AntDirection: as AntVelocity measured (the same Ant physics and batch sizes)"),
     "sb3_meta/AntNavigation-v0": (
-        36.0,
-        "AntNavigation: as AntVelocity (the same Ant physics and batch sizes); the 841-goal evaluation not counted",
+        40.5,
+        "AntNavigation: as AntVelocity measured (the same Ant physics and batch sizes); the 841-goal evaluation not "
+        "counted",
     ),
     "sb3_meta/HumanoidDirection-v0": (
-        53.5,
-        "HumanoidDirection: from measured parts, for full-length episodes: 160,000 steps at the engine's 1-thread rate "
-        "of 3,740 steps/s (benchmarks/throughput.py, 42.8 s) plus its 1-thread inner and TRPO steps (10.7 s); falling "
-        "humanoids end episodes early and cost less (35-37 s measured before the engine in the first 3 iterations of "
-        "benchmarks/configs/humanoid-direction-short.yaml, 54,000 steps per iteration)",
+        40.0,
+        "HumanoidDirection: measured with the mujoco.batch engine, the 3 iterations of "
+        "benchmarks/configs/humanoid-direction-short.yaml (uniform and Meta-ADR side by side on this 2-core machine, "
+        "one torch thread and one physics thread each, nothing else running): 38-42 s per iteration (sampling 24 s, "
+        "TRPO step 9 s) with about 56,000 steps per iteration, as an untrained humanoid falls early; a policy that "
+        "keeps it up longer collects up to 160,000 steps and costs up to about 54 s (160,000 steps at the engine's "
+        "1-thread rate of 3,740 steps/s in benchmarks/throughput.py plus 11 s)",
     ),
 }
 
