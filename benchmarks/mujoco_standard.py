@@ -35,6 +35,8 @@ import torch as th
 from bench_utils import command_line, machine_line
 
 from sb3_meta import MAML, evaluate_adaptation
+from sb3_meta.common.statistics import difference_interval
+from sb3_meta.common.statistics import verdict as interval_verdict
 from sb3_meta.experiments.config import RunConfig
 from sb3_meta.experiments.sweep import FINISHED_FILE, load_sweep_config
 
@@ -103,19 +105,22 @@ def complete_seeds(family: dict[str, Any]) -> list[int]:
 
 
 def verdict(family: dict[str, Any]) -> str:
-    """:return: the verdict on the paper's ordering after one step, MAML > pretrained > random, in the seed means"""
+    """
+    :return: the verdict on the paper's ordering after one step, MAML > pretrained > random: each ">" holds when the
+        95% bootstrap interval of the difference of the seed means lies above zero (``statistics.verdict``)
+    """
     seeds = complete_seeds(family)
     if not seeds:
         return "not judged yet (no seed with all three methods)"
-    means = {method: statistics.mean(family["steps"][method][seed][1] for seed in seeds) for method in METHODS}
-    ordered = means["MAML"] > means["pretrained"] > means["random"]
-    parts = (
-        f"MAML > pretrained {'yes' if means['MAML'] > means['pretrained'] else 'no'}",
-        f"pretrained > random {'yes' if means['pretrained'] > means['random'] else 'no'} "
-        f"({means['pretrained']:.2f} vs {means['random']:.2f})",
-    )
-    word = "reproduced" if ordered else "not reproduced"
-    return f"{word} in the means of {len(seeds)} seed{'s' if len(seeds) > 1 else ''}: {'; '.join(parts)}"
+    one = {method: [family["steps"][method][seed][1] for seed in seeds] for method in METHODS}
+    judged = []
+    for better, worse in (("MAML", "pretrained"), ("pretrained", "random")):
+        difference = difference_interval(one[better], one[worse])
+        judged.append((f"{better} - {worse} {difference}", interval_verdict(difference) == "better"))
+    holds = [flag for _, flag in judged]
+    word = "reproduced" if all(holds) else ("partly reproduced" if any(holds) else "not reproduced")
+    parts = "; ".join(f"{text}: {'better' if flag else 'not significant'}" for text, flag in judged)
+    return f"{word} ({len(seeds)} seed{'s' if len(seeds) > 1 else ''}, 95% intervals): {parts}"
 
 
 def _cell(values: list[float]) -> str:
@@ -192,17 +197,32 @@ def main() -> None:
     parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("benchmarks/results/mujoco-standard"))
     parser.add_argument("--n-episodes", type=int, default=20, help="episodes per task and inner step, and after")
     parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument(
+        "--from-results",
+        action="store_true",
+        help="redraw the table and figures from --out's results.json, evaluating nothing",
+    )
     args = parser.parse_args()
     th.set_num_threads(args.threads)
-    families = evaluate_sweep(args.config, args.runs, args.n_episodes)
+    if args.from_results:
+        saved = json.loads((args.out / "results.json").read_text())
+        families = {
+            name: {**f, "steps": {m: {int(k): v for k, v in per.items()} for m, per in f["steps"].items()}}
+            for name, f in saved["families"].items()
+        }
+    else:
+        families = evaluate_sweep(args.config, args.runs, args.n_episodes)
     args.out.mkdir(parents=True, exist_ok=True)
     plot(families, args.out)
     lines = table(families)
     missing = [path for family in families.values() for path in family["missing"]]
     header = [machine_line(), command_line(), ""]
+    if args.from_results:
+        header = [machine_line(), f"evaluated by: {saved['command'].removeprefix('command: ')}", command_line(), ""]
     footer = ["", f"not finished (left out): {', '.join(missing) if missing else 'none'}"]
     (args.out / "table.md").write_text("\n".join([*header, *lines, *footer]) + "\n")
-    (args.out / "results.json").write_text(json.dumps({"command": command_line(), "families": families}, indent=1))
+    if not args.from_results:
+        (args.out / "results.json").write_text(json.dumps({"command": command_line(), "families": families}, indent=1))
     print("\n".join([*header, *lines, *footer]))
 
 
