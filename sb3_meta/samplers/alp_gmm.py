@@ -98,10 +98,7 @@ class ALPGMM(TaskSampler):
         self.history: list[np.ndarray] = []
 
     def _setup(self) -> None:
-        assert self.task_space is not None
-        if len(self.task_space.shape) != 1:
-            raise ValueError(f"ALPGMM needs a flat (1-D) Box task space, got shape {self.task_space.shape}.")
-        self.tasks_seen = np.zeros((0, self.task_space.shape[0]))
+        self.tasks_seen = np.zeros((0, self._require_flat_task_space()))
 
     def sample_tasks(self, n: int) -> np.ndarray:
         task_space = self._check_ready()

@@ -76,6 +76,13 @@ class TaskSampler(ABC):
     def _setup(self) -> None:  # noqa: B027 (optional hook)
         """Build the state that depends on the task box (networks, particles); nothing for uniform sampling."""
 
+    def _require_flat_task_space(self) -> int:
+        """:return: the task dimension; :raises ValueError: unless the bound task space is 1-D (a teacher's box)"""
+        assert self.task_space is not None
+        if len(self.task_space.shape) != 1:
+            raise ValueError(f"{type(self).__name__} needs a flat (1-D) Box task space, got shape {self.task_space.shape}.")
+        return self.task_space.shape[0]
+
     def _check_ready(self) -> spaces.Box:
         if self.task_space is None:
             raise RuntimeError(f"{type(self).__name__} is not bound to a task space; wrap an env with it first.")

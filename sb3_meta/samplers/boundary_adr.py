@@ -84,10 +84,8 @@ class BoundaryADR(TaskSampler):
         self.history: list[np.ndarray] = []
 
     def _setup(self) -> None:
+        dim = self._require_flat_task_space()
         assert self.task_space is not None
-        if len(self.task_space.shape) != 1:
-            raise ValueError(f"BoundaryADR needs a flat (1-D) Box task space, got shape {self.task_space.shape}.")
-        dim = self.task_space.shape[0]
         if self.initial_task is None:
             origin = np.full(dim, 0.5)
         else:

@@ -182,9 +182,7 @@ class MetaADR(TaskSampler):
         return cls(**{**cls.ADR_DEFAULTS, **overrides})
 
     def _setup(self) -> None:
-        assert self.task_space is not None
-        if len(self.task_space.shape) != 1:
-            raise ValueError(f"MetaADR needs a flat (1-D) Box task space, got shape {self.task_space.shape}.")
+        self._require_flat_task_space()
 
     def seed(self, seed: int | None = None) -> None:
         super().seed(seed)

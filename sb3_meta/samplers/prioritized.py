@@ -98,10 +98,7 @@ class PrioritizedTasks(TaskSampler):
         self.history: list[np.ndarray] = []
 
     def _setup(self) -> None:
-        assert self.task_space is not None
-        if len(self.task_space.shape) != 1:
-            raise ValueError(f"PrioritizedTasks needs a flat (1-D) Box task space, got shape {self.task_space.shape}.")
-        self.buffer_tasks = np.zeros((0, self.task_space.shape[0]))
+        self.buffer_tasks = np.zeros((0, self._require_flat_task_space()))
 
     def replay_probabilities(self) -> np.ndarray:
         """:return: ``[len(buffer)]`` the probability of replaying each buffered task, given that one is replayed"""
