@@ -3,13 +3,15 @@
 import csv
 import os
 
+import numpy as np
 import pytest
 import torch as th
 
 from sb3_meta import MAML, AdaptiveThreads
 from sb3_meta.cli import main
 from sb3_meta.common.callbacks import StopTrainingOnMaxIterations
-from sb3_meta.common.threads import CpuShare, threads_for_free_cores
+from sb3_meta.common.episodes import collect_episodes
+from sb3_meta.common.threads import CpuShare, threads_for_free_cores, torch_threads
 from tests.conftest import SMALL, small_env
 
 
@@ -73,3 +75,43 @@ def test_train_adapts_its_threads_by_default_and_logs_them(tmp_path, monkeypatch
     for name, threads in (("auto", "1"), ("fixed", "2")):
         rows = list(csv.DictReader((tmp_path / name / "progress.csv").open()))
         assert [row["time/torch_threads"] for row in rows] == [threads, threads]
+
+
+class _RecordingVecEnv:
+    """Wraps a vec env and records torch's thread count at each step."""
+
+    def __init__(self, vec_env, step_cores):
+        self._vec_env = vec_env
+        self.step_cores = step_cores
+        self.threads_seen = []
+
+    def __getattr__(self, name):
+        return getattr(self._vec_env, name)
+
+    def step(self, actions):
+        self.threads_seen.append(th.get_num_threads())
+        return self._vec_env.step(actions)
+
+
+@pytest.mark.parametrize(("step_cores", "expected"), [(1, 2), (2, 1)])
+def test_policy_on_one_torch_thread_while_steps_use_other_cores(step_cores, expected):
+    # torch's OpenMP workers spin after each kernel on the cores a threaded or multi-process step needs.
+    model = MAML("MlpPolicy", small_env(), **SMALL)
+    vec_env = _RecordingVecEnv(model.collection_env, step_cores)
+    before = th.get_num_threads()
+    th.set_num_threads(2)
+    try:
+        batch = collect_episodes(vec_env, model.policy_fn(), np.zeros((2, 2)), 2, th.Generator().manual_seed(0))
+        assert batch is not None
+        assert set(vec_env.threads_seen) == {expected}
+        assert th.get_num_threads() == 2  # restored
+    finally:
+        th.set_num_threads(before)
+
+
+def test_torch_threads_restores_the_count_after_an_error():
+    before = th.get_num_threads()
+    with pytest.raises(KeyError), torch_threads(before + 1):
+        assert th.get_num_threads() == before + 1
+        raise KeyError("inside")
+    assert th.get_num_threads() == before

@@ -7,6 +7,7 @@ end are zero-padded and have ``masks == 0``.
 
 from __future__ import annotations
 
+import contextlib
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -15,6 +16,7 @@ from typing import Any
 import numpy as np
 import torch as th
 
+from sb3_meta.common.threads import torch_threads
 from sb3_meta.envs.vec_task_env import TaskVecEnv
 
 #: ``obs [n_tasks, n_episodes, *obs_shape] -> (mean, log_std)``, both broadcastable to ``[n_tasks, n_episodes, act_dim]``
@@ -106,7 +108,26 @@ def collect_episodes(
         ``"TimeLimit.truncated"``), ``actions``, and ``n_transitions`` (the new transitions); returning ``False``
         stops the collection
     :return: the episodes, or ``None`` if ``on_step`` stopped the collection
+
+    While a step keeps several cores busy (``vec_env.step_cores > 1``: C threads or worker processes), the policy
+    runs on one torch thread: torch's OpenMP workers spin-wait for a while after each kernel, on the cores the
+    physics needs (benchmarks/throughput.py: HalfCheetah's physics about 35% slower with 2 torch threads than with 1
+    on 2 cores). The thread count is restored afterwards.
     """
+    with torch_threads(1) if vec_env.step_cores > 1 else contextlib.nullcontext():
+        return _collect(vec_env, policy_fn, tasks, n_episodes, generator, device, seed, on_step)
+
+
+def _collect(
+    vec_env: TaskVecEnv,
+    policy_fn: GaussianPolicyFn,
+    tasks: np.ndarray,
+    n_episodes: int,
+    generator: th.Generator,
+    device: th.device | str,
+    seed: int | None,
+    on_step: StepCallback | None,
+) -> EpisodeBatch | None:
     n_tasks = len(tasks)
     horizon = vec_env.horizon
     env_tasks = np.repeat(tasks, n_episodes, axis=0)

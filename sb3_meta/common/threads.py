@@ -13,6 +13,8 @@ from __future__ import annotations
 import math
 import os
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
@@ -47,6 +49,23 @@ def threads_for_free_cores(others_busy_cores: float, cores: int, max_threads: in
     """
     taken = max(0, math.ceil(others_busy_cores - 0.25))
     return max(1, min(max_threads, cores - taken))
+
+
+@contextmanager
+def torch_threads(threads: int) -> Iterator[None]:
+    """
+    Run the block with ``threads`` torch threads, then restore the count it had.
+
+    :param threads: the thread count inside the block
+    """
+    before = th.get_num_threads()
+    if threads != before:
+        th.set_num_threads(threads)
+    try:
+        yield
+    finally:
+        if th.get_num_threads() != before:
+            th.set_num_threads(before)
 
 
 class CpuShare:
