@@ -8,7 +8,10 @@ forward, action noise, rewards, observations and bookkeeping, over
 - ``process``: :class:`~sb3_meta.envs.SubprocTaskVecEnv`, 2 worker processes stepping their slices in batches
   (the path before the engine, still the one for other envs);
 - ``engine 1t`` / ``engine 2t``: :class:`~sb3_meta.envs.mujoco.batch_vec_env.MujocoBatchTaskVecEnv` on 1 and 2
-  threads (MAML's default for these families).
+  threads (MAML's default for these families), the policy on one torch thread (what ``collect_episodes`` does
+  while a step uses several cores);
+- ``engine 2t, torch 2t``: the same engine with the policy on 2 torch threads (the collector's rule bypassed):
+  what the rule saves.
 
 Reference rates, in the same run: ``gymnasium 1 core`` is gymnasium's own env (Ant-v5, HalfCheetah-v5,
 Humanoid-v5) stepped with ``env.step`` in this process (random actions, reset when an episode ends; measured
@@ -45,6 +48,7 @@ from bench_utils import busy_and_stolen, command_line, cpu_times, machine_line, 
 import sb3_meta
 from sb3_meta.common.callbacks import StopTrainingOnMaxIterations
 from sb3_meta.common.episodes import collect_episodes
+from sb3_meta.common.threads import torch_threads
 from sb3_meta.envs import SubprocTaskVecEnv, find_horizon
 from sb3_meta.envs.mujoco.batch_vec_env import MujocoBatchTaskVecEnv
 from sb3_meta.envs.subproc_task_vec_env import available_cores
@@ -58,6 +62,19 @@ FAMILIES: dict[str, tuple[str, float]] = {
     "sb3_meta/HumanoidDirection-v0": ("Humanoid-v5", 1.3),
 }
 PREDICT_CORES = (16, 64)
+
+
+class _PolicyOnCallersThreads:
+    """An engine that ``collect_episodes`` sees as a one-core step, so that the policy keeps the caller's torch
+    threads (it otherwise runs on one while the physics uses the cores)."""
+
+    step_cores = 1
+
+    def __init__(self, engine: TaskVecEnv) -> None:
+        self._engine = engine
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._engine, name)
 
 
 def gymnasium_rate(env_id: str, n_steps: int, seed: int) -> float:
@@ -111,13 +128,16 @@ def measure_family(env_id: str, args: argparse.Namespace) -> dict[str, Any]:
     space.seed(args.seed)
     tasks = np.array([space.sample() for _ in range(n_tasks)])
     horizon = find_horizon(env)
-    paths: dict[str, TaskVecEnv] = {
+    paths: dict[str, Any] = {
         "process": SubprocTaskVecEnv(env, horizon, n_workers=2),
         "engine 1t": MujocoBatchTaskVecEnv(env, horizon, n_threads=1),
         "engine 2t": MujocoBatchTaskVecEnv(env, horizon, n_threads=2),
+        "engine 2t, torch 2t": _PolicyOnCallersThreads(MujocoBatchTaskVecEnv(env, horizon, n_threads=2)),
     }
-    for vec_env in paths.values():
-        time_collection(vec_env, policy_fn, tasks, n_episodes, args.seed)  # start-up: worker processes
+    torch_threads_of = {name: 2 if name == "engine 2t, torch 2t" else args.threads for name in paths}
+    for name, vec_env in paths.items():
+        with torch_threads(torch_threads_of[name]):
+            time_collection(vec_env, policy_fn, tasks, n_episodes, args.seed)  # start-up: worker processes
     # Interleaved, so that a slower minute of the machine slows every column of a repeat alike.
     gym_rates: list[float] = []
     samplings: dict[str, list[tuple[float, int, float]]] = {name: [] for name in paths}
@@ -126,7 +146,8 @@ def measure_family(env_id: str, args: argparse.Namespace) -> dict[str, Any]:
             gymnasium_rate(base_id, args.gym_steps, args.seed + repeat * args.gym_repeats + r) for r in range(args.gym_repeats)
         ]
         for name, vec_env in paths.items():
-            samplings[name].append(time_collection(vec_env, policy_fn, tasks, n_episodes, args.seed + repeat))
+            with torch_threads(torch_threads_of[name]):
+                samplings[name].append(time_collection(vec_env, policy_fn, tasks, n_episodes, args.seed + repeat))
     for vec_env in paths.values():
         vec_env.close()
     # The limit: the same simulations' steps per second of the C physics calls alone.
@@ -161,7 +182,9 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--gym-steps", type=int, default=3000)
     parser.add_argument("--gym-repeats", type=int, default=3, help="gymnasium timings before each repeat of the samplings")
-    parser.add_argument("--threads", type=int, default=1, help="torch threads while sampling (the policy forward)")
+    parser.add_argument(
+        "--threads", type=int, default=1, help="torch threads outside the engine's samplings (gymnasium, process, inner/TRPO)"
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=pathlib.Path, default=None, help="write the raw numbers to this JSON file")
     args = parser.parse_args()
@@ -181,7 +204,7 @@ def main() -> None:
         engine_ratio = statistics.median(rates["engine 2t"]) / gym_rate
         physics_2 = statistics.median(result["physics_rates"][2])
         row = [env_id.split("/")[-1], median_range(result["gym_rates"], "{:.0f}")]
-        for name in ("process", "engine 1t", "engine 2t"):
+        for name in ("process", "engine 1t", "engine 2t", "engine 2t, torch 2t"):
             row.append(f"{median_range(rates[name], '{:.0f}')} = {statistics.median(rates[name]) / gym_rate:.2f}x")
         for n in (1, 2):
             rate = result["physics_rates"][n]
@@ -203,7 +226,10 @@ def main() -> None:
             ]
         )
     print()
-    print(machine_line() + f", {available_cores()} usable cores; torch threads while sampling {args.threads}")
+    print(
+        machine_line() + f", {available_cores()} usable cores; torch threads {args.threads} (policy on 1 while the "
+        "engine steps on 2 threads, 2 in 'engine 2t, torch 2t')"
+    )
     print(command_line())
     print(
         f"load average (1, 5, 15 min): before {load_before[0]:.2f} {load_before[1]:.2f} {load_before[2]:.2f}, "
@@ -223,6 +249,7 @@ def main() -> None:
             "process (2 workers)",
             "engine 1t",
             "engine 2t",
+            "engine 2t, torch 2t",
             "physics 1t",
             "physics 2t",
             "engine / physics 2t",

@@ -22,7 +22,6 @@ from typing import Any, cast
 import gymnasium as gym
 import mujoco
 import numpy as np
-from gymnasium.utils import seeding
 from mujoco import batch as mujoco_batch
 
 from sb3_meta.envs.mujoco.base import BatchSteppedTaskEnv, Fields
@@ -51,6 +50,11 @@ def model_with_contact_forces(xml_path: str) -> mujoco.MjModel:
         name=_TRIGGER, type=mujoco.mjtSensor.mjSENS_ACCELEROMETER, objtype=mujoco.mjtObj.mjOBJ_SITE, objname=_TRIGGER
     )
     return spec.compile()
+
+
+def _generator(seed: int) -> np.random.Generator:
+    """:return: the generator gymnasium seeds an env's ``np_random`` with for ``seed``"""
+    return np.random.Generator(np.random.PCG64(seed))
 
 
 class MujocoBatchTaskVecEnv(TaskVecEnv):
@@ -122,7 +126,9 @@ class MujocoBatchTaskVecEnv(TaskVecEnv):
             self._make_batch(n)
         assert self._batch is not None
         template = self._template
-        states = [template._initial_state(self._np_random if s is None else seeding.np_random(s)[0]) for s in seeds]
+        # gymnasium's seeding.np_random(s) is this generator (PCG64 from SeedSequence(s)), without its checks:
+        # a third of a reset's time for 800 sub-envs.
+        states = [template._initial_state(self._np_random if s is None else _generator(s)) for s in seeds]
         self._batch.state[:] = self._blank_row
         self._batch.bind("qpos")[:] = np.array([qpos for qpos, _ in states])
         self._batch.bind("qvel")[:] = np.array([qvel for _, qvel in states])
