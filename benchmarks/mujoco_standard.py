@@ -33,9 +33,10 @@ import matplotlib.pyplot as plt
 import numpy as np
 import torch as th
 from bench_utils import command_line, machine_line
+from scipy import stats
 
 from sb3_meta import MAML, evaluate_adaptation
-from sb3_meta.common.statistics import difference_interval
+from sb3_meta.common.statistics import Interval, difference_interval
 from sb3_meta.common.statistics import verdict as interval_verdict
 from sb3_meta.experiments.config import RunConfig
 from sb3_meta.experiments.sweep import FINISHED_FILE, load_sweep_config
@@ -45,19 +46,42 @@ SAMPLER_OF = {"MAML": "maml", "pretrained": "pretrained"}
 MAX_STEPS = 3
 
 
-def returns_after_steps(model: MAML, config: RunConfig, seed: int, n_episodes: int) -> list[float]:
-    """:return: the mean return over the evaluation tasks after 0, 1, ..., ``MAX_STEPS`` inner steps"""
+def returns_after_steps(model: MAML, config: RunConfig, seed: int, n_episodes: int) -> tuple[list[float], dict[str, Any]]:
+    """
+    :return: the mean return over the evaluation tasks after 0, 1, ..., ``MAX_STEPS`` inner steps, and after one
+        step each task's mean and standard deviation over its ``n`` episodes
+    """
     assert config.evaluation is not None
     tasks = config.evaluation.task_array(1)
     env = config.make_env()
     out = []
+    one_step: dict[str, Any] = {}
     for steps in range(1, MAX_STEPS + 1):
         result = evaluate_adaptation(model, env, tasks, n_episodes=n_episodes, n_steps=steps, seed=seed)
         if steps == 1:
             out.append(float(result.pre_mean.mean()))
+            one_step = {"mean": result.post_mean.tolist(), "std": result.post_std.tolist(), "n": n_episodes}
         out.append(float(result.post_mean.mean()))
     env.close()
-    return out
+    return out, one_step
+
+
+def evaluation_interval(tasks: dict[str, Any], baseline: dict[str, Any], confidence: float = 0.95) -> Interval:
+    """
+    The difference of two policies' task-averaged returns after one step, with a normal interval from the episodes
+    of each task (their means and standard deviations): the evaluation's noise only, for a family with one
+    training seed, where the seed-to-seed variation is not measured.
+
+    :param tasks: ``{"mean": [...], "std": [...], "n": episodes}`` per task, of the policy
+    :param baseline: likewise, of the baseline, on the same tasks
+    """
+    squared_errors = []
+    for cell in (tasks, baseline):
+        std = np.asarray(cell["std"])
+        squared_errors.append(float(np.sum(std**2 * cell["n"] / (cell["n"] - 1) / cell["n"])) / len(std) ** 2)
+    difference = float(np.mean(tasks["mean"]) - np.mean(baseline["mean"]))
+    half = float(stats.norm.ppf(0.5 + confidence / 2)) * float(np.sqrt(sum(squared_errors)))
+    return Interval(difference, difference - half, difference + half, confidence)
 
 
 def learning_curve(run_dir: pathlib.Path) -> dict[str, list[float]]:
@@ -72,15 +96,23 @@ def learning_curve(run_dir: pathlib.Path) -> dict[str, list[float]]:
     }
 
 
-def evaluate_sweep(config: str, runs: pathlib.Path, n_episodes: int) -> dict[str, Any]:
-    """:return: per family: returns after 0-3 steps per method and seed (the finished runs), learning curves"""
+def evaluate_sweep(config: str, runs: pathlib.Path, n_episodes: int, only: list[str] | None = None) -> dict[str, Any]:
+    """:return: per family (those of ``only``, or all): returns after 0-3 steps per method and seed (the finished
+    runs), learning curves"""
     sweep = load_sweep_config(config)
     families: dict[str, Any] = {}
     for run in sweep.runs:
-        if run.sampler != "maml":
+        if run.sampler != "maml" or (only is not None and run.distribution not in only):
             continue
         family = families.setdefault(
-            run.distribution, {"env": run.config.env, "steps": {m: {} for m in METHODS}, "curves": {}, "missing": []}
+            run.distribution,
+            {
+                "env": run.config.env,
+                "steps": {m: {} for m in METHODS},
+                "one_step_tasks": {m: {} for m in METHODS},
+                "curves": {},
+                "missing": [],
+            },
         )
         dirs = {method: runs / run.distribution / SAMPLER_OF[method] / f"seed{run.seed}" for method in SAMPLER_OF}
         finished = {method: path for method, path in dirs.items() if (path / FINISHED_FILE).exists()}
@@ -93,7 +125,9 @@ def evaluate_sweep(config: str, runs: pathlib.Path, n_episodes: int) -> dict[str
         }
         models["random"] = config.make_model(device="cpu")  # untrained: MAML's initialisation for this seed
         for method, model in models.items():
-            family["steps"][method][run.seed] = returns_after_steps(model, config, 1000 + run.seed, n_episodes)
+            steps, one_step = returns_after_steps(model, config, 1000 + run.seed, n_episodes)
+            family["steps"][method][run.seed] = steps
+            family["one_step_tasks"][method][run.seed] = one_step
         family["curves"][run.seed] = {method: learning_curve(path) for method, path in finished.items()}
         print(f"{run.distribution} seed {run.seed}: evaluated {', '.join(models)}", flush=True)
     return families
@@ -113,13 +147,23 @@ def verdict(family: dict[str, Any]) -> str:
     if not seeds:
         return "not judged yet (no seed with all three methods)"
     one = {method: [family["steps"][method][seed][1] for seed in seeds] for method in METHODS}
+    tasks = family.get("one_step_tasks", {})
+    single = len(seeds) == 1 and all(seeds[0] in tasks.get(method, {}) for method in METHODS)
     judged = []
     for better, worse in (("MAML", "pretrained"), ("pretrained", "random")):
-        difference = difference_interval(one[better], one[worse])
+        if single:
+            difference = evaluation_interval(tasks[better][seeds[0]], tasks[worse][seeds[0]])
+        else:
+            difference = difference_interval(one[better], one[worse])
         judged.append((f"{better} - {worse} {difference}", interval_verdict(difference) == "better"))
     holds = [flag for _, flag in judged]
     word = "reproduced" if all(holds) else ("partly reproduced" if any(holds) else "not reproduced")
     parts = "; ".join(f"{text}: {'better' if flag else 'not significant'}" for text, flag in judged)
+    if single:
+        return (
+            f"{word} on 1 seed (95% intervals over the evaluation episodes: the seed-to-seed variation is not "
+            f"measured): {parts}"
+        )
     return f"{word} ({len(seeds)} seed{'s' if len(seeds) > 1 else ''}, 95% intervals): {parts}"
 
 
@@ -202,28 +246,51 @@ def main() -> None:
         action="store_true",
         help="redraw the table and figures from --out's results.json, evaluating nothing",
     )
+    parser.add_argument(
+        "--families",
+        nargs="+",
+        default=None,
+        help="evaluate only these families (sweep distribution labels); the others are kept from --out's results.json",
+    )
     args = parser.parse_args()
     th.set_num_threads(args.threads)
+    saved = load_results(args.out) if args.from_results or args.families else {}
     if args.from_results:
-        saved = json.loads((args.out / "results.json").read_text())
-        families = {
-            name: {**f, "steps": {m: {int(k): v for k, v in per.items()} for m, per in f["steps"].items()}}
-            for name, f in saved["families"].items()
-        }
+        families = saved
     else:
-        families = evaluate_sweep(args.config, args.runs, args.n_episodes)
+        evaluated = evaluate_sweep(args.config, args.runs, args.n_episodes, args.families)
+        for family in evaluated.values():
+            family["evaluated_by"] = command_line().removeprefix("command: ")
+        families = {**saved, **evaluated}
     args.out.mkdir(parents=True, exist_ok=True)
     plot(families, args.out)
     lines = table(families)
     missing = [path for family in families.values() for path in family["missing"]]
-    header = [machine_line(), command_line(), ""]
-    if args.from_results:
-        header = [machine_line(), f"evaluated by: {saved['command'].removeprefix('command: ')}", command_line(), ""]
+    commands = sorted({family["evaluated_by"] for family in families.values()})
+    header = [machine_line(), *(f"evaluated by: {command}" for command in commands), command_line(), ""]
     footer = ["", f"not finished (left out): {', '.join(missing) if missing else 'none'}"]
     (args.out / "table.md").write_text("\n".join([*header, *lines, *footer]) + "\n")
     if not args.from_results:
-        (args.out / "results.json").write_text(json.dumps({"command": command_line(), "families": families}, indent=1))
+        (args.out / "results.json").write_text(json.dumps({"families": families}, indent=1))
     print("\n".join([*header, *lines, *footer]))
+
+
+def load_results(out: pathlib.Path) -> dict[str, Any]:
+    """:return: the families of ``out/results.json``, seeds as ints (JSON keys are strings), each with the command
+    that evaluated it"""
+    saved = json.loads((out / "results.json").read_text())
+    families = {}
+    for name, family in saved["families"].items():
+        by_seed = {
+            key: {m: {int(k): v for k, v in per.items()} for m, per in family.get(key, {}).items()}
+            for key in ("steps", "one_step_tasks")
+        }
+        families[name] = {
+            **family,
+            **by_seed,
+            "evaluated_by": family.get("evaluated_by", saved.get("command", "?").removeprefix("command: ")),
+        }
+    return families
 
 
 if __name__ == "__main__":
