@@ -38,8 +38,7 @@ SECONDS_PER_ITERATION: dict[str, tuple[float, str]] = {
     "sb3_meta/AntDirection-v0": (40.5, "AntDirection: as AntVelocity measured (the same Ant physics and batch sizes)"),
     "sb3_meta/AntNavigation-v0": (
         40.5,
-        "AntNavigation: as AntVelocity measured (the same Ant physics and batch sizes); the 841-goal evaluation not "
-        "counted",
+        "AntNavigation: as AntVelocity measured (the same Ant physics and batch sizes); the 841-goal evaluation not counted",
     ),
     "sb3_meta/HumanoidDirection-v0": (
         40.0,
