@@ -111,8 +111,9 @@ def collect_episodes(
 
     While a step keeps several cores busy (``vec_env.step_cores > 1``: C threads or worker processes), the policy
     runs on one torch thread: torch's OpenMP workers spin-wait for a while after each kernel, on the cores the
-    physics needs (``benchmarks/throughput.py``, HalfCheetah on 2 cores: 2.31x gymnasium's single-core rate with the
-    policy on 2 torch threads, 2.70x on one). The thread count is restored afterwards.
+    physics needs (``benchmarks/throughput.py`` on 2 cores: HalfCheetah's sampling 17% faster with the policy on one
+    thread than on two, Humanoid's, whose forward is larger and physics slower, 3-13% slower). The thread count is
+    restored afterwards.
     """
     with torch_threads(1) if vec_env.step_cores > 1 else contextlib.nullcontext():
         return _collect(vec_env, policy_fn, tasks, n_episodes, generator, device, seed, on_step)
