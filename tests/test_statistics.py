@@ -52,6 +52,15 @@ def test_difference_interval_and_its_verdict():
     assert verdict(difference_interval([1.0], [0.0, 1.0])) == "not significant"  # no interval from one seed
 
 
+def test_no_interval_from_two_values():
+    # Two seeds a side, both far apart in the same direction: a percentile bootstrap would span only the
+    # range of the resampled means, a "95%" interval excluding zero from two numbers.
+    pair = difference_interval([10.0, 11.0], [1.0, 2.0])
+    assert pair.estimate == pytest.approx(9.0) and np.isnan(pair.low) and verdict(pair) == "not significant"
+    assert np.isnan(mean_interval([1.0, 3.0]).low)
+    assert not np.isnan(mean_interval([1.0, 2.0, 3.0]).low)
+
+
 @pytest.mark.parametrize("bad", [[], [1.0, float("nan")]])
 def test_bad_values_name_the_problem(bad):
     with pytest.raises(ValueError, match="empty|non-finite"):

@@ -302,7 +302,9 @@ def test_better_needs_the_interval_of_the_difference_above_zero():
         and "significantly better on 1 of 1" in apart["measured"]
     )
     (single,) = judge_claims([claim], [row("uniform", [-30.0]), row("adr", [-10.0])])
-    assert single["verdict"] == "not reproduced" and "fewer than two seeds" in single["measured"]
+    assert single["verdict"] == "not reproduced" and "fewer than 3 seeds" in single["measured"]
+    (pair,) = judge_claims([claim], [row("uniform", [-30.0, -29.0]), row("adr", [-10.0, -11.0])])
+    assert pair["verdict"] == "not reproduced" and "fewer than 3 seeds" in pair["measured"]
 
 
 def test_one_seed_has_no_spread_over_seeds():

@@ -45,6 +45,11 @@ class Interval:
         return f"{self.estimate:.2f} [{self.low:.2f}, {self.high:.2f}]"
 
 
+#: the fewest values a side that get a bootstrap interval: the percentile bootstrap of two values spans the range of
+#: their resampled means, which excludes zero whenever both agree in sign, a "95%" claim from two numbers
+MIN_VALUES_FOR_INTERVAL = 3
+
+
 def _values(values: Sequence[float] | np.ndarray, name: str) -> np.ndarray:
     array = np.asarray(values, dtype=np.float64).ravel()
     if array.size == 0:
@@ -61,15 +66,17 @@ def mean_interval(
     The mean with a bootstrap confidence interval (scipy's ``stats.bootstrap``, percentile method, which stays
     defined for the few values of a seed sweep).
 
-    :param values: one value per seed
+    :param values: one value per seed; with fewer than :data:`MIN_VALUES_FOR_INTERVAL`, no interval (NaN bounds)
     :param confidence: confidence level
     :param n_resamples: bootstrap resamples
     :param seed: seed of the resampling (the same data and seed give the same interval)
     """
     array = _values(values, "values")
     mean = float(array.mean())
-    if array.size < 2 or np.all(array == array[0]):
-        return Interval(mean, *((np.nan, np.nan) if array.size < 2 else (mean, mean)), confidence)
+    if array.size < MIN_VALUES_FOR_INTERVAL:
+        return Interval(mean, np.nan, np.nan, confidence)
+    if np.all(array == array[0]):
+        return Interval(mean, mean, mean, confidence)
     result = stats.bootstrap(
         (array,), np.mean, confidence_level=confidence, n_resamples=n_resamples, method="percentile", rng=seed
     )
@@ -87,12 +94,13 @@ def difference_interval(
     ``mean(values) - mean(baseline)`` with a bootstrap confidence interval, the two samples resampled independently
     (separate seeds of two methods are not paired).
 
-    :param values: one value per seed of the method
+    :param values: one value per seed of the method; with fewer than :data:`MIN_VALUES_FOR_INTERVAL` on either
+        side, no interval (NaN bounds, so no verdict but "not significant")
     :param baseline: one value per seed of the baseline
     """
     a, b = _values(values, "values"), _values(baseline, "baseline")
     difference = float(a.mean() - b.mean())
-    if a.size < 2 or b.size < 2:
+    if min(a.size, b.size) < MIN_VALUES_FOR_INTERVAL:
         return Interval(difference, np.nan, np.nan, confidence)
     if np.all(a == a[0]) and np.all(b == b[0]):
         return Interval(difference, difference, difference, confidence)

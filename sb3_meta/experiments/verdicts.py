@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from sb3_meta.common.statistics import difference_interval
+from sb3_meta.common.statistics import MIN_VALUES_FOR_INTERVAL, difference_interval
 from sb3_meta.common.statistics import verdict as interval_verdict
 
 
@@ -18,7 +18,7 @@ def judge_claims(claims: list[dict[str, Any]], rows: list[dict[str, Any]]) -> li
     - ``better`` (``sampler``, ``baseline``, ``metric``, optional ``distributions``): ``sampler``'s ``metric`` is
       better than ``baseline``'s on a distribution when the 95% bootstrap interval of the difference of their means
       over seeds lies above zero (:func:`~sb3_meta.common.statistics.difference_interval`; "not significant"
-      otherwise, and with fewer than two seeds a side); reproduced when better on every distribution, partly on
+      otherwise, and with fewer than three seeds a side); reproduced when better on every distribution, partly on
       some, not reproduced on none;
     - ``lower_seed_std`` (``sampler``, ``baseline``): the same for a lower task seed std (seed-to-seed spread).
 
@@ -98,8 +98,8 @@ def _significantly_better(ours: dict[str, Any], theirs: dict[str, Any], metric: 
     """
     key = metric.removesuffix("_mean") + "_seeds"
     values = [[v for v in row.get(key) or [] if v is not None and math.isfinite(v)] for row in (ours, theirs)]
-    if min(len(v) for v in values) < 2:
-        return False, " (fewer than two seeds a side: not significant)"
+    if min(len(v) for v in values) < MIN_VALUES_FOR_INTERVAL:
+        return False, f" (fewer than {MIN_VALUES_FOR_INTERVAL} seeds a side: not significant)"
     interval = difference_interval(values[0], values[1])
     judged = interval_verdict(interval)
     return judged == "better", f", difference {interval}: {judged}"
