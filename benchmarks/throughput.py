@@ -8,10 +8,9 @@ forward, action noise, rewards, observations and bookkeeping, over
 - ``process``: :class:`~sb3_meta.envs.SubprocTaskVecEnv`, 2 worker processes stepping their slices in batches
   (the path before the engine, still the one for other envs);
 - ``engine 1t`` / ``engine 2t``: :class:`~sb3_meta.envs.mujoco.batch_vec_env.MujocoBatchTaskVecEnv` on 1 and 2
-  threads (MAML's default for these families), the policy on one torch thread (what ``collect_episodes`` does
-  while a step uses several cores);
-- ``engine 2t, torch 2t``: the same engine with the policy on 2 torch threads (the collector's rule bypassed):
-  what the rule saves.
+  threads (MAML's default for these families), the policy on one torch thread (``collect_episodes``' default);
+- ``engine 2t, torch 2t``: the same engine with the policy on 2 torch threads (``policy_threads=2``): what the
+  one-thread default saves.
 
 Reference rates, in the same run: ``gymnasium 1 core`` is gymnasium's own env (Ant-v5, HalfCheetah-v5,
 Humanoid-v5) stepped with ``env.step`` in this process (random actions, reset when an episode ends; measured
@@ -48,7 +47,6 @@ from bench_utils import busy_and_stolen, command_line, cpu_times, machine_line, 
 import sb3_meta
 from sb3_meta.common.callbacks import StopTrainingOnMaxIterations
 from sb3_meta.common.episodes import collect_episodes
-from sb3_meta.common.threads import torch_threads
 from sb3_meta.envs import SubprocTaskVecEnv, find_horizon
 from sb3_meta.envs.mujoco.batch_vec_env import MujocoBatchTaskVecEnv
 from sb3_meta.envs.subproc_task_vec_env import available_cores
@@ -62,19 +60,6 @@ FAMILIES: dict[str, tuple[str, float]] = {
     "sb3_meta/HumanoidDirection-v0": ("Humanoid-v5", 1.3),
 }
 PREDICT_CORES = (16, 64)
-
-
-class _PolicyOnCallersThreads:
-    """An engine that ``collect_episodes`` sees as a one-core step, so that the policy keeps the caller's torch
-    threads (it otherwise runs on one while the physics uses the cores)."""
-
-    step_cores = 1
-
-    def __init__(self, engine: TaskVecEnv) -> None:
-        self._engine = engine
-
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self._engine, name)
 
 
 def gymnasium_rate(env_id: str, n_steps: int, seed: int) -> float:
@@ -93,12 +78,14 @@ def gymnasium_rate(env_id: str, n_steps: int, seed: int) -> float:
     return rate
 
 
-def time_collection(vec_env: TaskVecEnv, policy: Callable[[th.Tensor], Any], tasks: np.ndarray, n_episodes: int, seed: int):
+def time_collection(
+    vec_env: TaskVecEnv, policy: Callable[[th.Tensor], Any], tasks: np.ndarray, n_episodes: int, seed: int, policy_threads: int
+):
     """:return: (seconds, env steps, physics seconds or nan) of one collection"""
     physics_before = getattr(vec_env, "physics_seconds", float("nan"))
     generator = th.Generator().manual_seed(seed)
     start = time.perf_counter()
-    batch = collect_episodes(vec_env, policy, tasks, n_episodes, generator, seed=seed)
+    batch = collect_episodes(vec_env, policy, tasks, n_episodes, generator, seed=seed, policy_threads=policy_threads)
     seconds = time.perf_counter() - start
     assert batch is not None
     physics = getattr(vec_env, "physics_seconds", float("nan")) - physics_before
@@ -132,12 +119,11 @@ def measure_family(env_id: str, args: argparse.Namespace) -> dict[str, Any]:
         "process": SubprocTaskVecEnv(env, horizon, n_workers=2),
         "engine 1t": MujocoBatchTaskVecEnv(env, horizon, n_threads=1),
         "engine 2t": MujocoBatchTaskVecEnv(env, horizon, n_threads=2),
-        "engine 2t, torch 2t": _PolicyOnCallersThreads(MujocoBatchTaskVecEnv(env, horizon, n_threads=2)),
+        "engine 2t, torch 2t": MujocoBatchTaskVecEnv(env, horizon, n_threads=2),
     }
-    torch_threads_of = {name: 2 if name == "engine 2t, torch 2t" else args.threads for name in paths}
+    policy_threads = {name: 2 if name == "engine 2t, torch 2t" else 1 for name in paths}
     for name, vec_env in paths.items():
-        with torch_threads(torch_threads_of[name]):
-            time_collection(vec_env, policy_fn, tasks, n_episodes, args.seed)  # start-up: worker processes
+        time_collection(vec_env, policy_fn, tasks, n_episodes, args.seed, policy_threads[name])  # start-up: workers
     # Interleaved, so that a slower minute of the machine slows every column of a repeat alike.
     gym_rates: list[float] = []
     samplings: dict[str, list[tuple[float, int, float]]] = {name: [] for name in paths}
@@ -146,8 +132,9 @@ def measure_family(env_id: str, args: argparse.Namespace) -> dict[str, Any]:
             gymnasium_rate(base_id, args.gym_steps, args.seed + repeat * args.gym_repeats + r) for r in range(args.gym_repeats)
         ]
         for name, vec_env in paths.items():
-            with torch_threads(torch_threads_of[name]):
-                samplings[name].append(time_collection(vec_env, policy_fn, tasks, n_episodes, args.seed + repeat))
+            samplings[name].append(
+                time_collection(vec_env, policy_fn, tasks, n_episodes, args.seed + repeat, policy_threads[name])
+            )
     for vec_env in paths.values():
         vec_env.close()
     # The limit: the same simulations' steps per second of the C physics calls alone.
@@ -227,8 +214,8 @@ def main() -> None:
         )
     print()
     print(
-        machine_line() + f", {available_cores()} usable cores; torch threads {args.threads} (policy on 1 while the "
-        "engine steps on 2 threads, 2 in 'engine 2t, torch 2t')"
+        machine_line() + f", {available_cores()} usable cores; torch threads {args.threads} (the policy in the "
+        "samplings on 1, on 2 in 'engine 2t, torch 2t')"
     )
     print(command_line())
     print(

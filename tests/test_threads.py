@@ -80,9 +80,8 @@ def test_train_adapts_its_threads_by_default_and_logs_them(tmp_path, monkeypatch
 class _RecordingVecEnv:
     """Wraps a vec env and records torch's thread count at each step."""
 
-    def __init__(self, vec_env, step_cores):
+    def __init__(self, vec_env):
         self._vec_env = vec_env
-        self.step_cores = step_cores
         self.threads_seen = []
 
     def __getattr__(self, name):
@@ -93,20 +92,17 @@ class _RecordingVecEnv:
         return self._vec_env.step(actions)
 
 
-@pytest.mark.parametrize(("step_cores", "expected"), [(1, 2), (2, 1)])
-def test_policy_on_one_torch_thread_while_steps_use_other_cores(step_cores, expected):
-    # torch's OpenMP workers spin after each kernel on the cores a threaded or multi-process step needs.
+@pytest.mark.parametrize(("policy_threads", "expected"), [(None, 1), (2, 2)])
+def test_the_policy_runs_on_its_own_threads_during_a_collection(policy_threads, expected):
+    # One thread by default, whatever the count outside: actions independent of threads and of the step's cores.
     model = MAML("MlpPolicy", small_env(), **SMALL)
-    vec_env = _RecordingVecEnv(model.collection_env, step_cores)
-    before = th.get_num_threads()
-    th.set_num_threads(2)
-    try:
-        batch = collect_episodes(vec_env, model.policy_fn(), np.zeros((2, 2)), 2, th.Generator().manual_seed(0))
+    vec_env = _RecordingVecEnv(model.collection_env)
+    kwargs = {} if policy_threads is None else {"policy_threads": policy_threads}
+    with torch_threads(3):
+        batch = collect_episodes(vec_env, model.policy_fn(), np.zeros((2, 2)), 2, th.Generator().manual_seed(0), **kwargs)
         assert batch is not None
         assert set(vec_env.threads_seen) == {expected}
-        assert th.get_num_threads() == 2  # restored
-    finally:
-        th.set_num_threads(before)
+        assert th.get_num_threads() == 3  # restored
 
 
 def test_torch_threads_restores_the_count_after_an_error():

@@ -7,7 +7,6 @@ end are zero-padded and have ``masks == 0``.
 
 from __future__ import annotations
 
-import contextlib
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -89,6 +88,7 @@ def collect_episodes(
     device: th.device | str = "cpu",
     seed: int | None = None,
     on_step: StepCallback | None = None,
+    policy_threads: int = 1,
 ) -> EpisodeBatch | None:
     """
     Run ``n_episodes`` episodes of every task at once with a diagonal-Gaussian policy: one batched policy call
@@ -107,15 +107,18 @@ def collect_episodes(
         ``"episode"``, ``t`` counting seconds from the start of this collection, plus ``"terminal_observation"`` and
         ``"TimeLimit.truncated"``), ``actions``, and ``n_transitions`` (the new transitions); returning ``False``
         stops the collection
+    :param policy_threads: torch threads of the policy forward during the collection (the count outside is
+        restored afterwards)
     :return: the episodes, or ``None`` if ``on_step`` stopped the collection
 
-    While a step keeps several cores busy (``vec_env.step_cores > 1``: C threads or worker processes), the policy
-    runs on one torch thread: torch's OpenMP workers spin-wait for a while after each kernel, on the cores the
-    physics needs (``benchmarks/throughput.py`` on 2 cores: HalfCheetah's sampling 17% faster with the policy on one
-    thread than on two, Humanoid's, whose forward is larger and physics slower, 3-13% slower). The thread count is
-    restored afterwards.
+    The policy runs on one torch thread by default, whatever the count outside: the actions then do not depend on
+    the thread count or on how many cores the env step uses (a matrix product's last bits can depend on its
+    threads, and training amplifies them), and torch's OpenMP workers, which spin for a while after each kernel,
+    leave the cores to a threaded or multi-process step (``benchmarks/throughput.py`` on 2 cores: HalfCheetah's
+    sampling 17% faster than with the policy on two threads, Humanoid's, whose forward is larger and physics
+    slower, 3-13% slower).
     """
-    with torch_threads(1) if vec_env.step_cores > 1 else contextlib.nullcontext():
+    with torch_threads(policy_threads):
         return _collect(vec_env, policy_fn, tasks, n_episodes, generator, device, seed, on_step)
 
 

@@ -145,7 +145,6 @@ class SubprocTaskVecEnv(TaskVecEnv):
         self.task_space = get_task_env(env).task_space
         self.horizon = horizon
         self.n_workers = n_workers
-        self.step_cores = n_workers
         self.start_method = start_method
         self.timeout = timeout
         self._context = mp.get_context(start_method)

@@ -56,9 +56,6 @@ class TaskVecEnv(ABC):
     action_space: spaces.Box
     task_space: spaces.Box
     horizon: int
-    #: how many cores a step keeps busy (threads or worker processes); the collector runs the policy on one torch
-    #: thread when it is more than one
-    step_cores: int = 1
 
     @abstractmethod
     def reset(self, tasks: np.ndarray, seed: int | None = None) -> np.ndarray:

@@ -82,7 +82,6 @@ class MujocoBatchTaskVecEnv(TaskVecEnv):
         if n_threads is not None and (not is_integer(n_threads) or n_threads < 1):
             raise ValueError(f"n_threads={n_threads!r} must be an integer >= 1 (or None for one per available core).")
         self.n_threads = n_threads or available_cores()
-        self.step_cores = self.n_threads
         # A BatchSteppedTaskEnv mixed into a gymnasium MujocoEnv (model, data, frame_skip, fullpath).
         self._template: Any = cast(Any, template)
         self.observation_space = template.observation_space  # type: ignore[assignment]
