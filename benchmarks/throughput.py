@@ -115,7 +115,7 @@ def measure_family(env_id: str, args: argparse.Namespace) -> dict[str, Any]:
     space.seed(args.seed)
     tasks = np.array([space.sample() for _ in range(n_tasks)])
     horizon = find_horizon(env)
-    paths: dict[str, Any] = {
+    paths: dict[str, TaskVecEnv] = {
         "process": SubprocTaskVecEnv(env, horizon, n_workers=2),
         "engine 1t": MujocoBatchTaskVecEnv(env, horizon, n_threads=1),
         "engine 2t": MujocoBatchTaskVecEnv(env, horizon, n_threads=2),
@@ -170,7 +170,7 @@ def main() -> None:
     parser.add_argument("--gym-steps", type=int, default=3000)
     parser.add_argument("--gym-repeats", type=int, default=3, help="gymnasium timings before each repeat of the samplings")
     parser.add_argument(
-        "--threads", type=int, default=1, help="torch threads outside the engine's samplings (gymnasium, process, inner/TRPO)"
+        "--threads", type=int, default=1, help="torch threads outside the samplings (gymnasium's env, inner and TRPO steps)"
     )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=pathlib.Path, default=None, help="write the raw numbers to this JSON file")
