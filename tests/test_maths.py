@@ -285,3 +285,49 @@ def test_batched_mlp_matches_vmap_functional_call(model):
         th.testing.assert_close(mean[task], ref_mean)
         th.testing.assert_close(log_std[task].expand_as(mean[task]), ref_log_std.expand_as(mean[task]))
     assert np.prod(log_std.shape) == 3 * 2
+
+
+@pytest.mark.parametrize("hidden", [(5,), (5, 4), (5, 4, 3)])
+@pytest.mark.parametrize("obs_dim", [2, 20])
+def test_mlp_inner_loss_hessian_product_matches_autograd_across_blocks(monkeypatch, hidden, obs_dim):
+    """
+    The analytic ``S v`` equals autograd's double backward for 1-3 hidden layers, with the first layer's terms
+    folded into moments (2 inputs) and not (20 inputs), over several sample blocks.
+    """
+    from torch import nn
+    from torch.func import functional_call
+
+    import sb3_meta.common.mlp_curvature as curvature
+
+    monkeypatch.setattr(curvature, "BLOCK_SIZE", 4)
+    th.manual_seed(0)
+    sizes = (obs_dim, *hidden, 2)
+    layers: list[nn.Module] = []
+    for k in range(len(sizes) - 1):
+        layers += [nn.Linear(sizes[k], sizes[k + 1]), nn.Tanh()]
+    network = nn.Sequential(*layers[:-1]).double()
+    plan = curvature.mlp_plan(network, "mean_net")
+    assert plan is not None
+    n, samples = 2, 11
+    params = {f"mean_net.{k}": v.detach() for k, v in network.named_parameters()}
+    params["log_std"] = 0.3 * th.randn(2, dtype=th.float64)
+    params = {
+        k: v.unsqueeze(0).repeat(n, *([1] * v.dim())) + 0.05 * th.randn(n, *v.shape, dtype=th.float64)
+        for k, v in params.items()
+    }
+    observations = th.randn(n, samples, obs_dim, dtype=th.float64)
+    actions = th.randn(n, samples, 2, dtype=th.float64)
+    weights = th.randn(n, samples, dtype=th.float64)
+    tangent = {k: th.randn_like(v) for k, v in params.items()}
+    ours = curvature.mlp_inner_loss_hessian_product(plan, "log_std", params, observations, actions, weights)(tangent)
+
+    for task in range(n):
+        leaves = {k: v[task].clone().requires_grad_(True) for k, v in params.items()}
+        mean = functional_call(
+            network, {k.removeprefix("mean_net."): v for k, v in leaves.items() if k != "log_std"}, observations[task]
+        )
+        log_prob = Normal(mean, leaves["log_std"].exp()).log_prob(actions[task]).sum(-1)
+        grads = th.autograd.grad(-(weights[task] * log_prob).sum(), list(leaves.values()), create_graph=True)
+        dot = sum((g * tangent[k][task]).sum() for g, k in zip(grads, leaves))
+        for name, expected in zip(leaves, th.autograd.grad(dot, list(leaves.values()))):
+            th.testing.assert_close(ours[name][task], expected, rtol=1e-10, atol=1e-12, msg=name)

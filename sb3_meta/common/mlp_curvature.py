@@ -140,7 +140,13 @@ class _MLPCache:
     def _parameter_grads(self, grads: Params, k: int, output_grad: th.Tensor) -> th.Tensor:
         """Store layer ``k``'s weight and bias gradients for ``output_grad`` (w.r.t. its output); :return: both."""
         prefix = self.plan.prefixes[k]
-        both = th.bmm(output_grad.transpose(1, 2), self.layer_inputs[k])
+        inputs = self.layer_inputs[k]
+        # MKL's bmm is ~4x slower with a narrow right operand than with a narrow left one (the first layer's
+        # in + 1 = 3 columns, the output layer's 2 rows): the narrow side goes left.
+        if 2 * output_grad.shape[-1] < inputs.shape[-1]:
+            both = th.bmm(output_grad.transpose(1, 2), inputs)
+        else:
+            both = th.bmm(inputs.transpose(1, 2), output_grad).transpose(1, 2)
         grads[f"{prefix}.weight"] = both[..., :-1]
         grads[f"{prefix}.bias"] = both[..., -1]
         return both
@@ -169,23 +175,47 @@ class _MLPCache:
         return grads
 
     def backward_tangent(
-        self, tangent: Params, r_z: list[th.Tensor], r_inputs: list[th.Tensor], r_output_grad: th.Tensor
+        self,
+        tangent: Params,
+        r_z: list[th.Tensor],
+        r_inputs: list[th.Tensor],
+        r_output_grad: th.Tensor,
+        folded: bool = False,
     ) -> Params:
         """
         R-operator of :meth:`backward` (after ``backward(..., keep=True)``): the directional derivative of the
         parameter gradients along ``tangent``, given the forward tangents and the derivative ``r_output_grad`` of
         the output gradient.
+
+        :param folded: leave out the two terms of the second layer that :func:`first_layer_moments` gives
+            (``g_1 R{h_0}^T`` in its weight's derivative and ``dW_1^T g_1`` in the first layer's)
         """
         out: Params = {}
         r_g = r_output_grad
         for k in reversed(range(len(self.plan.prefixes))):
             both = self._parameter_grads(out, k, r_g)
             if k > 0:
-                both[..., :-1].add_(th.bmm(self.g[k].transpose(1, 2), r_inputs[k - 1]))
-                r_q = th.bmm(self.g[k], tangent[f"{self.plan.prefixes[k]}.weight"])
-                r_q.baddbmm_(r_g, self.weights[k])
+                if folded and k == 1:
+                    r_q = th.bmm(r_g, self.weights[k])
+                else:
+                    both[..., :-1].add_(th.bmm(self.g[k].transpose(1, 2), r_inputs[k - 1]))
+                    r_q = th.bmm(self.g[k], tangent[f"{self.plan.prefixes[k]}.weight"])
+                    r_q.baddbmm_(r_g, self.weights[k])
                 r_g = r_q.mul_(self.d1[k - 1]).addcmul_(self.q_d2[k - 1], r_z[k - 1])
         return out
+
+    def first_layer_moments(self) -> th.Tensor:
+        """
+        ``M[n, c, a, b] = sum_s g_1[s, a] d1_0[s, b] x[s, c]`` (after ``backward(..., keep=True)``): with ``x`` the
+        first layer's input (ones column included), ``d1_0`` its activation's derivative and ``g_1`` the gradient
+        at the second layer's output. ``R{h_0} = d1_0 * (dW_0 x)`` makes the second layer's terms that involve the
+        first layer's tangent contractions of ``M`` (:func:`fold_first_layer`): sums over the samples done once
+        per cache instead of two matrix products per sample per product.
+        """
+        inputs, d1, g = self.layer_inputs[0], self.d1[0], self.g[1]
+        n, samples, width = d1.shape
+        outer = (inputs.unsqueeze(-1) * d1.unsqueeze(2)).view(n, samples, -1)  # [n, N, (in + 1) * H_0]
+        return th.bmm(g.transpose(1, 2), outer).view(n, g.shape[-1], inputs.shape[-1], width).transpose(1, 2)
 
 
 #: Samples per task in one block of a product. The tangent passes are memory-bound; blocks small enough to
@@ -195,7 +225,11 @@ BLOCK_SIZE = 256
 
 def _blockwise(make_product: Callable[..., Callable[[Params], Params]], *tensors: th.Tensor) -> Callable[[Params], Params]:
     """Split the per-sample ``tensors`` (dim 1) into blocks, build one product per block, and sum them."""
-    products = [make_product(*block) for block in zip(*(t.split(BLOCK_SIZE, dim=1) for t in tensors))]
+    return _summed([make_product(*block) for block in zip(*(t.split(BLOCK_SIZE, dim=1) for t in tensors))])
+
+
+def _summed(products: list[Callable[[Params], Params]]) -> Callable[[Params], Params]:
+    """:return: the sum of the blocks' ``products``"""
 
     def product(tangent: Params) -> Params:
         total = products[0](tangent)
@@ -259,6 +293,25 @@ def mlp_mean(plan: MLPPlan, params: Params, observations: th.Tensor) -> th.Tenso
     return th.cat(blocks, dim=1)
 
 
+#: Widest first-layer input (ones column included) whose tangent terms are folded into per-cache moments
+#: (:meth:`_MLPCache.first_layer_moments`): they cost ``in + 1`` matrix products per cache, and save two per sample
+#: per product, of which the outer step takes ~21 per cache (Navigation2D's 2-feature input: 3).
+MAX_FOLDED_INPUTS = 16
+
+
+def fold_first_layer(moments: th.Tensor, plan: MLPPlan, tangent: Params, out: Params) -> None:
+    """
+    Add to ``out`` (a ``backward_tangent(..., folded=True)`` sum) the terms it left out, from the moments of
+    :meth:`_MLPCache.first_layer_moments` summed over the samples.
+    """
+    first, second = plan.prefixes[0], plan.prefixes[1]
+    first_direction = _augmented(tangent[f"{first}.weight"], tangent[f"{first}.bias"])  # [n, H_0, in + 1]
+    out[f"{second}.weight"] = out[f"{second}.weight"] + (moments * first_direction.transpose(1, 2).unsqueeze(2)).sum(1)
+    both = (moments * tangent[f"{second}.weight"].unsqueeze(1)).sum(2).transpose(1, 2)  # [n, H_0, in + 1]
+    out[f"{first}.weight"] = out[f"{first}.weight"] + both[..., :-1]
+    out[f"{first}.bias"] = out[f"{first}.bias"] + both[..., -1]
+
+
 def mlp_inner_loss_hessian_product(
     plan: MLPPlan,
     log_std_name: str,
@@ -279,14 +332,34 @@ def mlp_inner_loss_hessian_product(
     :param weights: ``[n, N]``
     :return: the task-batched Hessian-vector product
     """
-    return _blockwise(
-        lambda o, a, w: _inner_loss_hessian_block(plan, log_std_name, params, o, a, w), observations, actions, weights
-    )
+    folded = len(plan.prefixes) > 1 and observations.shape[-1] + 1 <= MAX_FOLDED_INPUTS
+    blocks = [
+        _inner_loss_hessian_block(plan, log_std_name, params, *block, folded)
+        for block in zip(*(t.split(BLOCK_SIZE, dim=1) for t in (observations, actions, weights)))
+    ]
+    sum_of_blocks = _summed([block_product for block_product, _ in blocks])
+    if not folded:
+        return sum_of_blocks
+    moments = sum(cache.first_layer_moments() for _, cache in blocks)
+
+    def product(tangent: Params) -> Params:
+        out = sum_of_blocks(tangent)
+        fold_first_layer(moments, plan, tangent, out)
+        return out
+
+    return product
 
 
 def _inner_loss_hessian_block(
-    plan: MLPPlan, log_std_name: str, params: Params, observations: th.Tensor, actions: th.Tensor, weights: th.Tensor
-) -> Callable[[Params], Params]:
+    plan: MLPPlan,
+    log_std_name: str,
+    params: Params,
+    observations: th.Tensor,
+    actions: th.Tensor,
+    weights: th.Tensor,
+    folded: bool,
+) -> tuple[Callable[[Params], Params], _MLPCache]:
+    """:return: ``v -> S v`` on one block of samples (without the folded terms when ``folded``), and its cache"""
     cache = _MLPCache(plan, params, observations)
     inv_var = th.exp(-2 * params[log_std_name]).unsqueeze(1)  # [n, 1, act_dim]
     diff = cache.output - actions  # mu - a
@@ -299,11 +372,11 @@ def _inner_loss_hessian_block(
         r_mean = r_z[-1]
         sigma = tangent[log_std_name].unsqueeze(1)
         r_output_grad = w_inv_var * (r_mean - 2 * diff * sigma)
-        out = cache.backward_tangent(tangent, r_z, r_inputs, r_output_grad)
+        out = cache.backward_tangent(tangent, r_z, r_inputs, r_output_grad, folded=folded)
         out[log_std_name] = (2 * w_inv_var * diff * (diff * sigma - r_mean)).sum(dim=1)
         return {name: out[name] for name in params}
 
-    return product
+    return product, cache
 
 
 def mlp_fisher_product(
