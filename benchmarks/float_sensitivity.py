@@ -3,11 +3,19 @@ second with the curvature products summed over blocks of another size (the same 
 relative difference of the parameters after each meta-iteration (1 torch thread, so that nothing else differs).
 
     python benchmarks/float_sensitivity.py --iterations 5 --block-sizes 256 512
+
+Two versions of the code compare the same way: each saves its parameters (``--save``, run once with each checkout
+first on ``PYTHONPATH``), then ``--compare`` prints the differences:
+
+    PYTHONPATH=<checkout A> python benchmarks/float_sensitivity.py --save a.pt
+    PYTHONPATH=<checkout B> python benchmarks/float_sensitivity.py --save b.pt
+    python benchmarks/float_sensitivity.py --compare a.pt b.pt
 """
 
 from __future__ import annotations
 
 import argparse
+import pathlib
 import sys
 
 import torch as th
@@ -33,15 +41,24 @@ def main() -> None:
     parser.add_argument("--iterations", type=int, default=5)
     parser.add_argument("--block-sizes", type=int, nargs=2, default=[256, 512])
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--save", type=pathlib.Path, help="train once (default block size) and save the parameters")
+    parser.add_argument("--compare", type=pathlib.Path, nargs=2, help="two files written by --save")
     args = parser.parse_args()
     th.set_num_threads(1)
-    default = mlp_curvature.BLOCK_SIZE
-    first, second = (train(size, args.iterations, args.seed) for size in args.block_sizes)
-    mlp_curvature.BLOCK_SIZE = default
-    print(
-        f"Navigation2D, seed {args.seed}, 1 torch thread: parameters with block sizes {args.block_sizes[0]} vs "
-        f"{args.block_sizes[1]}"
-    )
+    if args.save is not None:
+        th.save(train(mlp_curvature.BLOCK_SIZE, args.iterations, args.seed), args.save)
+        print(f"saved the parameters after each of {args.iterations} iterations ({sb3_meta.__file__}) to {args.save}")
+        return
+    if args.compare is not None:
+        first, second = (th.load(path) for path in args.compare)
+        title = f"parameters of {args.compare[0]} vs {args.compare[1]}"
+    else:
+        default = mlp_curvature.BLOCK_SIZE
+        first, second = (train(size, args.iterations, args.seed) for size in args.block_sizes)
+        mlp_curvature.BLOCK_SIZE = default
+        sizes = " vs ".join(str(size) for size in args.block_sizes)
+        title = f"Navigation2D, seed {args.seed}, 1 torch thread: parameters with block sizes {sizes}"
+    print(title)
     print(f"command: python {' '.join(sys.argv)}")
     for iteration, (a, b) in enumerate(zip(first, second), start=1):
         print(f"after iteration {iteration}: relative difference {float((a - b).norm() / a.norm()):.2e}")

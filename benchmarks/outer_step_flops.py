@@ -14,6 +14,7 @@ import argparse
 import json
 import pathlib
 import time
+from collections.abc import Callable
 
 import torch as th
 from bench_utils import command_line, flop_counter, machine_line, median_range, print_table
@@ -51,14 +52,14 @@ def bmm_rates(threads: int, samples: int, hidden: int, cold: bool, repeats: int 
     return rates
 
 
-def phase_costs(model: sb3_meta.MAML, repeats: int = 5) -> list[list[str]]:
+def outer_step_phases(model: sb3_meta.MAML) -> dict[str, tuple[Callable[[], object], int | None]]:
     """
-    The outer step's phases on one iteration's data, each counted (matrix FLOPs) and timed alone: the surrogate's
-    gradient and the meta-gradient's ``J^T`` product, one Hessian-vector product of CG (``J v``, ``F u``, ``J^T w``;
-    CG takes ``cg_max_steps`` of them), and one line-search evaluation (the inner step taken again, the surrogate
-    and KL on the post-adaptation episodes).
+    The outer step's phases on one iteration's data (sampled here): the surrogate's gradient and the
+    meta-gradient's ``J^T`` product, one Hessian-vector product of CG (``J v``, ``F u``, ``J^T w``; CG takes
+    ``cg_max_steps`` of them), and one line-search evaluation (the inner step taken again, the surrogate and KL on
+    the post-adaptation episodes).
 
-    :return: table rows: phase, GFLOP, milliseconds (median of ``repeats``), GFLOP/s per core, calls per iteration
+    :return: phase name -> (a function running it once, its calls per iteration; ``None``: 1-2, the line search's)
     """
     tasks = model.sampler.sample_tasks(model.meta_batch_size)
     inner, adapted = model.adapt_to_tasks(tasks, model.fast_batch_size, model.n_inner_steps)
@@ -74,7 +75,7 @@ def phase_costs(model: sb3_meta.MAML, repeats: int = 5) -> list[list[str]]:
     vector = th.randn(sum(p.numel() for p in theta.values()), generator=th.Generator().manual_seed(0))
     tangent = {k: v.detach().expand_as(adapted[k]).contiguous() for k, v in theta.items()}
     candidate = repeat_over_tasks(theta, post.n_tasks)
-    phases = {
+    return {
         "surrogate gradient at the adapted parameters": (
             lambda: PostAdaptationSurrogate(policy, adapted, post, advantages),
             1,
@@ -85,6 +86,15 @@ def phase_costs(model: sb3_meta.MAML, repeats: int = 5) -> list[list[str]]:
         "CG: whole H v (J v, F u, J^T w)": (lambda: product(vector), model.cg_max_steps),
         "line search: one evaluation": (lambda: surrogate.loss_and_kl(readapt(candidate)), None),
     }
+
+
+def phase_costs(model: sb3_meta.MAML, repeats: int = 5) -> list[list[str]]:
+    """
+    The phases of :func:`outer_step_phases`, each counted (matrix FLOPs) and timed alone.
+
+    :return: table rows: phase, GFLOP, milliseconds (median of ``repeats``), GFLOP/s per core, calls per iteration
+    """
+    phases = outer_step_phases(model)
     threads = th.get_num_threads()
     rows = []
     for name, (function, calls) in phases.items():

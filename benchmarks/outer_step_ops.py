@@ -1,0 +1,90 @@
+"""Where one outer-step phase spends its time, operator by operator: every aten call of the phase timed alone
+(a ``TorchDispatchMode`` around each call), summed by operator and input shapes, as a table of the largest. It
+shows what the matrix products take and what the element-wise passes, the tangents' set-up and the activations
+take beside them (the phase table of ``outer_step_flops.py`` gives only the totals).
+
+    python benchmarks/outer_step_ops.py --threads 2 --phase "CG: whole H v (J v, F u, J^T w)"
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import time
+
+import torch as th
+from bench_utils import command_line, machine_line, print_table
+from outer_step_flops import outer_step_phases
+from torch.utils._python_dispatch import TorchDispatchMode
+
+import sb3_meta
+
+
+class OperatorTimer(TorchDispatchMode):
+    """Times each aten call (the call alone, not the mode's own bookkeeping), keyed by operator and input shapes."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.seconds: collections.Counter[tuple[str, str]] = collections.Counter()
+        self.calls: collections.Counter[tuple[str, str]] = collections.Counter()
+
+    def __torch_dispatch__(self, func, types, args=(), kwargs=None):
+        start = time.perf_counter()
+        out = func(*args, **(kwargs or {}))
+        elapsed = time.perf_counter() - start
+        shapes = " ".join(str(list(a.shape)) for a in args if isinstance(a, th.Tensor))
+        key = (str(func.overloadpacket.__name__), shapes)
+        self.seconds[key] += elapsed
+        self.calls[key] += 1
+        return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--phase", default="CG: whole H v (J v, F u, J^T w)", help="a phase of outer_step_flops.py")
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--top", type=int, default=25)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    th.set_num_threads(args.threads)
+    model = sb3_meta.MAML("MlpPolicy", "sb3_meta/Navigation2D-v0", seed=args.seed, device="cpu")
+    phases = outer_step_phases(model)
+    if args.phase not in phases:
+        parser.error(f"--phase must be one of {sorted(phases)}, not {args.phase!r}")
+    function = phases[args.phase][0]
+    function()  # warm-up
+    untimed = []
+    for _ in range(args.repeats):
+        start = time.perf_counter()
+        function()
+        untimed.append(time.perf_counter() - start)
+    timer = OperatorTimer()
+    with timer:
+        for _ in range(args.repeats):
+            function()
+    phase_ms = 1e3 * sorted(untimed)[len(untimed) // 2]
+    total_ms = 1e3 * sum(timer.seconds.values()) / args.repeats
+    print(f"Operators of the outer-step phase {args.phase!r} on sb3_meta/Navigation2D-v0, {args.repeats} runs")
+    print(machine_line())
+    print(command_line())
+    print(f"phase alone: {phase_ms:.1f} ms (median); its aten calls, each timed alone: {total_ms:.1f} ms per run")
+    rows = []
+    for key, seconds in timer.seconds.most_common(args.top):
+        per_run = 1e3 * seconds / args.repeats
+        calls = timer.calls[key] // args.repeats
+        rows.append(
+            [
+                key[0],
+                key[1],
+                str(calls),
+                f"{1e6 * seconds / timer.calls[key]:.1f}",
+                f"{per_run:.2f}",
+                f"{100 * per_run / total_ms:.1f}",
+            ]
+        )
+    print_table(["operator", "input shapes", "calls per run", "us per call", "ms per run", "% of the calls' time"], rows)
+
+
+if __name__ == "__main__":
+    main()
