@@ -19,7 +19,7 @@ Shapes: ``n`` tasks, ``N`` samples per task; weights ``[n, out, in]``, biases ``
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import torch as th
@@ -223,9 +223,14 @@ class _MLPCache:
 BLOCK_SIZE = 256
 
 
+def _blocks(*tensors: th.Tensor) -> Iterator[tuple[th.Tensor, ...]]:
+    """:return: the per-sample ``tensors`` (dim 1) split together into blocks of :data:`BLOCK_SIZE` samples"""
+    return zip(*(t.split(BLOCK_SIZE, dim=1) for t in tensors))
+
+
 def _blockwise(make_product: Callable[..., Callable[[Params], Params]], *tensors: th.Tensor) -> Callable[[Params], Params]:
     """Split the per-sample ``tensors`` (dim 1) into blocks, build one product per block, and sum them."""
-    return _summed([make_product(*block) for block in zip(*(t.split(BLOCK_SIZE, dim=1) for t in tensors))])
+    return _summed([make_product(*block) for block in _blocks(*tensors)])
 
 
 def _summed(products: list[Callable[[Params], Params]]) -> Callable[[Params], Params]:
@@ -263,7 +268,7 @@ def mlp_nll_gradient(
     inv_var = th.exp(-2 * params[log_std_name]).unsqueeze(1)  # [n, 1, act_dim]
     means: list[th.Tensor] = []
     total: Params = {}
-    for o, a, w in zip(*(t.split(BLOCK_SIZE, dim=1) for t in (observations, actions, weights))):
+    for o, a, w in _blocks(observations, actions, weights):
         cache = _MLPCache(plan, params, o)
         diff = cache.output - a  # mu - a
         w_inv_var = w.unsqueeze(-1) * inv_var
@@ -335,7 +340,7 @@ def mlp_inner_loss_hessian_product(
     folded = len(plan.prefixes) > 1 and observations.shape[-1] + 1 <= MAX_FOLDED_INPUTS
     blocks = [
         _inner_loss_hessian_block(plan, log_std_name, params, *block, folded)
-        for block in zip(*(t.split(BLOCK_SIZE, dim=1) for t in (observations, actions, weights)))
+        for block in _blocks(observations, actions, weights)
     ]
     sum_of_blocks = _summed([block_product for block_product, _ in blocks])
     if not folded:
