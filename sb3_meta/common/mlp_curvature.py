@@ -28,26 +28,38 @@ from torch import nn
 from sb3_meta.common.type_aliases import Params
 
 
-def _tanh(z: th.Tensor) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
-    h = th.tanh(z)
-    d1 = 1 - h * h
-    return h, d1, -2 * h * d1
+def tanh(z: th.Tensor) -> th.Tensor:
+    """
+    ``tanh z`` as ``2 sigmoid(2 z) - 1``, equal to float rounding: torch's float32 ``tanh`` on CPU takes about
+    twice as long as these three passes (``benchmarks/activation_speed.py``).
+    """
+    s = th.sigmoid(2 * z)
+    # sigmoid's backward reads its output: it is overwritten only where no graph can record it
+    return 2 * s - 1 if th.is_grad_enabled() else s.mul_(2).sub_(1)
 
 
-def _relu(z: th.Tensor) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
+def _tanh(z: th.Tensor, second: bool) -> tuple[th.Tensor, th.Tensor, th.Tensor | None]:
+    h = tanh(z)
+    d1 = th.addcmul(h.new_ones(()), h, h, value=-1)
+    return h, d1, (h * d1).mul_(-2) if second else None
+
+
+def _relu(z: th.Tensor, second: bool) -> tuple[th.Tensor, th.Tensor, th.Tensor | None]:
     d1 = (z > 0).to(z.dtype)
-    return z * d1, d1, th.zeros_like(z)
+    return z * d1, d1, th.zeros_like(z) if second else None
 
 
-#: activation -> (value, first derivative, second derivative) at the pre-activation
-ACTIVATIONS: dict[type[nn.Module], Callable[[th.Tensor], tuple[th.Tensor, th.Tensor, th.Tensor]]] = {
+Activation = Callable[[th.Tensor, bool], tuple[th.Tensor, th.Tensor, th.Tensor | None]]
+
+#: activation -> ``(z, second) -> (value, first derivative, second derivative or None)`` at the pre-activation
+ACTIVATIONS: dict[type[nn.Module], Activation] = {
     nn.Tanh: _tanh,
     nn.ReLU: _relu,
 }
 
 
 #: activation -> its value alone (forward passes that need no derivative)
-ACTIVATION_VALUES: dict[type[nn.Module], Callable[[th.Tensor], th.Tensor]] = {nn.Tanh: th.tanh, nn.ReLU: th.relu}
+ACTIVATION_VALUES: dict[type[nn.Module], Callable[[th.Tensor], th.Tensor]] = {nn.Tanh: tanh, nn.ReLU: th.relu}
 
 
 @dataclass(frozen=True)
@@ -58,7 +70,7 @@ class MLPPlan:
     """
 
     prefixes: list[str]
-    activations: list[Callable[[th.Tensor], tuple[th.Tensor, th.Tensor, th.Tensor]]]
+    activations: list[Activation]
     values: list[Callable[[th.Tensor], th.Tensor]]
 
 
@@ -94,9 +106,10 @@ def _augmented(weight: th.Tensor, bias: th.Tensor) -> th.Tensor:
     return th.cat([weight, bias.unsqueeze(-1)], dim=-1)
 
 
-class _MLPCache:
+class MLPCache:
     """
-    Forward pass of the mean network at task-batched parameters, with what the tangent passes reuse.
+    Forward pass of the mean network at task-batched parameters on one block of samples, with what the tangent
+    passes reuse.
 
     Layer inputs are stored with a column of ones (``[h, 1]``) and layers act as ``[W | b]``: each affine map, and
     each gradient of a weight together with its bias, is then one ``bmm``, with no pass that broadcasts a bias
@@ -104,18 +117,23 @@ class _MLPCache:
     products, so they are accumulated in place.
     """
 
-    def __init__(self, plan: MLPPlan, params: Params, inputs: th.Tensor) -> None:
+    @th.no_grad()
+    def __init__(self, plan: MLPPlan, params: Params, inputs: th.Tensor, second_derivatives: bool = False) -> None:
+        """:param second_derivatives: also keep the activations' second derivatives (``backward(..., keep=True)``)"""
         self.plan = plan
         self.weights = [params[f"{p}.weight"] for p in plan.prefixes]
         self.layer_inputs: list[th.Tensor] = []  # input of each Linear layer, with a ones column
         self.d1: list[th.Tensor] = []  # activation derivatives at each hidden pre-activation
-        self.d2: list[th.Tensor] = []
+        self.d2: list[th.Tensor | None] = []
+        #: after ``backward(..., keep=True)``: the gradient at each Linear output, and ``q_k * d2_k``
+        self.g: list[th.Tensor] = []
+        self.q_d2: list[th.Tensor] = []
         hidden = inputs
         for k, prefix in enumerate(plan.prefixes):
             self.layer_inputs.append(_with_ones(hidden))
             hidden = th.bmm(self.layer_inputs[k], _augmented(self.weights[k], params[f"{prefix}.bias"]).transpose(1, 2))
             if k < len(plan.activations):
-                hidden, d1, d2 = plan.activations[k](hidden)
+                hidden, d1, d2 = plan.activations[k](hidden, second_derivatives)
                 self.d1.append(d1)
                 self.d2.append(d2)
         self.output = hidden
@@ -156,22 +174,25 @@ class _MLPCache:
         Backpropagate ``output_grad`` (gradient w.r.t. the network output) to the parameters.
 
         :param keep: store ``g_k`` (gradient w.r.t. each Linear output) and ``q_k * d2_k`` for
-            :meth:`backward_tangent`
+            :meth:`backward_tangent` (the cache must keep second derivatives)
         :return: parameter gradients
         """
         grads: Params = {}
         g = output_grad
-        self.g: list[th.Tensor] = []
-        self.q_d2: list[th.Tensor] = []
+        kept_g, kept_q_d2 = [], []
         for k in reversed(range(len(self.plan.prefixes))):
             self._parameter_grads(grads, k, g)
             if keep:
-                self.g.insert(0, g)
+                kept_g.insert(0, g)
             if k > 0:
                 q = th.bmm(g, self.weights[k])
                 if keep:
-                    self.q_d2.insert(0, q * self.d2[k - 1])
+                    d2 = self.d2[k - 1]
+                    assert d2 is not None, "backward(keep=True) needs a cache with second_derivatives=True"
+                    kept_q_d2.insert(0, q * d2)
                 g = q.mul_(self.d1[k - 1])
+        if keep:
+            self.g, self.q_d2 = kept_g, kept_q_d2
         return grads
 
     def backward_tangent(
@@ -228,11 +249,6 @@ def _blocks(*tensors: th.Tensor) -> Iterator[tuple[th.Tensor, ...]]:
     return zip(*(t.split(BLOCK_SIZE, dim=1) for t in tensors))
 
 
-def _blockwise(make_product: Callable[..., Callable[[Params], Params]], *tensors: th.Tensor) -> Callable[[Params], Params]:
-    """Split the per-sample ``tensors`` (dim 1) into blocks, build one product per block, and sum them."""
-    return _summed([make_product(*block) for block in _blocks(*tensors)])
-
-
 def _summed(products: list[Callable[[Params], Params]]) -> Callable[[Params], Params]:
     """:return: the sum of the blocks' ``products``"""
 
@@ -253,7 +269,8 @@ def mlp_nll_gradient(
     observations: th.Tensor,
     actions: th.Tensor,
     weights: th.Tensor,
-) -> tuple[th.Tensor, Params]:
+    keep_curvature: bool = False,
+) -> tuple[th.Tensor, Params, list[MLPCache]]:
     """
     The gradient of the weighted negative log-likelihood ``L = sum_n w_n (-log N(a_n; mu(s_n), exp(log_std)))`` of
     each task (the REINFORCE loss with ``w = advantage * mask / (episode length * n_episodes)``; TRPO's surrogate
@@ -263,23 +280,27 @@ def mlp_nll_gradient(
     :param observations: ``[n, N, obs_dim]``
     :param actions: ``[n, N, act_dim]``
     :param weights: ``[n, N]``
-    :return: the mean network's output ``[n, N, act_dim]`` and the task-batched gradient
+    :param keep_curvature: keep in the caches what :func:`mlp_inner_loss_hessian_product` needs of them
+    :return: the mean network's output ``[n, N, act_dim]``, the task-batched gradient, and the forward pass's
+        caches (one per block of samples), which :func:`mlp_fisher_product` and (``keep_curvature``)
+        :func:`mlp_inner_loss_hessian_product` can reuse
     """
     inv_var = th.exp(-2 * params[log_std_name]).unsqueeze(1)  # [n, 1, act_dim]
-    means: list[th.Tensor] = []
+    caches: list[MLPCache] = []
     total: Params = {}
     for o, a, w in _blocks(observations, actions, weights):
-        cache = _MLPCache(plan, params, o)
+        cache = MLPCache(plan, params, o, second_derivatives=keep_curvature)
         diff = cache.output - a  # mu - a
         w_inv_var = w.unsqueeze(-1) * inv_var
-        grads = cache.backward(w_inv_var * diff)
+        grads = cache.backward(w_inv_var * diff, keep=keep_curvature)
         grads[log_std_name] = (w.unsqueeze(-1) - w_inv_var * diff * diff).sum(dim=1)
-        means.append(cache.output)
+        caches.append(cache)
         for name, value in grads.items():
             total[name] = total[name] + value if name in total else value
-    return th.cat(means, dim=1), {name: total[name] for name in params}
+    return th.cat([cache.output for cache in caches], dim=1), {name: total[name] for name in params}, caches
 
 
+@th.no_grad()
 def mlp_mean(plan: MLPPlan, params: Params, observations: th.Tensor) -> th.Tensor:
     """
     :param params: task-batched parameters
@@ -299,7 +320,7 @@ def mlp_mean(plan: MLPPlan, params: Params, observations: th.Tensor) -> th.Tenso
 
 
 #: Widest first-layer input (ones column included) whose tangent terms are folded into per-cache moments
-#: (:meth:`_MLPCache.first_layer_moments`): they cost ``in + 1`` matrix products per cache, and save two per sample
+#: (:meth:`MLPCache.first_layer_moments`): they cost ``in + 1`` matrix products per cache, and save two per sample
 #: per product, of which the outer step takes ~21 per cache (Navigation2D's 2-feature input: 3).
 MAX_FOLDED_INPUTS = 16
 
@@ -307,7 +328,7 @@ MAX_FOLDED_INPUTS = 16
 def fold_first_layer(moments: th.Tensor, plan: MLPPlan, tangent: Params, out: Params) -> None:
     """
     Add to ``out`` (a ``backward_tangent(..., folded=True)`` sum) the terms it left out, from the moments of
-    :meth:`_MLPCache.first_layer_moments` summed over the samples.
+    :meth:`MLPCache.first_layer_moments` summed over the samples.
     """
     first, second = plan.prefixes[0], plan.prefixes[1]
     first_direction = _augmented(tangent[f"{first}.weight"], tangent[f"{first}.bias"])  # [n, H_0, in + 1]
@@ -324,6 +345,7 @@ def mlp_inner_loss_hessian_product(
     observations: th.Tensor,
     actions: th.Tensor,
     weights: th.Tensor,
+    caches: list[MLPCache] | None = None,
 ) -> Callable[[Params], Params]:
     """
     ``v -> S v`` for the weighted negative log-likelihood ``L = sum_n w_n (-log N(a_n; mu(s_n), exp(log_std)))``
@@ -335,17 +357,19 @@ def mlp_inner_loss_hessian_product(
     :param observations: ``[n, N, obs_dim]``
     :param actions: ``[n, N, act_dim]``
     :param weights: ``[n, N]``
+    :param caches: the caches of ``mlp_nll_gradient(..., keep_curvature=True)`` on the same arguments, so that its
+        forward and backward passes are not run again
     :return: the task-batched Hessian-vector product
     """
+    if caches is None:
+        caches = mlp_nll_gradient(plan, log_std_name, params, observations, actions, weights, keep_curvature=True)[2]
     folded = len(plan.prefixes) > 1 and observations.shape[-1] + 1 <= MAX_FOLDED_INPUTS
-    blocks = [
-        _inner_loss_hessian_block(plan, log_std_name, params, *block, folded)
-        for block in _blocks(observations, actions, weights)
-    ]
-    sum_of_blocks = _summed([block_product for block_product, _ in blocks])
+    inv_var = th.exp(-2 * params[log_std_name]).unsqueeze(1)  # [n, 1, act_dim]
+    blocks = _cached_blocks(caches, actions, weights)
+    sum_of_blocks = _summed([_inner_loss_hessian_block(cache, log_std_name, inv_var, a, w, folded) for cache, a, w in blocks])
     if not folded:
         return sum_of_blocks
-    moments = sum(cache.first_layer_moments() for _, cache in blocks)
+    moments = sum(cache.first_layer_moments() for cache in caches)
 
     def product(tangent: Params) -> Params:
         out = sum_of_blocks(tangent)
@@ -355,22 +379,22 @@ def mlp_inner_loss_hessian_product(
     return product
 
 
+def _cached_blocks(caches: list[MLPCache], *tensors: th.Tensor) -> list[tuple[MLPCache, ...]]:
+    """:return: each cache with its block of the per-sample ``tensors``"""
+    blocks = list(_blocks(*tensors))
+    if len(blocks) != len(caches) or any(c.output.shape[1] != b[0].shape[1] for c, b in zip(caches, blocks)):
+        raise ValueError(f"{len(caches)} caches do not cover the {len(blocks)} blocks of the samples given with them.")
+    return [(cache, *block) for cache, block in zip(caches, blocks)]
+
+
 def _inner_loss_hessian_block(
-    plan: MLPPlan,
-    log_std_name: str,
-    params: Params,
-    observations: th.Tensor,
-    actions: th.Tensor,
-    weights: th.Tensor,
-    folded: bool,
-) -> tuple[Callable[[Params], Params], _MLPCache]:
-    """:return: ``v -> S v`` on one block of samples (without the folded terms when ``folded``), and its cache"""
-    cache = _MLPCache(plan, params, observations)
-    inv_var = th.exp(-2 * params[log_std_name]).unsqueeze(1)  # [n, 1, act_dim]
+    cache: MLPCache, log_std_name: str, inv_var: th.Tensor, actions: th.Tensor, weights: th.Tensor, folded: bool
+) -> Callable[[Params], Params]:
+    """:return: ``v -> S v`` on one block of samples (without the folded terms when ``folded``)"""
+    if not cache.g:
+        raise ValueError("S v needs the caches of mlp_nll_gradient(..., keep_curvature=True).")
     diff = cache.output - actions  # mu - a
-    w = weights.unsqueeze(-1)
-    w_inv_var = w * inv_var
-    cache.backward(w_inv_var * diff, keep=True)
+    w_inv_var = weights.unsqueeze(-1) * inv_var
 
     def product(tangent: Params) -> Params:
         r_z, r_inputs = cache.forward_tangent(tangent)
@@ -379,13 +403,18 @@ def _inner_loss_hessian_block(
         r_output_grad = w_inv_var * (r_mean - 2 * diff * sigma)
         out = cache.backward_tangent(tangent, r_z, r_inputs, r_output_grad, folded=folded)
         out[log_std_name] = (2 * w_inv_var * diff * (diff * sigma - r_mean)).sum(dim=1)
-        return {name: out[name] for name in params}
+        return out
 
-    return product, cache
+    return product
 
 
 def mlp_fisher_product(
-    plan: MLPPlan, log_std_name: str, params: Params, observations: th.Tensor, step_weights: th.Tensor
+    plan: MLPPlan,
+    log_std_name: str,
+    params: Params,
+    observations: th.Tensor,
+    step_weights: th.Tensor,
+    caches: list[MLPCache] | None = None,
 ) -> Callable[[Params], Params]:
     """
     ``u -> F u`` with ``F = J^T diag(w / sigma**2, 2 w) J``: the Hessian of ``sum_n w_n KL(pi_new || pi_params)``
@@ -393,21 +422,24 @@ def mlp_fisher_product(
 
     :param observations: ``[n, N, obs_dim]``
     :param step_weights: ``[n, N]``
+    :param caches: the forward pass of ``params`` on ``observations`` (e.g. :func:`mlp_nll_gradient`'s), reused
     """
-    return _blockwise(lambda o, w: _fisher_block(plan, log_std_name, params, o, w), observations, step_weights)
+    if caches is None:
+        caches = [MLPCache(plan, params, block) for block in observations.split(BLOCK_SIZE, dim=1)]
+    inv_var = th.exp(-2 * params[log_std_name]).unsqueeze(1)  # [n, 1, act_dim]
+    return _summed([_fisher_block(cache, log_std_name, inv_var, w) for cache, w in _cached_blocks(caches, step_weights)])
 
 
 def _fisher_block(
-    plan: MLPPlan, log_std_name: str, params: Params, observations: th.Tensor, step_weights: th.Tensor
+    cache: MLPCache, log_std_name: str, inv_var: th.Tensor, step_weights: th.Tensor
 ) -> Callable[[Params], Params]:
-    cache = _MLPCache(plan, params, observations)
-    mean_weights = step_weights.unsqueeze(-1) * th.exp(-2 * params[log_std_name]).unsqueeze(1)
+    mean_weights = step_weights.unsqueeze(-1) * inv_var
     log_std_weights = 2 * step_weights.sum(dim=1, keepdim=True)  # [n, 1]
 
     def product(tangent: Params) -> Params:
         r_mean = cache.forward_tangent(tangent)[0][-1]
         out = cache.backward(mean_weights * r_mean)
         out[log_std_name] = log_std_weights * tangent[log_std_name]
-        return {name: out[name] for name in params}
+        return out
 
     return product

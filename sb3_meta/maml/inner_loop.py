@@ -8,7 +8,8 @@ import torch as th
 
 from sb3_meta.common.baselines import linear_baseline_values
 from sb3_meta.common.episodes import EpisodeBatch
-from sb3_meta.common.policy_gradient import gaussian_log_prob, reinforce_loss
+from sb3_meta.common.mlp_curvature import MLPCache, mlp_nll_gradient
+from sb3_meta.common.policy_gradient import gaussian_log_prob, reinforce_loss, reinforce_weights
 from sb3_meta.common.returns import generalized_advantages, normalize_advantages
 from sb3_meta.common.type_aliases import Params
 from sb3_meta.maml.policies import MetaPolicy
@@ -22,11 +23,23 @@ class InnerStep:
     :param batch: the episodes it adapts on
     :param advantages: their advantages ``[n_tasks, n_episodes, horizon]``
     :param params: the task-batched parameters the step starts from (detached)
+    :param caches: with the default MLP policy, the passes of its gradient, kept for the outer step's curvature
+        products (see :func:`take_inner_step`); ``None``: they are computed again when needed
     """
 
     batch: EpisodeBatch
     advantages: th.Tensor
     params: Params
+    caches: list[MLPCache] | None = None
+
+    def loss_samples(self) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
+        """
+        :return: the inner loss's observations ``[n_tasks, N, obs_dim]`` (in the parameters' dtype), actions
+            ``[n_tasks, N, act_dim]`` and REINFORCE weights ``[n_tasks, N]``, ``N = n_episodes * horizon``
+        """
+        batch, dtype = self.batch, self.params["log_std"].dtype
+        weights = reinforce_weights(self.advantages.to(dtype), batch.masks.to(dtype))
+        return batch.observations.flatten(1, 2).flatten(2).to(dtype), batch.actions.flatten(1, 2), weights.flatten(1)
 
 
 def repeat_over_tasks(params: Params, n_tasks: int) -> Params:
@@ -59,13 +72,49 @@ def inner_update(
     """
     One inner step per task, ``theta'_i = theta_i - fast_lr * grad L_i(theta_i)`` (Eq. 1 of Finn et al., 2017).
 
-    :param params: task-batched parameters (requiring grad)
-    :param create_graph: keep the graph of the gradient, for second-order meta-gradients
-    :return: the adapted task-batched parameters
+    :param params: task-batched parameters (requiring grad when ``create_graph``)
+    :param create_graph: keep the graph of the gradient, for second-order meta-gradients through autograd; without
+        it the step is :func:`take_inner_step`'s
+    :return: the adapted task-batched parameters (detached without ``create_graph``)
     """
+    if not create_graph:
+        return take_inner_step(policy, params, batch, advantages, fast_lr)[1]
+    return _autograd_inner_update(policy, params, batch, advantages, fast_lr, create_graph=True)
+
+
+def _autograd_inner_update(
+    policy: MetaPolicy, params: Params, batch: EpisodeBatch, advantages: th.Tensor, fast_lr: float, create_graph: bool
+) -> Params:
     losses = inner_losses(policy, params, batch, advantages)
     grads = th.autograd.grad(losses.sum(), list(params.values()), create_graph=create_graph)
     return {name: p - fast_lr * g for (name, p), g in zip(params.items(), grads)}
+
+
+def take_inner_step(
+    policy: MetaPolicy,
+    params: Params,
+    batch: EpisodeBatch,
+    advantages: th.Tensor,
+    fast_lr: float,
+    keep_curvature: bool = False,
+) -> tuple[InnerStep, Params]:
+    """
+    One inner step per task, with no graph. With the default MLP policy its gradient comes from cached passes
+    (:func:`~sb3_meta.common.mlp_curvature.mlp_nll_gradient`, no autograd), which the outer step's ``S v``
+    products reuse when ``keep_curvature``; other policies use autograd.
+
+    :param params: task-batched parameters
+    :return: the step's record and the adapted task-batched parameters (detached)
+    """
+    step = InnerStep(batch, advantages, {k: v.detach() for k, v in params.items()})
+    plan = policy.curvature_plan()
+    if plan is None:
+        leaves = {k: v.clone().requires_grad_(True) for k, v in step.params.items()}
+        adapted = _autograd_inner_update(policy, leaves, batch, advantages, fast_lr, create_graph=False)
+        return step, {k: v.detach() for k, v in adapted.items()}
+    _, grads, caches = mlp_nll_gradient(plan, "log_std", step.params, *step.loss_samples(), keep_curvature=keep_curvature)
+    adapted = {k: v - fast_lr * grads[k] for k, v in step.params.items()}
+    return (InnerStep(batch, advantages, step.params, caches) if keep_curvature else step), adapted
 
 
 def replay_inner_steps(

@@ -17,7 +17,14 @@ from sb3_meta.common.random import TorchRNG
 from sb3_meta.common.type_aliases import Params
 from sb3_meta.envs.task_space import check_task
 from sb3_meta.envs.vec_task_env import TaskVecEnv
-from sb3_meta.maml.inner_loop import InnerStep, compute_advantages, inner_losses, inner_update, repeat_over_tasks
+from sb3_meta.maml.inner_loop import (
+    InnerStep,
+    compute_advantages,
+    inner_losses,
+    inner_update,
+    repeat_over_tasks,
+    take_inner_step,
+)
 from sb3_meta.maml.meta_algorithm import MetaAlgorithm
 from sb3_meta.maml.outer_step import OuterStep, trpo_outer_step
 from sb3_meta.maml.policies import MetaPolicy
@@ -238,8 +245,13 @@ class MAML(MetaAlgorithm):
         vec_env: TaskVecEnv,
         rng: TorchRNG | None,
         on_step: StepCallback | None,
+        keep_curvature: bool = False,
     ) -> tuple[list[InnerStep], Params, float] | None:
-        """:meth:`adapt_to_tasks`, also returning the seconds spent in the inner updates (not collecting)."""
+        """
+        :meth:`adapt_to_tasks`, also returning the seconds spent in the inner updates (not collecting).
+
+        :param keep_curvature: keep the inner steps' passes for the outer step (:func:`take_inner_step`)
+        """
         rng = rng or self.rng
         params = repeat_over_tasks(self.policy.meta_parameters(), len(tasks))
         inner_steps: list[InnerStep] = []
@@ -258,12 +270,12 @@ class MAML(MetaAlgorithm):
             if batch is None:
                 return None
             start = time.perf_counter()
-            advantages = self.compute_advantages(batch)
-            inner_steps.append(InnerStep(batch, advantages, {k: v.detach() for k, v in params.items()}))
-            adapted = self.inner_update(params, batch, advantages, create_graph=False)
-            params = {k: v.detach().requires_grad_(True) for k, v in adapted.items()}
+            step_record, params = take_inner_step(
+                self.policy, params, batch, self.compute_advantages(batch), self.fast_lr, keep_curvature
+            )
+            inner_steps.append(step_record)
             seconds += time.perf_counter() - start
-        return inner_steps, {k: v.detach() for k, v in params.items()}, seconds
+        return inner_steps, params, seconds
 
     @renamed_kwargs(num_steps="n_steps")
     def adapt(self, task: Any, n_episodes: int | None = None, n_steps: int | None = None) -> MetaPolicy:
@@ -362,7 +374,9 @@ class MAML(MetaAlgorithm):
             return False
 
         start = time.perf_counter()
-        result = self._collect_and_adapt(tasks, self.fast_batch_size, self.n_inner_steps, self.collection_env, None, on_step)
+        result = self._collect_and_adapt(
+            tasks, self.fast_batch_size, self.n_inner_steps, self.collection_env, None, on_step, not self.first_order
+        )
         if result is None:
             return cancel()
         inner_steps, adapted, adaptation_time = result

@@ -18,7 +18,13 @@ import numpy as np
 import torch as th
 
 from sb3_meta.common.episodes import EpisodeBatch
-from sb3_meta.common.mlp_curvature import mlp_fisher_product, mlp_inner_loss_hessian_product, mlp_mean, mlp_nll_gradient
+from sb3_meta.common.mlp_curvature import (
+    MLPCache,
+    mlp_fisher_product,
+    mlp_inner_loss_hessian_product,
+    mlp_mean,
+    mlp_nll_gradient,
+)
 from sb3_meta.common.policy_gradient import episode_mean, gaussian_kl, gaussian_log_prob, reinforce_weights, surrogate_loss
 from sb3_meta.common.trpo import (
     backtracking_line_search,
@@ -64,19 +70,14 @@ class OuterStep:
 
 
 def inner_hessian_product(policy: MetaPolicy, step: InnerStep) -> ParamsProduct:
-    """:return: ``v -> S v``, the Hessian of each task's inner loss at the step's starting parameters."""
-    batch = step.batch
+    """
+    :return: ``v -> S v``, the Hessian of each task's inner loss at the step's starting parameters (from the step's
+        kept passes when it has them)
+    """
     plan = policy.curvature_plan()
     if plan is not None:
-        return mlp_inner_loss_hessian_product(
-            plan,
-            "log_std",
-            step.params,
-            batch.observations.flatten(1, 2).flatten(2).to(step.params["log_std"].dtype),
-            batch.actions.flatten(1, 2),
-            reinforce_weights(step.advantages, batch.masks).flatten(1),
-        )
-    return hessian_vector_product(lambda p: inner_losses(policy, p, batch, step.advantages), step.params)
+        return mlp_inner_loss_hessian_product(plan, "log_std", step.params, *step.loss_samples(), caches=step.caches)
+    return hessian_vector_product(lambda p: inner_losses(policy, p, step.batch, step.advantages), step.params)
 
 
 def inner_jacobian_products(
@@ -99,13 +100,24 @@ def inner_jacobian_products(
     return JacobianProducts(jvp=lambda v: apply(v, hessians), vjp=lambda w: apply(w, hessians[::-1]))
 
 
-def fisher_product(policy: MetaPolicy, adapted: Params, post: EpisodeBatch) -> ParamsProduct:
-    """``u -> F u``, the Fisher matrix of the mean KL of the adapted policies on the post-adaptation episodes."""
+def _flat_samples(tensor: th.Tensor) -> th.Tensor:
+    """``[n_tasks, n_episodes, horizon, ...]`` -> ``[n_tasks, n_episodes * horizon, features]``."""
+    return tensor.flatten(1, 2).flatten(2)
+
+
+def fisher_product(
+    policy: MetaPolicy, adapted: Params, post: EpisodeBatch, caches: list[MLPCache] | None = None
+) -> ParamsProduct:
+    """
+    ``u -> F u``, the Fisher matrix of the mean KL of the adapted policies on the post-adaptation episodes.
+
+    :param caches: the adapted policies' forward pass on ``post`` (:attr:`PostAdaptationSurrogate.caches`), reused
+    """
     weights = post.masks / (post.lengths.clamp(min=1.0).unsqueeze(-1) * post.n_episodes * post.n_tasks)
     plan = policy.curvature_plan()
     if plan is not None:
-        observations = post.observations.flatten(1, 2).flatten(2).to(adapted["log_std"].dtype)
-        return mlp_fisher_product(plan, "log_std", adapted, observations, weights.flatten(1))
+        observations = _flat_samples(post.observations).to(adapted["log_std"].dtype)
+        return mlp_fisher_product(plan, "log_std", adapted, observations, weights.flatten(1), caches)
     return gaussian_fisher_product(lambda p: policy.distribution_params(p, post.observations, batched=True), adapted, weights)
 
 
@@ -130,11 +142,6 @@ def meta_hessian_vector_product(
     return product
 
 
-def _flat_samples(tensor: th.Tensor) -> th.Tensor:
-    """``[n_tasks, n_episodes, horizon, ...]`` -> ``[n_tasks, n_episodes * horizon, features]``."""
-    return tensor.flatten(1, 2).flatten(2)
-
-
 class PostAdaptationSurrogate:
     """
     TRPO's surrogate on the post-adaptation episodes, relative to the adapted policies that collected them: its
@@ -147,12 +154,14 @@ class PostAdaptationSurrogate:
     def __init__(self, policy: MetaPolicy, adapted: Params, post: EpisodeBatch, advantages: th.Tensor) -> None:
         self.policy, self.post, self.advantages = policy, post, advantages
         self.plan = policy.curvature_plan()
+        #: with the default MLP policy, the forward pass at the adapted parameters (for :func:`fisher_product`)
+        self.caches: list[MLPCache] | None = None
         if self.plan is not None:
             dtype = adapted["log_std"].dtype
             self.observations = _flat_samples(post.observations).to(dtype)
             # At the old policy the ratio's gradient is the log-likelihood's: the REINFORCE gradient, mean over tasks.
             weights = reinforce_weights(advantages, post.masks).flatten(1) / post.n_tasks
-            mean, self.gradient = mlp_nll_gradient(
+            mean, self.gradient, self.caches = mlp_nll_gradient(
                 self.plan, "log_std", adapted, self.observations, _flat_samples(post.actions), weights
             )
             self.old_mean = mean.view(*post.actions.shape)
@@ -189,14 +198,7 @@ def readaptation(policy: MetaPolicy, inner_steps: list[InnerStep], fast_lr: floa
     plan = policy.curvature_plan()
     if plan is None:
         return lambda params: replay_inner_steps(policy, params, inner_steps, fast_lr, create_graph=False)
-    steps = [
-        (
-            _flat_samples(step.batch.observations).to(step.params["log_std"].dtype),
-            _flat_samples(step.batch.actions),
-            reinforce_weights(step.advantages, step.batch.masks).flatten(1),
-        )
-        for step in inner_steps
-    ]
+    steps = [step.loss_samples() for step in inner_steps]
 
     @th.no_grad()
     def readapt(params: Params) -> Params:
@@ -251,7 +253,8 @@ def trpo_outer_step(
     timings = {"meta_gradient": time.perf_counter() - start}
 
     start = time.perf_counter()
-    product = meta_hessian_vector_product(jacobians, fisher_product(policy, adapted, post), adapted, damping)
+    fisher = fisher_product(policy, adapted, post, surrogate.caches)
+    product = meta_hessian_vector_product(jacobians, fisher, adapted, damping)
     # Started at zero as in the reference (sb3-contrib's solver starts from noise): the step depends on the data only.
     direction = conjugate_gradient(product, -gradient, max_iter=cg_max_steps)
     # CG's iterate satisfies d^T H d = d^T b (Galerkin condition), saving one Hessian-vector product.

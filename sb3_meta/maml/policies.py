@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -13,8 +14,13 @@ from stable_baselines3.common.torch_layers import create_mlp
 from torch import nn
 from torch.func import functional_call
 
-from sb3_meta.common.mlp_curvature import MLPPlan, mlp_plan
+from sb3_meta.common.mlp_curvature import ACTIVATION_VALUES, MLPPlan, mlp_plan
 from sb3_meta.common.type_aliases import Params
+
+
+def _layer_function(module: nn.Module) -> Callable[[th.Tensor], th.Tensor]:
+    """:return: ``module`` as a function: the faster equivalent of its activation (:data:`ACTIVATION_VALUES`), or itself"""
+    return ACTIVATION_VALUES.get(type(module), module)
 
 
 class MetaPolicy(BasePolicy):
@@ -66,7 +72,10 @@ class MetaPolicy(BasePolicy):
     def forward(self, obs: th.Tensor) -> tuple[th.Tensor, th.Tensor]:  # type: ignore[override]
         """:return: mean ``[..., act_dim]`` and log-std ``[act_dim]`` of the action distribution."""
         flat = obs.to(self.log_std.dtype).flatten(start_dim=obs.dim() - len(self.observation_space.shape))  # type: ignore[arg-type]
-        return self.mean_net(flat), self.log_std
+        hidden = flat
+        for module in self.mean_net:
+            hidden = _layer_function(module)(hidden)
+        return hidden, self.log_std
 
     def meta_parameters(self) -> Params:
         """:return: the parameters MAML adapts and meta-learns, by name."""
@@ -88,8 +97,9 @@ class MetaPolicy(BasePolicy):
         if self._is_plain_mlp:
             mean = self._batched_mlp(params, flat)
         else:
-            mean = th.func.vmap(lambda p, o: functional_call(self.mean_net, p, (o,), tie_weights=False))(
-                {k.removeprefix("mean_net."): v for k, v in params.items() if k.startswith("mean_net.")}, flat
+            shape = self.observation_space.shape
+            mean = th.func.vmap(lambda p, o: functional_call(self, p, (o.unflatten(-1, shape),), tie_weights=False)[0])(
+                params, flat
             )
         mean = mean.reshape(*obs.shape[: obs.dim() - len(self.observation_space.shape)], mean.shape[-1])  # type: ignore[arg-type]
         log_std = params["log_std"]
@@ -120,7 +130,7 @@ class MetaPolicy(BasePolicy):
                 weight, bias = params[f"mean_net.{index}.weight"], params[f"mean_net.{index}.bias"]
                 hidden = th.baddbmm(bias.unsqueeze(1), hidden, weight.transpose(1, 2))
             else:
-                hidden = module(hidden)
+                hidden = _layer_function(module)(hidden)
         return hidden
 
     def get_distribution(self, obs: th.Tensor) -> DiagGaussianDistribution:
