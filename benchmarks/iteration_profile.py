@@ -1,0 +1,58 @@
+"""Where a whole MAML-TRPO meta-iteration on Navigation2D spends torch's time: torch's profiler over ``--iterations``
+iterations of the default configuration (second order) after ``--warmup`` ones, operators by self time per
+iteration, and the share of the matrix products (``bmm``, ``baddbmm``, ``mm``, ``addmm``).
+
+    python benchmarks/iteration_profile.py --threads 2
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import torch as th
+from bench_utils import command_line, machine_line, print_table
+from torch.profiler import ProfilerActivity, profile
+
+import sb3_meta
+
+MATRIX_PRODUCTS = {"aten::bmm", "aten::baddbmm_", "aten::baddbmm", "aten::mm", "aten::addmm", "aten::matmul"}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--iterations", type=int, default=3)
+    parser.add_argument("--warmup", type=int, default=2)
+    parser.add_argument("--top", type=int, default=12)
+    args = parser.parse_args()
+    th.set_num_threads(args.threads)
+    model = sb3_meta.MAML("MlpPolicy", "sb3_meta/Navigation2D-v0", seed=0, device="cpu")
+    for _ in range(args.warmup):
+        model.learn(total_timesteps=1, reset_num_timesteps=False)
+    with profile(activities=[ProfilerActivity.CPU]) as profiler:
+        start = time.perf_counter()
+        for _ in range(args.iterations):
+            model.learn(total_timesteps=1, reset_num_timesteps=False)
+        wall = (time.perf_counter() - start) / args.iterations
+    events = sorted(profiler.key_averages(), key=lambda event: event.self_cpu_time_total, reverse=True)
+    # self times are in microseconds, summed over the profiled iterations
+    per_iteration = {event.key: event.self_cpu_time_total / 1e6 / args.iterations for event in events}
+    calls = {event.key: event.count / args.iterations for event in events}
+    torch_total = sum(per_iteration.values())
+    matrix = sum(seconds for name, seconds in per_iteration.items() if name in MATRIX_PRODUCTS)
+    print(machine_line())
+    print(command_line())
+    print(
+        f"per iteration, under the profiler: wall {wall:.3f} s, torch operators' self time {torch_total:.3f} s, of which "
+        f"matrix products {matrix:.3f} s ({100 * matrix / torch_total:.0f}%)"
+    )
+    rows = [
+        [name, f"{1e3 * seconds:.1f}", f"{100 * seconds / torch_total:.1f}", f"{calls[name]:.0f}"]
+        for name, seconds in list(per_iteration.items())[: args.top]
+    ]
+    print_table(["operator", "ms per iteration", "% of torch's time", "calls per iteration"], rows)
+
+
+if __name__ == "__main__":
+    main()
