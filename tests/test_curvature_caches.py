@@ -75,3 +75,14 @@ def test_caches_that_do_not_fit_the_product_are_refused(model):
     doubled = [th.cat([tensor, tensor], dim=1) for tensor in samples]
     with pytest.raises(ValueError, match="caches do not cover"):
         mlp_inner_loss_hessian_product(plan, "log_std", plain.params, *doubled, caches=kept.caches)
+
+
+def test_inner_update_without_a_graph_is_the_cached_step_and_first_order_in_the_parameters(model):
+    kept, plain, adapted, *_ = _iteration_data(model)
+    params = {k: v.clone().requires_grad_(True) for k, v in plain.params.items()}
+    updated = model.inner_update(params, plain.batch, plain.advantages, create_graph=False)
+    for name in adapted:
+        th.testing.assert_close(updated[name].detach(), adapted[name], rtol=0, atol=0, msg=name)
+    # The gradient is a constant: d theta' / d theta is the identity, as with autograd's step without create_graph.
+    gradients = th.autograd.grad(sum(v.sum() for v in updated.values()), list(params.values()))
+    assert all(th.equal(g, th.ones_like(g)) for g in gradients)

@@ -8,7 +8,7 @@ import torch as th
 
 from sb3_meta.common.baselines import linear_baseline_values
 from sb3_meta.common.episodes import EpisodeBatch
-from sb3_meta.common.mlp_curvature import MLPCache, mlp_nll_gradient
+from sb3_meta.common.mlp_curvature import MLPCache, MLPPlan, mlp_nll_gradient
 from sb3_meta.common.policy_gradient import gaussian_log_prob, reinforce_loss, reinforce_weights
 from sb3_meta.common.returns import generalized_advantages, normalize_advantages
 from sb3_meta.common.type_aliases import Params
@@ -72,22 +72,27 @@ def inner_update(
     """
     One inner step per task, ``theta'_i = theta_i - fast_lr * grad L_i(theta_i)`` (Eq. 1 of Finn et al., 2017).
 
-    :param params: task-batched parameters (requiring grad when ``create_graph``)
+    :param params: task-batched parameters (requiring grad, unless the policy is the default MLP and not
+        ``create_graph``)
     :param create_graph: keep the graph of the gradient, for second-order meta-gradients through autograd; without
-        it the step is :func:`take_inner_step`'s
-    :return: the adapted task-batched parameters (detached without ``create_graph``)
+        it the gradient is a constant, and with the default MLP policy it comes from cached passes
+        (:func:`take_inner_step`)
+    :return: the adapted task-batched parameters
     """
-    if not create_graph:
-        return take_inner_step(policy, params, batch, advantages, fast_lr)[1]
-    return _autograd_inner_update(policy, params, batch, advantages, fast_lr, create_graph=True)
+    plan = policy.curvature_plan()
+    if create_graph or plan is None:
+        losses = inner_losses(policy, params, batch, advantages)
+        grads = dict(zip(params, th.autograd.grad(losses.sum(), list(params.values()), create_graph=create_graph)))
+    else:
+        grads = _cached_gradient(plan, InnerStep(batch, advantages, params), keep_curvature=False)[0]
+    return {name: p - fast_lr * grads[name] for name, p in params.items()}
 
 
-def _autograd_inner_update(
-    policy: MetaPolicy, params: Params, batch: EpisodeBatch, advantages: th.Tensor, fast_lr: float, create_graph: bool
-) -> Params:
-    losses = inner_losses(policy, params, batch, advantages)
-    grads = th.autograd.grad(losses.sum(), list(params.values()), create_graph=create_graph)
-    return {name: p - fast_lr * g for (name, p), g in zip(params.items(), grads)}
+def _cached_gradient(plan: MLPPlan, step: InnerStep, keep_curvature: bool) -> tuple[Params, list[MLPCache]]:
+    """:return: the inner loss's gradient at the step's parameters, from cached passes, and those passes"""
+    params = {k: v.detach() for k, v in step.params.items()}
+    _, grads, caches = mlp_nll_gradient(plan, "log_std", params, *step.loss_samples(), keep_curvature=keep_curvature)
+    return grads, caches
 
 
 def take_inner_step(
@@ -110,9 +115,9 @@ def take_inner_step(
     plan = policy.curvature_plan()
     if plan is None:
         leaves = {k: v.clone().requires_grad_(True) for k, v in step.params.items()}
-        adapted = _autograd_inner_update(policy, leaves, batch, advantages, fast_lr, create_graph=False)
+        adapted = inner_update(policy, leaves, batch, advantages, fast_lr, create_graph=False)
         return step, {k: v.detach() for k, v in adapted.items()}
-    _, grads, caches = mlp_nll_gradient(plan, "log_std", step.params, *step.loss_samples(), keep_curvature=keep_curvature)
+    grads, caches = _cached_gradient(plan, step, keep_curvature)
     adapted = {k: v - fast_lr * grads[k] for k, v in step.params.items()}
     return (InnerStep(batch, advantages, step.params, caches) if keep_curvature else step), adapted
 
