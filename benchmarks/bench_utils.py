@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import os
+import pathlib
 import platform
 import statistics
 import sys
 
 import torch as th
 from torch.utils.flop_counter import FlopCounterMode
+
+#: ``benchmarks/results/``, wherever a script is run from (``python benchmarks/x.py`` or ``cd benchmarks && python x.py``)
+RESULTS = pathlib.Path(__file__).resolve().parent / "results"
 
 
 def machine_line() -> str:

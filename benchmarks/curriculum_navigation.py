@@ -23,7 +23,7 @@ import time
 import gymnasium as gym
 import numpy as np
 import torch as th
-from bench_utils import command_line, machine_line, print_table
+from bench_utils import RESULTS, command_line, machine_line, print_table
 from stable_baselines3.common.logger import configure
 
 import sb3_meta
@@ -229,7 +229,7 @@ def main() -> None:
     parser.add_argument("--runs", type=pathlib.Path, default=pathlib.Path("runs/curriculum"))
     parser.add_argument("--aggregate", action="store_true")
     parser.add_argument("--intervals", action="store_true", help="only the interval table, from --output's JSON")
-    parser.add_argument("--output", type=pathlib.Path, default=pathlib.Path("benchmarks/results/curriculum_navigation.json"))
+    parser.add_argument("--output", type=pathlib.Path, default=RESULTS / "curriculum_navigation.json")
     parser.add_argument("--figure", type=pathlib.Path, default=pathlib.Path("docs/images/curriculum_navigation.png"))
     args = parser.parse_args()
     if args.intervals:

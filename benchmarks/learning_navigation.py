@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 import torch as th
-from bench_utils import command_line, machine_line, print_table
+from bench_utils import RESULTS, command_line, machine_line, print_table
 
 import sb3_meta
 
@@ -39,7 +39,7 @@ def main() -> None:
     parser.add_argument("--output", type=pathlib.Path, default=None)
     args = parser.parse_args()
     th.set_num_threads(args.threads)
-    args.output = args.output or pathlib.Path(f"benchmarks/results/learning_navigation_{args.sampler}.json")
+    args.output = args.output or RESULTS / f"learning_navigation_{args.sampler}.json"
 
     eval_tasks = np.random.default_rng(12345).uniform(-0.5, 0.5, size=(args.eval_tasks, 2))
     rows, records = [], []

@@ -32,7 +32,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 import torch as th
-from bench_utils import command_line, machine_line
+from bench_utils import RESULTS, command_line, machine_line
 from scipy import stats
 
 from sb3_meta import MAML, evaluate_adaptation
@@ -238,7 +238,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--config", default="mujoco-standard", help="the sweep config (with samplers maml, pretrained)")
     parser.add_argument("--runs", type=pathlib.Path, default=pathlib.Path("runs/mujoco-standard"))
-    parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("benchmarks/results/mujoco-standard"))
+    parser.add_argument("--out", type=pathlib.Path, default=RESULTS / "mujoco-standard")
     parser.add_argument("--n-episodes", type=int, default=20, help="episodes per task and inner step, and after")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument(

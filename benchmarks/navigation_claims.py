@@ -18,7 +18,7 @@ import argparse
 import csv
 import pathlib
 
-from bench_utils import command_line, print_table
+from bench_utils import RESULTS, command_line, print_table
 
 from sb3_meta.common.statistics import mean_interval, variance_ratio_interval, verdict, welch_difference_interval
 
@@ -50,7 +50,7 @@ def task_interval(tasks: list[dict[str, str]], box: str, sampler: str, in_distri
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--report", type=pathlib.Path, default=pathlib.Path("benchmarks/results/navigation-meta-adr"))
+    parser.add_argument("--report", type=pathlib.Path, default=RESULTS / "navigation-meta-adr")
     parser.add_argument("--output", type=pathlib.Path, default=None, help="markdown file (default REPORT/claims_intervals.md)")
     args = parser.parse_args()
     summary = {(r["distribution"], r["sampler"]): r for r in read_csv(args.report / "summary.csv")}

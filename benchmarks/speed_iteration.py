@@ -14,7 +14,7 @@ import pathlib
 import time
 
 import torch as th
-from bench_utils import command_line, machine_line, median_range, print_table
+from bench_utils import RESULTS, command_line, machine_line, median_range, print_table
 
 import sb3_meta
 
@@ -55,7 +55,7 @@ def main() -> None:
         default=["second-order", "first-order", "second-order+meta-adr"],
         choices=["second-order", "first-order", "second-order+meta-adr", "first-order+meta-adr"],
     )
-    parser.add_argument("--output", type=pathlib.Path, default=pathlib.Path("benchmarks/results/speed_iteration.json"))
+    parser.add_argument("--output", type=pathlib.Path, default=RESULTS / "speed_iteration.json")
     args = parser.parse_args()
     th.set_num_threads(args.threads)
     results = {}

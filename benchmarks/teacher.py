@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 import torch as th
-from bench_utils import command_line, machine_line, print_table
+from bench_utils import RESULTS, command_line, machine_line, print_table
 
 from sb3_meta.common.statistics import MIN_VALUES_FOR_IQM, interquartile_mean, mean_interval, probability_of_improvement
 from sb3_meta.samplers import ALPGMM, SVPG, BoundaryADR, MetaADR, PrioritizedTasks, Uniform
@@ -297,7 +297,7 @@ def main() -> None:
     parser.add_argument("--samplers", nargs="+", choices=sorted(SAMPLERS), default=DEFAULT_SAMPLERS)
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--diagnose", action="store_true", help="measure why the ADR defaults learn slowly instead")
-    parser.add_argument("--output", type=pathlib.Path, default=pathlib.Path("benchmarks/results/teacher.json"))
+    parser.add_argument("--output", type=pathlib.Path, default=RESULTS / "teacher.json")
     parser.add_argument("--figure", type=pathlib.Path, default=pathlib.Path("docs/images/teacher.png"))
     args = parser.parse_args()
     th.set_num_threads(args.threads)
