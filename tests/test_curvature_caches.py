@@ -6,8 +6,13 @@ import torch as th
 
 from sb3_meta.common.episodes import collect_episodes
 from sb3_meta.common.mlp_curvature import mlp_inner_loss_hessian_product, mlp_nll_gradient, tanh
-from sb3_meta.maml.inner_loop import repeat_over_tasks, take_inner_step
-from sb3_meta.maml.outer_step import PostAdaptationSurrogate, fisher_product, inner_hessian_product
+from sb3_meta.maml.inner_loop import InnerStep, repeat_over_tasks, take_inner_step
+from sb3_meta.maml.outer_step import (
+    PostAdaptationSurrogate,
+    fisher_product,
+    inner_hessian_product,
+    inner_jacobian_products,
+)
 
 
 @pytest.mark.parametrize("dtype, tolerance", [(th.float32, 3e-7), (th.float64, 1e-15)])
@@ -86,3 +91,26 @@ def test_inner_update_without_a_graph_is_the_cached_step_and_first_order_in_the_
     # The gradient is a constant: d theta' / d theta is the identity, as with autograd's step without create_graph.
     gradients = th.autograd.grad(sum(v.sum() for v in updated.values()), list(params.values()))
     assert all(th.equal(g, th.ones_like(g)) for g in gradients)
+
+
+def test_two_kept_inner_steps_give_the_same_jacobian_products_as_steps_without_their_passes(model):
+    tasks = model.sampler.sample_tasks(3)
+    params = repeat_over_tasks(model.policy.meta_parameters(), len(tasks))
+    kept_steps = []
+    for step in range(2):
+        policy_fn = model.policy_fn(params if step > 0 else None)
+        batch = collect_episodes(model.collection_env, policy_fn, tasks, 4, model.rng.generator)
+        kept, params = take_inner_step(model.policy, params, batch, model.compute_advantages(batch), model.fast_lr, True)
+        kept_steps.append(kept)
+    plain_steps = [InnerStep(step.batch, step.advantages, step.params) for step in kept_steps]
+    assert all(step.caches is not None for step in kept_steps) and all(step.caches is None for step in plain_steps)
+    # the second step starts where the first ended: its passes are at other parameters than the first's
+    assert not th.equal(kept_steps[0].params["log_std"], kept_steps[1].params["log_std"])
+    tangent = _tangent(kept_steps[0].params, 3)
+    kept_products = inner_jacobian_products(model.policy, kept_steps, model.fast_lr, first_order=False)
+    plain_products = inner_jacobian_products(model.policy, plain_steps, model.fast_lr, first_order=False)
+    for kept_product, plain_product in ((kept_products.jvp, plain_products.jvp), (kept_products.vjp, plain_products.vjp)):
+        reused, fresh = kept_product(tangent), plain_product(tangent)
+        for name in tangent:
+            assert not th.equal(reused[name], tangent[name]), name
+            th.testing.assert_close(reused[name], fresh[name], rtol=1e-6, atol=1e-9, msg=name)
