@@ -39,7 +39,8 @@ def measure_step_seconds(env: gym.Env, n_steps: int = 5, repeats: int = 5) -> fl
     :param env: the env (left untouched)
     :param n_steps: steps per timing
     :param repeats: timings; the fastest counts, since other processes only ever slow a timing down
-    :return: seconds per step, or ``0.0`` if the env cannot be copied
+    :return: seconds per step (``env.step`` alone: the actions are drawn before and resets are not timed), or
+        ``0.0`` if the env cannot be copied
     """
     try:
         probe = copy.deepcopy(env)
@@ -48,14 +49,17 @@ def measure_step_seconds(env: gym.Env, n_steps: int = 5, repeats: int = 5) -> fl
     try:
         probe.reset(seed=0)
         probe.action_space.seed(0)
+        actions = [probe.action_space.sample() for _ in range(n_steps)]
         best = float("inf")
         for _ in range(repeats):
-            start = time.perf_counter()
-            for _ in range(n_steps):
-                _, _, terminated, truncated, _ = probe.step(probe.action_space.sample())
+            elapsed = 0.0
+            for action in actions:
+                start = time.perf_counter()
+                _, _, terminated, truncated, _ = probe.step(action)
+                elapsed += time.perf_counter() - start
                 if terminated or truncated:
                     probe.reset()
-            best = min(best, (time.perf_counter() - start) / n_steps)
+            best = min(best, elapsed / n_steps)
         return best
     finally:
         probe.close()
