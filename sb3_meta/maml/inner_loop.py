@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import torch as th
@@ -39,7 +40,12 @@ class InnerStep:
         """
         batch, dtype = self.batch, self.params["log_std"].dtype
         weights = reinforce_weights(self.advantages.to(dtype), batch.masks.to(dtype))
-        return batch.observations.flatten(1, 2).flatten(2).to(dtype), batch.actions.flatten(1, 2), weights.flatten(1)
+        return flat_samples(batch.observations).to(dtype), flat_samples(batch.actions), weights.flatten(1)
+
+
+def flat_samples(tensor: th.Tensor) -> th.Tensor:
+    """``[n_tasks, n_episodes, horizon, ...]`` -> ``[n_tasks, n_episodes * horizon, features]``."""
+    return tensor.flatten(1, 2).flatten(2)
 
 
 def repeat_over_tasks(params: Params, n_tasks: int) -> Params:
@@ -119,7 +125,7 @@ def take_inner_step(
         return step, {k: v.detach() for k, v in adapted.items()}
     grads, caches = _cached_gradient(plan, step, keep_curvature)
     adapted = {k: v - fast_lr * grads[k] for k, v in step.params.items()}
-    return (InnerStep(batch, advantages, step.params, caches) if keep_curvature else step), adapted
+    return (dataclasses.replace(step, caches=caches) if keep_curvature else step), adapted
 
 
 def replay_inner_steps(

@@ -35,7 +35,7 @@ from sb3_meta.common.trpo import (
     unflatten_params,
 )
 from sb3_meta.common.type_aliases import Params
-from sb3_meta.maml.inner_loop import InnerStep, inner_losses, repeat_over_tasks, replay_inner_steps
+from sb3_meta.maml.inner_loop import InnerStep, flat_samples, inner_losses, repeat_over_tasks, replay_inner_steps
 from sb3_meta.maml.policies import MetaPolicy
 
 ParamsProduct = Callable[[Params], Params]
@@ -100,11 +100,6 @@ def inner_jacobian_products(
     return JacobianProducts(jvp=lambda v: apply(v, hessians), vjp=lambda w: apply(w, hessians[::-1]))
 
 
-def _flat_samples(tensor: th.Tensor) -> th.Tensor:
-    """``[n_tasks, n_episodes, horizon, ...]`` -> ``[n_tasks, n_episodes * horizon, features]``."""
-    return tensor.flatten(1, 2).flatten(2)
-
-
 def fisher_product(
     policy: MetaPolicy, adapted: Params, post: EpisodeBatch, caches: list[MLPCache] | None = None
 ) -> ParamsProduct:
@@ -116,7 +111,7 @@ def fisher_product(
     weights = post.masks / (post.lengths.clamp(min=1.0).unsqueeze(-1) * post.n_episodes * post.n_tasks)
     plan = policy.curvature_plan()
     if plan is not None:
-        observations = _flat_samples(post.observations).to(adapted["log_std"].dtype)
+        observations = flat_samples(post.observations).to(adapted["log_std"].dtype)
         return mlp_fisher_product(plan, "log_std", adapted, observations, weights.flatten(1), caches)
     return gaussian_fisher_product(lambda p: policy.distribution_params(p, post.observations, batched=True), adapted, weights)
 
@@ -158,11 +153,11 @@ class PostAdaptationSurrogate:
         self.caches: list[MLPCache] | None = None
         if self.plan is not None:
             dtype = adapted["log_std"].dtype
-            self.observations = _flat_samples(post.observations).to(dtype)
+            self.observations = flat_samples(post.observations).to(dtype)
             # At the old policy the ratio's gradient is the log-likelihood's: the REINFORCE gradient, mean over tasks.
             weights = reinforce_weights(advantages, post.masks).flatten(1) / post.n_tasks
             mean, self.gradient, self.caches = mlp_nll_gradient(
-                self.plan, "log_std", adapted, self.observations, _flat_samples(post.actions), weights
+                self.plan, "log_std", adapted, self.observations, flat_samples(post.actions), weights
             )
             self.old_mean = mean.view(*post.actions.shape)
             self.old_log_std = adapted["log_std"].reshape(post.n_tasks, 1, 1, -1)
