@@ -3,6 +3,11 @@ iterations of the default configuration (second order) after ``--warmup`` ones, 
 iteration, and the share of the matrix products (``bmm``, ``baddbmm``, ``mm``, ``addmm``).
 
     python benchmarks/iteration_profile.py --threads 2
+
+With ``--replay``, instead of the profile: one iteration's matrix-product calls are recorded with their operands,
+then whole iterations alternate with those calls replayed back to back, all of them and the hidden-layer ones
+alone (``outer_step_ops.py --replay`` does the same for one outer-step phase): the least time an iteration could
+take if everything else were fused into its matrix products, with MKL's kernels.
 """
 
 from __future__ import annotations
@@ -11,12 +16,35 @@ import argparse
 import time
 
 import torch as th
-from bench_utils import command_line, machine_line, print_table
+from bench_utils import command_line, machine_line, median_range, print_table
+from outer_step_ops import MatrixProductRecorder, is_wide, replay
 from torch.profiler import ProfilerActivity, profile
 
 import sb3_meta
 
 MATRIX_PRODUCTS = {"aten::bmm", "aten::baddbmm_", "aten::baddbmm", "aten::mm", "aten::addmm", "aten::matmul"}
+
+
+def print_replay(model: sb3_meta.MAML, iterations: int, wide: int) -> None:
+    """Print whole iterations' seconds against one iteration's matrix products replayed (``--replay``)."""
+    recorder = MatrixProductRecorder()
+    with recorder:
+        model.learn(total_timesteps=1, reset_num_timesteps=False)
+    everything = recorder.calls
+    hidden = [call for call in everything if is_wide(call[1], wide)]
+    times: dict[str, list[float]] = {"whole iteration": [], "all matrix products": [], "hidden-layer products": []}
+    for _ in range(iterations):
+        start = time.perf_counter()
+        model.learn(total_timesteps=1, reset_num_timesteps=False)
+        times["whole iteration"].append(time.perf_counter() - start)
+        times["all matrix products"].append(replay(everything))
+        times["hidden-layer products"].append(replay(hidden))
+    counts = {"whole iteration": "-", "all matrix products": str(len(everything)), "hidden-layer products": str(len(hidden))}
+    print("A MAML-TRPO meta-iteration on sb3_meta/Navigation2D-v0 against one iteration's matrix products alone,")
+    print(f"replayed back to back on their own operands; seconds, median (min-max) of {iterations}, alternating")
+    print(machine_line())
+    print(command_line())
+    print_table(["what runs", "calls", "s"], [[name, counts[name], median_range(values)] for name, values in times.items()])
 
 
 def main() -> None:
@@ -25,11 +53,16 @@ def main() -> None:
     parser.add_argument("--iterations", type=int, default=3)
     parser.add_argument("--warmup", type=int, default=2)
     parser.add_argument("--top", type=int, default=12)
+    parser.add_argument("--replay", action="store_true", help="time the matrix products alone (see above)")
+    parser.add_argument("--wide", type=int, default=32, help="with --replay: the hidden-layer products' least width")
     args = parser.parse_args()
     th.set_num_threads(args.threads)
     model = sb3_meta.MAML("MlpPolicy", "sb3_meta/Navigation2D-v0", seed=0, device="cpu")
     for _ in range(args.warmup):
         model.learn(total_timesteps=1, reset_num_timesteps=False)
+    if args.replay:
+        print_replay(model, args.iterations, args.wide)
+        return
     with profile(activities=[ProfilerActivity.CPU]) as profiler:
         start = time.perf_counter()
         for _ in range(args.iterations):

@@ -4,6 +4,11 @@ shows what the matrix products take and what the element-wise passes, the tangen
 take beside them (the phase table of ``outer_step_flops.py`` gives only the totals).
 
     python benchmarks/outer_step_ops.py --threads 2 --phase "CG: whole H v (J v, F u, J^T w)"
+
+With ``--replay`` it measures instead what the phase's matrix products take without anything around them: it
+records the phase's matrix-product calls with their operands, then times, alternating, the whole phase, all its
+matrix products replayed back to back, and only the hidden-layer ones (every operand dimension at least
+``--wide``): the least time that code fusing everything else into them could take, with MKL's kernels.
 """
 
 from __future__ import annotations
@@ -13,11 +18,14 @@ import collections
 import time
 
 import torch as th
-from bench_utils import command_line, machine_line, print_table
+from bench_utils import command_line, machine_line, median_range, print_table
 from outer_step_flops import outer_step_phases
 from torch.utils._python_dispatch import TorchDispatchMode
 
 import sb3_meta
+
+#: the aten operators that are matrix products
+MATRIX_PRODUCTS = {"bmm", "baddbmm", "baddbmm_", "mm", "addmm", "addmm_", "matmul"}
 
 
 class OperatorTimer(TorchDispatchMode):
@@ -39,6 +47,51 @@ class OperatorTimer(TorchDispatchMode):
         return out
 
 
+class MatrixProductRecorder(TorchDispatchMode):
+    """Records each matrix-product call with its operands (references: the phase's own tensors)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.calls: list[tuple[object, tuple, dict]] = []
+
+    def __torch_dispatch__(self, func, types, args=(), kwargs=None):
+        if func.overloadpacket.__name__ in MATRIX_PRODUCTS:
+            self.calls.append((func, args, kwargs or {}))
+        return func(*args, **(kwargs or {}))
+
+
+def is_wide(args: tuple, wide: int) -> bool:
+    """:return: whether every matrix dimension of the call's tensor operands is at least ``wide``"""
+    return all(min(a.shape[-2:]) >= wide for a in args if isinstance(a, th.Tensor) and a.dim() >= 2)
+
+
+@th.no_grad()
+def replay(calls: list[tuple[object, tuple, dict]]) -> float:
+    """:return: seconds to run ``calls`` back to back (no autograd: their results are not used)"""
+    start = time.perf_counter()
+    for func, args, kwargs in calls:
+        func(*args, **kwargs)
+    return time.perf_counter() - start
+
+
+def replay_table(function, repeats: int, wide: int) -> list[list[str]]:
+    """:return: rows of the phase's time against its matrix products' alone (``--replay``)"""
+    recorder = MatrixProductRecorder()
+    with recorder:
+        function()
+    everything = recorder.calls
+    hidden = [call for call in everything if is_wide(call[1], wide)]
+    times: dict[str, list[float]] = {"phase": [], "all matrix products": [], "hidden-layer products": []}
+    for _ in range(repeats):
+        start = time.perf_counter()
+        function()
+        times["phase"].append(time.perf_counter() - start)
+        times["all matrix products"].append(replay(everything))
+        times["hidden-layer products"].append(replay(hidden))
+    counts = {"phase": "-", "all matrix products": str(len(everything)), "hidden-layer products": str(len(hidden))}
+    return [[name, counts[name], median_range([1e3 * t for t in values], "{:.1f}")] for name, values in times.items()]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--threads", type=int, default=2)
@@ -46,6 +99,8 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--top", type=int, default=25)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--replay", action="store_true", help="time the phase's matrix products alone (see above)")
+    parser.add_argument("--wide", type=int, default=32, help="with --replay: the hidden-layer products' least width")
     args = parser.parse_args()
     th.set_num_threads(args.threads)
     model = sb3_meta.MAML("MlpPolicy", "sb3_meta/Navigation2D-v0", seed=args.seed, device="cpu")
@@ -54,6 +109,14 @@ def main() -> None:
         parser.error(f"--phase must be one of {sorted(phases)}, not {args.phase!r}")
     function = phases[args.phase][0]
     function()  # warm-up
+    if args.replay:
+        rows = replay_table(function, args.repeats, args.wide)
+        print(f"The outer-step phase {args.phase!r} on sb3_meta/Navigation2D-v0 against its matrix products alone,")
+        print(f"replayed back to back on the phase's own operands; median (min-max) of {args.repeats}, alternating")
+        print(machine_line())
+        print(command_line())
+        print_table(["what runs", "calls", "ms"], rows)
+        return
     untimed = []
     for _ in range(args.repeats):
         start = time.perf_counter()
