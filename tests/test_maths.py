@@ -109,6 +109,20 @@ def test_gaussian_log_prob_and_kl_match_torch():
     th.testing.assert_close(gaussian_kl(mean, log_std, other_mean, other_log_std), reference.sum(-1))
 
 
+def test_gaussian_log_prob_and_kl_with_one_log_std_per_task():
+    generator = th.Generator().manual_seed(2)
+    mean, other_mean, actions = (th.randn(2, 3, 5, 2, generator=generator) for _ in range(3))
+    log_std, other_log_std = (0.3 * th.randn(2, 1, 1, 2, generator=generator) for _ in range(2))
+    expanded = Normal(mean, log_std.exp().expand_as(mean))
+    th.testing.assert_close(gaussian_log_prob(mean, log_std, actions), expanded.log_prob(actions).sum(-1))
+    reference = kl_divergence(expanded, Normal(other_mean, other_log_std.exp().expand_as(mean)))
+    th.testing.assert_close(gaussian_kl(mean, log_std, other_mean, other_log_std), reference.sum(-1))
+    with pytest.raises(ValueError, match=r"log_std of shape \(3, 1, 1, 2\) does not broadcast to the means' \(2, 3, 5, 2\)"):
+        gaussian_log_prob(mean, th.zeros(3, 1, 1, 2), actions)
+    with pytest.raises(ValueError, match="does not broadcast"):
+        gaussian_kl(mean, log_std, other_mean[0], other_log_std)
+
+
 def test_reinforce_and_surrogate_losses_by_hand():
     log_probs = th.tensor([[[1.0, 2.0], [3.0, 4.0]]])
     advantages = th.tensor([[[1.0, 1.0], [1.0, -1.0]]])
