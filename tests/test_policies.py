@@ -38,7 +38,10 @@ def test_batched_distribution_params_of_a_layer_norm_policy_are_the_per_task_one
 
 
 def test_maml_trains_a_layer_norm_policy_with_the_autograd_curvature():
-    model = MAML(LayerNormPolicy, small_env(), seed=0, device="cpu", policy_kwargs={"net_arch": [8]}, **SMALL)
+    # On this 8-unit net, CG with the default damping of 1e-5 amplifies rounding so much that whether the line search
+    # accepts a step depends on the summation order of the loss's backward pass; 0.1 makes the step well posed.
+    kwargs = {**SMALL, "cg_damping": 0.1}
+    model = MAML(LayerNormPolicy, small_env(), seed=0, device="cpu", policy_kwargs={"net_arch": [8]}, **kwargs)
     assert isinstance(model.policy, LayerNormPolicy) and model.policy.curvature_plan() is None
     before = {name: value.clone() for name, value in model.policy.state_dict().items()}
     model.learn(1)
