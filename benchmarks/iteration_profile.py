@@ -16,8 +16,8 @@ import argparse
 import time
 
 import torch as th
-from bench_utils import command_line, machine_line, median_range, print_table
-from outer_step_ops import MatrixProductRecorder, is_wide, replay
+from bench_utils import command_line, machine_line, print_table
+from outer_step_ops import replay_rows
 from torch.profiler import ProfilerActivity, profile
 
 import sb3_meta
@@ -27,24 +27,12 @@ MATRIX_PRODUCTS = {"aten::bmm", "aten::baddbmm_", "aten::baddbmm", "aten::mm", "
 
 def print_replay(model: sb3_meta.MAML, iterations: int, wide: int) -> None:
     """Print whole iterations' seconds against one iteration's matrix products replayed (``--replay``)."""
-    recorder = MatrixProductRecorder()
-    with recorder:
-        model.learn(total_timesteps=1, reset_num_timesteps=False)
-    everything = recorder.calls
-    hidden = [call for call in everything if is_wide(call[1], wide)]
-    times: dict[str, list[float]] = {"whole iteration": [], "all matrix products": [], "hidden-layer products": []}
-    for _ in range(iterations):
-        start = time.perf_counter()
-        model.learn(total_timesteps=1, reset_num_timesteps=False)
-        times["whole iteration"].append(time.perf_counter() - start)
-        times["all matrix products"].append(replay(everything))
-        times["hidden-layer products"].append(replay(hidden))
-    counts = {"whole iteration": "-", "all matrix products": str(len(everything)), "hidden-layer products": str(len(hidden))}
+    rows = replay_rows(lambda: model.learn(1, reset_num_timesteps=False), "whole iteration", iterations, wide, 1.0, "{:.3f}")
     print("A MAML-TRPO meta-iteration on sb3_meta/Navigation2D-v0 against one iteration's matrix products alone,")
     print(f"replayed back to back on their own operands; seconds, median (min-max) of {iterations}, alternating")
     print(machine_line())
     print(command_line())
-    print_table(["what runs", "calls", "s"], [[name, counts[name], median_range(values)] for name, values in times.items()])
+    print_table(["what runs", "calls", "s"], rows)
 
 
 def main() -> None:

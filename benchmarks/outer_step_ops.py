@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import collections
 import time
+from collections.abc import Callable
 
 import torch as th
 from bench_utils import command_line, machine_line, median_range, print_table
@@ -74,22 +75,29 @@ def replay(calls: list[tuple[object, tuple, dict]]) -> float:
     return time.perf_counter() - start
 
 
-def replay_table(function, repeats: int, wide: int) -> list[list[str]]:
-    """:return: rows of the phase's time against its matrix products' alone (``--replay``)"""
+def replay_rows(run: Callable[[], object], label: str, repeats: int, wide: int, scale: float, fmt: str) -> list[list[str]]:
+    """
+    Record the matrix-product calls of one ``run()``, then alternate ``run()`` with those calls replayed, all of
+    them and the wide ones alone.
+
+    :param label: the table's name for ``run``
+    :param scale: unit of the times (``1e3``: milliseconds), printed with ``fmt``
+    :return: the rows ``[what runs, calls, median (min-max)]``
+    """
     recorder = MatrixProductRecorder()
     with recorder:
-        function()
+        run()
     everything = recorder.calls
     hidden = [call for call in everything if is_wide(call[1], wide)]
-    times: dict[str, list[float]] = {"phase": [], "all matrix products": [], "hidden-layer products": []}
+    times: dict[str, list[float]] = {label: [], "all matrix products": [], "hidden-layer products": []}
     for _ in range(repeats):
         start = time.perf_counter()
-        function()
-        times["phase"].append(time.perf_counter() - start)
+        run()
+        times[label].append(time.perf_counter() - start)
         times["all matrix products"].append(replay(everything))
         times["hidden-layer products"].append(replay(hidden))
-    counts = {"phase": "-", "all matrix products": str(len(everything)), "hidden-layer products": str(len(hidden))}
-    return [[name, counts[name], median_range([1e3 * t for t in values], "{:.1f}")] for name, values in times.items()]
+    counts = {label: "-", "all matrix products": str(len(everything)), "hidden-layer products": str(len(hidden))}
+    return [[name, counts[name], median_range([scale * t for t in values], fmt)] for name, values in times.items()]
 
 
 def main() -> None:
@@ -110,7 +118,7 @@ def main() -> None:
     function = phases[args.phase][0]
     function()  # warm-up
     if args.replay:
-        rows = replay_table(function, args.repeats, args.wide)
+        rows = replay_rows(function, "phase", args.repeats, args.wide, 1e3, "{:.1f}")
         print(f"The outer-step phase {args.phase!r} on sb3_meta/Navigation2D-v0 against its matrix products alone,")
         print(f"replayed back to back on the phase's own operands; median (min-max) of {args.repeats}, alternating")
         print(machine_line())
