@@ -118,6 +118,22 @@ Shapes shapes_of(const Tensors& x, const Tensors& d10, const Tensors& d11, const
   return {x[0].size(0), x[0].size(2), d10[0].size(2), d11[0].size(2), W2.size(1)};
 }
 
+// One thread's buffers for a block: the forward tangent's, the backward pass's at the two hidden layers (back1,
+// back0), and the first layer's tangent and gradient, transposed.
+template <typename T>
+struct Scratch {
+  std::vector<T> rz0, rh0, rz1, rh1, back1, back0, r_mean, D0T, G0T;
+  Scratch(const Tensors& x, const Shapes& s) {
+    int64_t most = 0;
+    for (const auto& block : x) most = std::max(most, block.size(1));
+    for (auto* buffer : {&rz0, &rh0, &back0}) buffer->resize(most * s.H0);
+    for (auto* buffer : {&rz1, &rh1, &back1}) buffer->resize(most * s.H1);
+    r_mean.resize(most * s.O);
+    D0T.resize(s.I * s.H0);
+    G0T.resize(s.I * s.H0);
+  }
+};
+
 template <typename T>
 void transpose_first_layer(const T* D0, int64_t H0, int64_t I, T* D0T) {
   for (int64_t h = 0; h < H0; ++h)
@@ -141,10 +157,10 @@ void inner_loss_hessian(const Tensors& x, const Tensors& h0, const Tensors& h1, 
                         torch::Tensor& G1, torch::Tensor& G2, torch::Tensor& G_log_std) {
   const Shapes s = shapes_of(x, d10, d11, W2);
   at::parallel_for(0, s.n, 1, [&](int64_t begin, int64_t end) {
-    int64_t most = 0;
-    for (const auto& block : x) most = std::max(most, block.size(1));
-    std::vector<T> rz0(most * s.H0), rh0(most * s.H0), rz1(most * s.H1), rh1(most * s.H1), rg1(most * s.H1),
-        rq1(most * s.H0), r_mean(most * s.O), D0T(s.I * s.H0), G0T(s.I * s.H0);
+    Scratch<T> buffers(x, s);
+    auto &rz0 = buffers.rz0, &rh0 = buffers.rh0, &rz1 = buffers.rz1, &rh1 = buffers.rh1;
+    auto &rg1 = buffers.back1, &rq1 = buffers.back0, &r_mean = buffers.r_mean;
+    auto &D0T = buffers.D0T, &G0T = buffers.G0T;
     for (int64_t t = begin; t < end; ++t) {
       const T *w1 = task_ptr<T>(W1, t), *w2 = task_ptr<T>(W2, t), *d1 = task_ptr<T>(D1, t), *d2 = task_ptr<T>(D2, t);
       const T* sg = task_ptr<T>(sigma, t);
@@ -206,10 +222,10 @@ void fisher(const Tensors& x, const Tensors& h0, const Tensors& h1, const Tensor
             torch::Tensor& G2) {
   const Shapes s = shapes_of(x, d10, d11, W2);
   at::parallel_for(0, s.n, 1, [&](int64_t begin, int64_t end) {
-    int64_t most = 0;
-    for (const auto& block : x) most = std::max(most, block.size(1));
-    std::vector<T> rz0(most * s.H0), rh0(most * s.H0), rz1(most * s.H1), rh1(most * s.H1), g1(most * s.H1),
-        q0(most * s.H0), r_mean(most * s.O), D0T(s.I * s.H0), G0T(s.I * s.H0);
+    Scratch<T> buffers(x, s);
+    auto &rz0 = buffers.rz0, &rh0 = buffers.rh0, &rz1 = buffers.rz1, &rh1 = buffers.rh1;
+    auto &g1 = buffers.back1, &q0 = buffers.back0, &r_mean = buffers.r_mean;
+    auto &D0T = buffers.D0T, &G0T = buffers.G0T;
     for (int64_t t = begin; t < end; ++t) {
       const T *w1 = task_ptr<T>(W1, t), *w2 = task_ptr<T>(W2, t), *d1 = task_ptr<T>(D1, t), *d2 = task_ptr<T>(D2, t);
       T *G1t = task_ptr<T>(G1, t), *G2t = task_ptr<T>(G2, t);
