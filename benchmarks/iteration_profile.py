@@ -7,7 +7,8 @@ iteration, and the share of the matrix products (``bmm``, ``baddbmm``, ``mm``, `
 With ``--replay``, instead of the profile: one iteration's matrix-product calls are recorded with their operands,
 then whole iterations alternate with those calls replayed back to back, all of them and the hidden-layer ones
 alone (``outer_step_ops.py --replay`` does the same for one outer-step phase): the least time an iteration could
-take if everything else were fused into its matrix products, with MKL's kernels.
+take if everything else were fused into its matrix products, with MKL's kernels. It holds one iteration's operands
+(about 3 GB for the default configuration).
 """
 
 from __future__ import annotations
