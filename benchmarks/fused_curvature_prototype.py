@@ -42,7 +42,7 @@ def build():
 
 
 def _augmented(tangent: Params, prefix: str) -> th.Tensor:
-    return th.cat([tangent[f"{prefix}.weight"], tangent[f"{prefix}.bias"].unsqueeze(-1)], dim=-1).contiguous()
+    return mlp_curvature._augmented(tangent[f"{prefix}.weight"], tangent[f"{prefix}.bias"]).contiguous()
 
 
 def _named(prefixes: list[str], grads: list[th.Tensor]) -> Params:
