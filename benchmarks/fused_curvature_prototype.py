@@ -6,9 +6,11 @@ to BLAS (MKL's ``sgemm_`` inside torch) and every element-wise pass, narrow prod
 over a block while it is in cache, tasks split over torch's threads. This script builds it with torch's C++
 extension builder (a C++ compiler and ``pip install ninja`` needed; about 40 s the first time), checks that its
 products equal the package's, then alternates, in one process, the package's products with the prototype's
-patched in: one ``H v``, and whole meta-iterations.
+patched in: one ``H v``, and whole meta-iterations. ``--compile`` adds the package's ``H v`` under
+``torch.compile`` (inductor's C++ code for the element-wise work, the same matrix products; about 50 s to compile):
+one ``H v`` only, since each iteration's product closes over new tensors and would compile again.
 
-    python benchmarks/fused_curvature_prototype.py --threads 2 --rounds 8
+    python benchmarks/fused_curvature_prototype.py --threads 2 --rounds 8 [--compile]
 """
 
 from __future__ import annotations
@@ -147,6 +149,7 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--rounds", type=int, default=8, help="alternations of the two versions")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--compile", action="store_true", help="also time the package's H v under torch.compile")
     args = parser.parse_args()
     th.set_num_threads(args.threads)
     products = fused_products(build())
@@ -156,10 +159,22 @@ def main() -> None:
     build_product = hessian_vector_product(model)
     results: dict[str, list[th.Tensor]] = {}
     hv_ms: dict[str, list[float]] = {"package": [], "prototype": []}
+    versions: list[tuple[str, Callable[[], Callable[[th.Tensor], th.Tensor]], tuple | None]] = [
+        ("package", build_product, None),
+        ("prototype", build_product, products),
+    ]
+    compile_s = None
+    if args.compile:
+        start = time.perf_counter()
+        compiled = th.compile(build_product(), dynamic=False)
+        compiled(vector)
+        compile_s = time.perf_counter() - start
+        versions.append(("package, torch.compile", lambda: compiled, None))
+        hv_ms["package, torch.compile"] = []
     for _ in range(args.rounds):
-        for name, patch in (("package", None), ("prototype", products)):
+        for name, build_version, patch in versions:
             with patched(patch):
-                product = build_product()
+                product = build_version()
                 runs = []
                 for _ in range(7):
                     start = time.perf_counter()
@@ -181,8 +196,17 @@ def main() -> None:
     print(machine_line())
     print(command_line())
     print(f"one H v, relative difference between the two (float32): {difference:.1e}")
+    if compile_s is not None:
+        package = results["package"]
+        compiled_difference = float((results["package, torch.compile"] - package).norm() / package.norm())
+        print(f"torch.compile: {compile_s:.0f} s to compile one H v; relative difference {compiled_difference:.1e}")
     rows = [
-        [name, median_range(hv_ms[name], "{:.1f}"), median_range(trpo_s[name]), median_range(iteration_s[name])]
+        [
+            name,
+            median_range(hv_ms[name], "{:.1f}"),
+            median_range(trpo_s[name]) if name in trpo_s else "-",
+            median_range(iteration_s[name]) if name in iteration_s else "-",
+        ]
         for name in hv_ms
     ]
     print_table(["products", "one H v, ms", "TRPO step, s", "whole iteration, s"], rows)
