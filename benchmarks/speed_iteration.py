@@ -25,7 +25,8 @@ def measure(first_order: bool, sampler: str, iterations: int, warmup: int, seed:
         "MlpPolicy", "sb3_meta/Navigation2D-v0", sampler=task_sampler, first_order=first_order, seed=seed, device="cpu"
     )
     phases: dict[str, list[float]] = {
-        name: [] for name in ("sampling", "adaptation", "sampling+adaptation", "curriculum", "trpo_step", "total")
+        name: []
+        for name in ("sampling", "adaptation", "post_advantages", "sampling+adaptation", "curriculum", "trpo_step", "total")
     }
     for index in range(warmup + iterations):
         start = time.perf_counter()
@@ -36,7 +37,8 @@ def measure(first_order: bool, sampler: str, iterations: int, warmup: int, seed:
         timings = model.last_timings
         phases["sampling"].append(timings["sampling"])
         phases["adaptation"].append(timings["adaptation"])
-        phases["sampling+adaptation"].append(timings["sampling"] + timings["adaptation"])
+        phases["post_advantages"].append(timings["post_advantages"])
+        phases["sampling+adaptation"].append(timings["sampling"] + timings["adaptation"] + timings["post_advantages"])
         phases["curriculum"].append(timings["curriculum"])
         phases["trpo_step"].append(timings["trpo_step"])
         phases["total"].append(total)
@@ -60,7 +62,7 @@ def main() -> None:
     th.set_num_threads(args.threads)
     results = {}
     rows = []
-    columns = ("sampling", "adaptation", "sampling+adaptation", "curriculum", "trpo_step", "total")
+    columns = ("sampling", "adaptation", "post_advantages", "sampling+adaptation", "curriculum", "trpo_step", "total")
     for name in args.configs:
         order, _, sampler = name.partition("+")
         phases = measure(order == "first-order", sampler or "uniform", args.iterations, args.warmup, args.seed)
@@ -73,6 +75,7 @@ def main() -> None:
         "config",
         "sampling",
         "inner adaptation",
+        "post-adaptation advantages",
         "sampling+adaptation",
         "curriculum update",
         "TRPO step",

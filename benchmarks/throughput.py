@@ -22,8 +22,8 @@ the bar is on ``engine 2t``.
 The serial part of a vectorised step is what the engine spends outside the C physics call (policy forward, numpy,
 Python), measured with ``MujocoBatchTaskVecEnv.physics_seconds``. The prediction for ``k`` cores takes that serial
 part as it is, divides the 1-thread physics time by ``k`` times the parallel efficiency measured from 1 to 2
-threads, and adds the rest of a meta-iteration (inner step and TRPO step, from one iteration measured here with
-the same torch threads, held fixed): a model, not a measurement.
+threads, and adds the rest of a meta-iteration (the inner step, both batches' baseline fits and the TRPO step,
+from one iteration measured here with the same torch threads, held fixed): a model, not a measurement.
 
     python benchmarks/throughput.py --repeats 3
 """
@@ -159,8 +159,12 @@ def prediction(result: dict[str, Any], cores: int) -> float:
     physics_2 = statistics.median(physics for _, _, physics in two)
     efficiency = physics_1 / (2 * physics_2)
     collection = serial + physics_1 / (cores * efficiency)
-    timings = result["iteration_timings"]
-    return 2 * collection + timings["adaptation"] + timings["curriculum"] + timings["trpo_step"]
+    return 2 * collection + outside_sampling(result["iteration_timings"])
+
+
+def outside_sampling(timings: dict[str, float]) -> float:
+    """:return: the seconds of a meta-iteration's phases other than collecting episodes (``MAML.last_timings``)"""
+    return sum(seconds for phase, seconds in timings.items() if phase != "sampling")
 
 
 def main() -> None:
@@ -208,7 +212,7 @@ def main() -> None:
                 env_id.split("/")[-1],
                 median_range(serial_ms, "{:.1f}"),
                 f"{statistics.median(1000 * physics / steps for _, _, physics in two):.1f}",
-                f"{timings['sampling']:.1f} + {timings['adaptation'] + timings['curriculum'] + timings['trpo_step']:.1f}",
+                f"{timings['sampling']:.1f} + {outside_sampling(timings):.1f}",
                 *(f"{prediction(result, cores):.1f}" for cores in PREDICT_CORES),
             ]
         )
@@ -246,14 +250,14 @@ def main() -> None:
     )
     print()
     print("serial part of a vectorised step of 800 sub-envs (engine, 2 threads) and predicted meta-iteration times")
-    print("(a model: serial part fixed, physics divided by cores x the 1->2 thread efficiency, inner + TRPO fixed)")
+    print("(a model: serial part fixed, physics divided by cores x the 1->2 thread efficiency, the rest fixed)")
     print()
     print_table(
         [
             "family",
             "serial ms/step",
             "physics ms/step",
-            "measured iteration s: sampling + inner/TRPO",
+            "measured iteration s: sampling + rest",
             *(f"predicted s, {cores} cores" for cores in PREDICT_CORES),
         ],
         serial_rows,

@@ -54,7 +54,7 @@ def resolve_maml_kwargs(maml_kwargs: dict[str, Any]) -> dict[str, Any]:
     """
     kwargs = copy.deepcopy(maml_kwargs)
     policy_kwargs = kwargs.get("policy_kwargs") or {}
-    activation = policy_kwargs.get("activation_fn")
+    activation = policy_kwargs.get("activation_fn") if isinstance(policy_kwargs, dict) else None
     if isinstance(activation, str):
         if activation not in ACTIVATIONS:
             raise ValueError(f"policy_kwargs.activation_fn must be one of {sorted(ACTIVATIONS)}, got {activation!r}")

@@ -5,8 +5,10 @@ import numpy as np
 import pytest
 from gymnasium import spaces
 
-from sb3_meta import MAML, Uniform, UniformTaskWrapper, evaluate_adaptation
+import sb3_meta
+from sb3_meta import MAML, MetaADR, Uniform, UniformTaskWrapper, evaluate_adaptation, task_grid
 from sb3_meta.envs import TaskEnv
+from sb3_meta.experiments.config import ConfigError, RunConfig
 from tests.conftest import small_env
 
 
@@ -30,6 +32,16 @@ class DiscreteTaskEnv(TaskEnv):
         ({"gamma": 1.5}, "gamma"),
         ({"line_search_shrinking_factor": 1.0}, "line_search_shrinking_factor"),
         ({"sampler": "uniform"}, "TaskSampler"),
+        ({"first_order": "false"}, "first_order must be True or False"),
+        ({"normalize_advantage": "no"}, "normalize_advantage must be True or False"),
+        ({"gamma": "0.9"}, "gamma must be a finite number"),
+        ({"cg_damping": "x"}, "cg_damping must be a finite number"),
+        ({"policy_kwargs": {"net_arch": [0]}}, r"policy_kwargs\['net_arch'\]"),
+        ({"policy_kwargs": {"net_arch": 64}}, r"policy_kwargs\['net_arch'\]"),
+        ({"policy_kwargs": {"activation_fn": "tanh"}}, "torch.nn.Module class"),
+        ({"policy_kwargs": {"log_std_init": float("nan")}}, "log_std_init"),
+        ({"policy_kwargs": {"bogus": 1}}, "Unknown policy_kwargs"),
+        ({"policy_kwargs": [1]}, "policy_kwargs must be a dict"),
     ],
 )
 def test_bad_hyperparameters(kwargs, message):
@@ -99,3 +111,87 @@ def test_evaluate_needs_a_maml_model():
 def test_set_env_with_wrong_spaces(model):
     with pytest.raises(ValueError):
         model.set_env(gym.make("Pendulum-v1"))
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"fast_lr": -1.0}, "fast_lr"),
+        ({"n_inner_steps": -1}, "n_inner_steps"),
+        ({"first_order": "no"}, "first_order"),
+        ({"sampler": "x"}, "TaskSampler"),
+        ({"bogus": 1}, "unknown keyword arguments"),
+    ],
+)
+def test_load_checks_what_it_overrides(tmp_path, kwargs, message):
+    MAML("MlpPolicy", small_env()).save(tmp_path / "m.zip")
+    with pytest.raises(ValueError, match=message):
+        MAML.load(tmp_path / "m.zip", env=small_env(), **kwargs)
+    assert MAML.load(tmp_path / "m.zip", env=small_env(), fast_lr=0.2).fast_lr == 0.2
+
+
+def test_a_sampler_bound_to_another_box_is_refused():
+    sampler = Uniform()
+    MAML("MlpPolicy", small_env(), sampler=sampler)
+    MAML("MlpPolicy", small_env(), sampler=sampler)  # the same box: its state carries over, as the caller meant
+    with pytest.raises(ValueError, match="bound to the task box"):
+        MAML("MlpPolicy", sb3_meta.envs.Navigation2DEnv(-2.0, 2.0, max_episode_steps=10), sampler=sampler)
+
+
+def test_evaluation_checks_the_env_against_the_model():
+    model = MAML("MlpPolicy", small_env(), meta_batch_size=2, fast_batch_size=2)
+    with pytest.raises(ValueError, match="Cannot make env"):
+        evaluate_adaptation(model, "Nope-v0", [[0.0, 0.0]], n_episodes=1)
+    with pytest.raises(ValueError, match="n_episodes"):
+        evaluate_adaptation(model, None, [[0.0, 0.0]], n_episodes=1.5)
+    with pytest.raises(ValueError, match="n_episodes"):
+        model.adapt([0.0, 0.0], n_episodes=1.5)
+    line = DiscreteTaskEnv()
+    line.action_space = model.action_space
+    line.observation_space = model.observation_space
+    with pytest.raises(ValueError, match=r"tasks have shape \(1,\)"):
+        evaluate_adaptation(model, line, [[0.0]], n_episodes=1)
+
+
+def test_non_finite_episodes_are_named_before_the_baseline_fit():
+    model = MAML("MlpPolicy", small_env(), meta_batch_size=2, fast_batch_size=2)
+    with pytest.raises(ValueError, match=r"task 0 .* non-finite rewards"):
+        model.adapt([1e300, 0.0])
+
+
+def test_learn_checks_its_counts():
+    model = MAML("MlpPolicy", small_env(), meta_batch_size=2, fast_batch_size=2)
+    with pytest.raises(ValueError, match="log_interval"):
+        model.learn(1, log_interval=0)
+    with pytest.raises(ValueError, match="total_timesteps"):
+        model.learn("100")
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"discriminator_updates": 2.5}, "discriminator_updates"),
+        ({"discriminator_batch_size": 0}, "discriminator_batch_size"),
+        ({"hidden_sizes": (0,)}, "hidden_sizes"),
+        ({"discriminator_hidden_sizes": (-5,)}, "discriminator_hidden_sizes"),
+        ({"normalize_advantage": "no"}, "normalize_advantage"),
+        ({"discriminator_lr": "x"}, "discriminator_lr"),
+        ({"warmup_iterations": 1.5}, "warmup_iterations"),
+    ],
+)
+def test_meta_adr_checks_its_arguments_before_training(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        MetaADR(**kwargs)
+
+
+def test_task_grid_refuses_grids_too_large_to_build():
+    with pytest.raises(ValueError, match="1e\\+12 tasks"):
+        task_grid(0.0, 1.0, 1e-6)
+    with pytest.raises(ValueError, match="dim must be an integer"):
+        task_grid(0.0, 1.0, 0.5, dim=1.5)
+
+
+def test_a_run_config_with_non_finite_evaluation_tasks_fails_before_training():
+    data = {"env": "sb3_meta/Navigation2D-v0", "evaluation": {"tasks": [[0.0, 0.0], [float("nan"), 0.0]]}}
+    with pytest.raises(ConfigError, match=r"evaluation\.tasks.*task 1 \[nan, 0\.0\] is not finite"):
+        RunConfig.from_dict(data, source="run.yaml")

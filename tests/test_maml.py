@@ -1,3 +1,5 @@
+from types import SimpleNamespace
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -26,6 +28,28 @@ def test_learn_logs_the_documented_keys(model):
         assert key in logged, key
     assert logged["train/kl"] <= model.target_kl
     assert logged["time/iterations"] == 1
+
+
+def test_phase_timings_put_each_baseline_fit_in_its_phase(model, monkeypatch):
+    # A fake clock that moves only while advantages are computed: each phase's seconds then say which phase
+    # timed which fit, with no real timing in the test.
+    clock = {"now": 0.0}
+    monkeypatch.setattr(sb3_meta.maml.maml, "time", SimpleNamespace(perf_counter=lambda: clock["now"]))
+    compute_advantages = model.compute_advantages
+
+    def slow_advantages(batch):
+        clock["now"] += 10.0
+        return compute_advantages(batch)
+
+    monkeypatch.setattr(model, "compute_advantages", slow_advantages)
+    capture = CaptureLogger()
+    model.set_logger(capture)
+    model.learn(1)
+    assert model.last_timings["adaptation"] == 10.0  # the pre-adaptation batch's fit, for the inner step
+    assert model.last_timings["post_advantages"] == 10.0
+    assert model.last_timings["sampling"] == 0.0
+    assert model.last_timings["curriculum"] == 0.0
+    assert capture.dumped[-1]["time/post_advantages_s"] == 10.0
 
 
 def test_a_small_run_improves():

@@ -71,6 +71,20 @@ def test_linear_baseline_fit_recovers_linear_targets_per_batch():
     th.testing.assert_close(fit_linear_baseline(features, targets_with_garbage, masks), weights, atol=1e-4, rtol=1e-4)
 
 
+def test_linear_baseline_fit_equals_the_padded_normal_equations_and_ignores_padding():
+    generator = th.Generator().manual_seed(1)
+    features = th.randn(3, 4, 10, 5, generator=generator)
+    targets = th.randn(3, 4, 10, generator=generator)
+    lengths = th.randint(2, 11, (3, 4), generator=generator)
+    masks = (th.arange(10) < lengths.unsqueeze(-1)).float()
+    x = (features * masks.unsqueeze(-1)).flatten(1, 2).double()
+    y = (targets * masks).flatten(1, 2).double().unsqueeze(-1)
+    expected = least_squares(x.transpose(1, 2) @ x + 1e-5 * th.eye(5, dtype=th.float64), x.transpose(1, 2) @ y)
+    garbage = th.where(masks.unsqueeze(-1) > 0, features, th.full_like(features, float("nan")))
+    fitted = fit_linear_baseline(garbage, targets, masks)
+    th.testing.assert_close(fitted, expected.squeeze(-1).float(), rtol=1e-6, atol=1e-7)
+
+
 def test_least_squares_does_not_depend_on_where_its_inputs_lie_in_memory():
     # torch's default CPU driver (gelsy) gives other bits at other offsets: a seeded run then depends on allocation.
     generator = th.Generator().manual_seed(0)

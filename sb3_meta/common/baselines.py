@@ -51,10 +51,13 @@ def fit_linear_baseline(
     :param masks: ``[batch, n_episodes, horizon]``
     :return: ``[batch, n_features]`` coefficients
     """
-    x = (features * masks.unsqueeze(-1)).flatten(1, 2).double()
-    y = (targets * masks).flatten(1, 2).double().unsqueeze(-1)
-    xtx = x.transpose(1, 2) @ x
-    xty = x.transpose(1, 2) @ y
+    # Padding rows are zero in the normal equations: each batch's are built from its real steps only, which saves
+    # most of the work where episodes end early (a falling Humanoid's first batches are about 30% real steps).
+    real = masks.flatten(1) != 0
+    x, y = features.flatten(1, 2), targets.flatten(1, 2)
+    rows = [(x[i][real[i]].double(), y[i][real[i]].double().unsqueeze(-1)) for i in range(len(x))]
+    xtx = th.stack([xi.T @ xi for xi, _ in rows])
+    xty = th.stack([xi.T @ yi for xi, yi in rows])
     eye = th.eye(xtx.shape[-1], dtype=xtx.dtype, device=xtx.device)
     coeffs = th.zeros_like(xty)
     unsolved = th.ones(xtx.shape[0], dtype=th.bool, device=xtx.device)

@@ -12,6 +12,11 @@ from typing import Any
 
 import numpy as np
 
+from sb3_meta.utils.checks import is_integer
+
+#: the most tasks :func:`task_grid` builds: each is a batch of episodes to evaluate, and 10**6 already take hours
+MAX_GRID_TASKS = 1_000_000
+
 
 def task_grid(low: float | np.ndarray, high: float | np.ndarray, step: float | np.ndarray, dim: int = 2) -> np.ndarray:
     """
@@ -26,8 +31,8 @@ def task_grid(low: float | np.ndarray, high: float | np.ndarray, step: float | n
     """
     arrays = [np.atleast_1d(np.asarray(v, dtype=np.float64)) for v in (low, high, step)]
     n_dims = max(a.size for a in arrays) if any(a.size > 1 for a in arrays) else dim
-    if n_dims < 1:
-        raise ValueError(f"dim must be at least 1, got {dim}.")
+    if not is_integer(n_dims) or n_dims < 1:
+        raise ValueError(f"dim must be an integer >= 1, got {dim!r}.")
     try:
         low_arr, high_arr, step_arr = (np.broadcast_to(a, (n_dims,)) for a in arrays)
     except ValueError:
@@ -38,10 +43,13 @@ def task_grid(low: float | np.ndarray, high: float | np.ndarray, step: float | n
         raise ValueError("task_grid needs finite low, high and step.")
     if np.any(step_arr <= 0) or np.any(high_arr < low_arr):
         raise ValueError(f"task_grid needs step > 0 and high >= low, got low={low!r}, high={high!r}, step={step!r}.")
-    axes = []
-    for lo, hi, st in zip(low_arr, high_arr, step_arr):
-        count = int(np.floor((hi - lo) / st + 1e-9)) + 1
-        axes.append(np.round(lo + st * np.arange(count), 12))
+    counts = [int(np.floor((hi - lo) / st + 1e-9)) + 1 for lo, hi, st in zip(low_arr, high_arr, step_arr)]
+    if np.prod(counts, dtype=np.float64) > MAX_GRID_TASKS:
+        raise ValueError(
+            f"task_grid would have {np.prod(counts, dtype=np.float64):.3g} tasks ({' x '.join(map(str, counts))}), more "
+            f"than {MAX_GRID_TASKS:,}: use a larger step."
+        )
+    axes = [np.round(lo + st * np.arange(count), 12) for lo, st, count in zip(low_arr, step_arr, counts)]
     mesh = np.meshgrid(*axes, indexing="ij")
     return np.stack([m.reshape(-1) for m in mesh], axis=-1)
 

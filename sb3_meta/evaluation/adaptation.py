@@ -6,6 +6,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from stable_baselines3.common.utils import check_for_correct_spaces
 from tqdm.auto import tqdm
 
 from sb3_meta.common.episodes import EpisodeBatch, collect_episodes
@@ -14,6 +15,7 @@ from sb3_meta.common.results import AdaptationResults
 from sb3_meta.envs.task_space import check_tasks, get_task_env
 from sb3_meta.envs.vec_task_env import TaskVecEnv
 from sb3_meta.maml.maml import MAML
+from sb3_meta.utils.checks import is_integer
 from sb3_meta.utils.deprecation import renamed_kwargs
 
 
@@ -45,17 +47,14 @@ def evaluate_adaptation(
     """
     if not isinstance(model, MAML):
         raise ValueError(f"evaluate_adaptation needs a sb3_meta MAML model, got {type(model).__name__}.")
-    if n_episodes < 1 or n_steps < 0 or max_tasks_per_batch < 1:
-        raise ValueError(
-            "Need n_episodes >= 1, n_steps >= 0 and max_tasks_per_batch >= 1, "
-            f"got {n_episodes}, {n_steps}, {max_tasks_per_batch}."
-        )
-    if isinstance(env, str):
-        env = gym.make(env)
+    counts = {"n_episodes": (n_episodes, 1), "n_steps": (n_steps, 0), "max_tasks_per_batch": (max_tasks_per_batch, 1)}
+    for name, (value, least) in counts.items():
+        if not is_integer(value) or value < least:
+            raise ValueError(f"evaluate_adaptation needs an integer {name} >= {least}, got {value!r}.")
+    if env is not None:
+        env = _check_env_of(model, env)
     own_vec_env = env is not None
     vec_env = model.make_collection_env(env) if env is not None else model.collection_env
-    if env is not None:
-        get_task_env(env)
     tasks = check_tasks(tasks, vec_env.task_space)
     rng = TorchRNG(seed)
     bar = tqdm(total=len(tasks), desc="evaluating tasks", unit="task", disable=not progress_bar)
@@ -80,6 +79,21 @@ def evaluate_adaptation(
             "training_box": [box.low.tolist(), box.high.tolist()],
         },
     )
+
+
+def _check_env_of(model: MAML, env: gym.Env | str) -> gym.Env:
+    """:return: ``env`` (made from its id), checked to have the model's observation, action and task spaces"""
+    if isinstance(env, str):
+        try:
+            env = gym.make(env)
+        except gym.error.Error as error:
+            raise ValueError(f"Cannot make env {env!r}: {error}. Did you `import sb3_meta` first?") from None
+    task_shape = get_task_env(env).task_space.shape
+    check_for_correct_spaces(env, model.observation_space, model.action_space)
+    model_shape = model.sampler.task_space.shape if model.sampler.task_space is not None else task_shape
+    if task_shape != model_shape:
+        raise ValueError(f"The env's tasks have shape {task_shape}, the model's {model_shape}: evaluate on its task family.")
+    return env
 
 
 def _evaluate_chunks(

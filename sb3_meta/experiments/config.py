@@ -126,6 +126,9 @@ class EvaluationConfig:
             tasks = config.task_array(task_dim)
         except (ValueError, TypeError) as error:
             raise ConfigError(source, key, f"bad evaluation tasks: {error}") from None
+        if not np.all(np.isfinite(tasks)):
+            bad = int(np.flatnonzero(~np.all(np.isfinite(tasks), axis=1))[0])
+            raise ConfigError(source, f"{key}.tasks", f"task {bad} {tasks[bad].tolist()} is not finite (NaN or inf)")
         if tasks.size == 0 or tasks.shape[1] != task_dim:
             raise ConfigError(
                 source, key, f"the evaluation grid is empty or not {task_dim}-dimensional (got shape {tasks.shape})"

@@ -59,11 +59,25 @@ def compute_advantages(batch: EpisodeBatch, gamma: float, gae_lambda: float, nor
 
     :return: ``[n_tasks, n_episodes, horizon]``
     """
+    _check_finite(batch)
     values = linear_baseline_values(batch.observations, batch.rewards, batch.masks, gamma)
     advantages = generalized_advantages(batch.rewards, values, batch.masks, gamma, gae_lambda)
     if normalize:
         advantages = normalize_advantages(advantages, batch.masks, n_batch_dims=1)
     return advantages
+
+
+def _check_finite(batch: EpisodeBatch) -> None:
+    """:raises ValueError: naming the first task whose real steps have a NaN or infinite observation or reward"""
+    real = batch.masks > 0
+    for name, values in (("observations", batch.observations.flatten(3)), ("rewards", batch.rewards.unsqueeze(-1))):
+        bad = (~th.isfinite(values).all(dim=-1) & real).flatten(1).any(dim=1)
+        if bad.any():
+            task = int(bad.nonzero()[0])
+            raise ValueError(
+                f"The episodes of task {task} ({batch.tasks[task].tolist()}) have non-finite {name} (NaN or inf): "
+                "check the env's step() and reset() for this task."
+            )
 
 
 def inner_losses(policy: MetaPolicy, params: Params, batch: EpisodeBatch, advantages: th.Tensor) -> th.Tensor:

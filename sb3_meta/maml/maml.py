@@ -17,6 +17,7 @@ from sb3_meta.common.random import TorchRNG
 from sb3_meta.common.type_aliases import Params
 from sb3_meta.envs.task_space import check_task
 from sb3_meta.envs.vec_task_env import TaskVecEnv
+from sb3_meta.maml.hyperparameters import check_hyperparameters
 from sb3_meta.maml.inner_loop import (
     InnerStep,
     compute_advantages,
@@ -27,7 +28,7 @@ from sb3_meta.maml.inner_loop import (
 )
 from sb3_meta.maml.meta_algorithm import MetaAlgorithm
 from sb3_meta.maml.outer_step import OuterStep, trpo_outer_step
-from sb3_meta.maml.policies import MetaPolicy
+from sb3_meta.maml.policies import MetaPolicy, check_policy_kwargs
 from sb3_meta.samplers.base import TaskSampler
 from sb3_meta.utils.checks import is_integer
 from sb3_meta.utils.deprecation import RenamedAttribute, renamed_kwargs
@@ -122,19 +123,24 @@ class MAML(MetaAlgorithm):
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
     ) -> None:
-        self._check_hyperparameters(
-            meta_batch_size=meta_batch_size,
-            fast_batch_size=fast_batch_size,
-            fast_lr=fast_lr,
-            n_inner_steps=n_inner_steps,
-            gamma=gamma,
-            gae_lambda=gae_lambda,
-            target_kl=target_kl,
-            cg_max_steps=cg_max_steps,
-            cg_damping=cg_damping,
-            line_search_shrinking_factor=line_search_shrinking_factor,
-            line_search_max_iter=line_search_max_iter,
+        check_hyperparameters(
+            dict(
+                meta_batch_size=meta_batch_size,
+                fast_batch_size=fast_batch_size,
+                fast_lr=fast_lr,
+                n_inner_steps=n_inner_steps,
+                first_order=first_order,
+                gamma=gamma,
+                gae_lambda=gae_lambda,
+                normalize_advantage=normalize_advantage,
+                target_kl=target_kl,
+                cg_max_steps=cg_max_steps,
+                cg_damping=cg_damping,
+                line_search_shrinking_factor=line_search_shrinking_factor,
+                line_search_max_iter=line_search_max_iter,
+            )
         )
+        check_policy_kwargs(policy_kwargs, strict=policy in ("MlpPolicy", MetaPolicy))
         super().__init__(
             policy=policy,
             env=env,
@@ -168,24 +174,14 @@ class MAML(MetaAlgorithm):
 
     # ----------------------------------------------------------------------------------------------- set-up
 
-    @staticmethod
-    def _check_hyperparameters(**values: Any) -> None:
-        for name in ("meta_batch_size", "fast_batch_size", "n_inner_steps", "cg_max_steps", "line_search_max_iter"):
-            value, least = values[name], 0 if name == "n_inner_steps" else 1
-            if not is_integer(value) or value < least:
-                raise ValueError(f"{name} must be an integer >= {least}, got {value!r}.")
-        for name in ("fast_lr", "target_kl"):
-            if not (isinstance(values[name], (int, float)) and np.isfinite(values[name]) and values[name] > 0):
-                raise ValueError(f"{name} must be a finite number > 0, got {values[name]!r}.")
-        for name in ("gamma", "gae_lambda"):
-            if not (0.0 <= values[name] <= 1.0):
-                raise ValueError(f"{name} must lie in [0, 1], got {values[name]!r}.")
-        if not values["cg_damping"] >= 0:
-            raise ValueError(f"cg_damping must be >= 0, got {values['cg_damping']!r}.")
-        if not 0.0 < values["line_search_shrinking_factor"] < 1.0:
-            raise ValueError(
-                f"line_search_shrinking_factor must lie in (0, 1), got {values['line_search_shrinking_factor']!r}."
-            )
+    @classmethod
+    def _check_overrides(cls, overrides: dict[str, Any]) -> None:
+        super()._check_overrides(overrides)
+        check_hyperparameters(overrides)
+        if "sampler" in overrides and not isinstance(overrides["sampler"], TaskSampler):
+            raise ValueError(f"sampler must be a sb3_meta TaskSampler such as MetaADR(), got {overrides['sampler']!r}.")
+        if "policy_kwargs" in overrides:
+            check_policy_kwargs(overrides["policy_kwargs"], strict=False)
 
     # ------------------------------------------------------------------------------------------ inner loop
 
@@ -292,8 +288,8 @@ class MAML(MetaAlgorithm):
         task_array = check_task(task, vec_env.task_space)
         n_episodes = self.fast_batch_size if n_episodes is None else n_episodes
         n_steps = self.n_inner_steps if n_steps is None else n_steps
-        if n_episodes < 1 or n_steps < 0:
-            raise ValueError(f"adapt needs n_episodes >= 1 and n_steps >= 0, got {n_episodes} and {n_steps}.")
+        if not (is_integer(n_episodes) and n_episodes >= 1 and is_integer(n_steps) and n_steps >= 0):
+            raise ValueError(f"adapt needs integers n_episodes >= 1 and n_steps >= 0, got {n_episodes!r} and {n_steps!r}.")
         adapted_policy = copy.deepcopy(self.policy)
         if n_steps > 0:
             result = self.adapt_to_tasks(task_array[None], n_episodes, n_steps)
@@ -392,7 +388,9 @@ class MAML(MetaAlgorithm):
         )
         if post is None:
             return cancel()
+        advantages_start = time.perf_counter()
         post_advantages = self.compute_advantages(post)
+        post_advantages_time = time.perf_counter() - advantages_start
         # With no inner step (joint training) the policy before adaptation is the one that collected the post batch.
         pre = inner_steps[0].batch if inner_steps else post
         callback.update_locals(
@@ -415,8 +413,9 @@ class MAML(MetaAlgorithm):
             for name, param in self.policy.meta_parameters().items():
                 param.copy_(step.parameters[name])
         self.last_timings = {
-            "sampling": sampling_and_adaptation - adaptation_time,
+            "sampling": sampling_and_adaptation - adaptation_time - post_advantages_time,
             "adaptation": adaptation_time,
+            "post_advantages": post_advantages_time,
             "curriculum": curriculum_time,
             "trpo_step": sum(step.timings.values()),
         }

@@ -4,6 +4,7 @@ meta-iterations that a callback may stop and roll back."""
 
 from __future__ import annotations
 
+import inspect
 import io
 import pathlib
 import sys
@@ -33,6 +34,7 @@ from sb3_meta.maml.policies import MetaPolicy
 from sb3_meta.samplers.base import TaskSampler
 from sb3_meta.samplers.uniform import Uniform
 from sb3_meta.samplers.wrappers import find_task_sampler_wrapper, strip_inert_wrappers
+from sb3_meta.utils.checks import is_integer
 from sb3_meta.utils.deprecation import RenamedAttribute, rename_keys
 from sb3_meta.utils.files import atomic_path
 
@@ -98,6 +100,8 @@ class MetaAlgorithm(BaseAlgorithm):
             raise ValueError(
                 "env is already a task-sampler wrapper with its own sampler; pass either the wrapper or `sampler=`, not both."
             )
+        if sampler is not None and task_env is not None:
+            sampler.check_unused(get_task_env(task_env).task_space)
         spec = task_env.spec if task_env is not None else None
         #: id and kwargs of the registered env, from which ``load`` rebuilds the env when none is given
         self.env_id: str | None = spec.id if spec is not None else None
@@ -122,7 +126,8 @@ class MetaAlgorithm(BaseAlgorithm):
         self.vec_env_cls = vec_env_cls
         self.vec_env_kwargs = dict(vec_env_kwargs or {})
         self._n_updates = 0
-        #: wall-clock seconds of the last meta-iteration's phases
+        #: wall-clock seconds of the last meta-iteration's phases (``sampling``, ``adaptation``, ``post_advantages``,
+        #: ``curriculum``, ``trpo_step``; logged as ``time/<phase>_s``)
         self.last_timings: dict[str, float] = {}
         self._iteration_start: tuple[dict[str, Any], Any, int] | None = None
 
@@ -311,6 +316,7 @@ class MetaAlgorithm(BaseAlgorithm):
         if env is not None:
             env = cls._check_task_env(env)
         kwargs = rename_keys(kwargs, cls._renamed_attributes, f"{cls.__name__}.load()")
+        cls._check_overrides(kwargs)
         try:
             model = super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
         except ValueError as error:
@@ -324,6 +330,16 @@ class MetaAlgorithm(BaseAlgorithm):
         if env is None:
             model._rebuild_saved_env()
         return model
+
+    @classmethod
+    def _check_overrides(cls, overrides: dict[str, Any]) -> None:
+        """Check the attributes ``load(path, **overrides)`` sets: SB3 would set any name, unchecked."""
+        known = set(inspect.signature(cls.__init__).parameters) - {"self", "policy", "env", "_init_setup_model"}
+        if set(overrides) - known:
+            raise ValueError(
+                f"{cls.__name__}.load() got unknown keyword arguments {sorted(set(overrides) - known)}: it overrides "
+                f"only the constructor's arguments ({', '.join(sorted(known))})."
+            )
 
     def _rebuild_saved_env(self) -> None:
         """Make the env again from its saved id and kwargs (``load`` without ``env=``), warning when it cannot."""
@@ -385,6 +401,8 @@ class MetaAlgorithm(BaseAlgorithm):
         """
         _ = self.collection_env  # fail before set-up, with the message that says what to do, if there is no env
         iteration = 0
+        if not is_integer(total_timesteps) or not (log_interval is None or (is_integer(log_interval) and log_interval >= 1)):
+            raise ValueError(f"learn needs integers total_timesteps, log_interval >= 1: {total_timesteps!r} {log_interval!r}")
         total_timesteps, callback = self._setup_learn(
             total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar
         )

@@ -16,11 +16,40 @@ from torch.func import functional_call
 
 from sb3_meta.common.mlp_curvature import ACTIVATION_VALUES, MLPPlan, mlp_plan
 from sb3_meta.common.type_aliases import Params
+from sb3_meta.utils.checks import is_integer, is_number
 
 
 def _layer_function(module: nn.Module) -> Callable[[th.Tensor], th.Tensor]:
     """:return: ``module`` as a function: the faster equivalent of its activation (:data:`ACTIVATION_VALUES`), or itself"""
     return ACTIVATION_VALUES.get(type(module), module)
+
+
+def check_policy_kwargs(policy_kwargs: Any, strict: bool) -> None:
+    """
+    Check :class:`MetaPolicy`'s arguments in ``policy_kwargs`` before anything is built.
+
+    :param strict: also reject names MetaPolicy does not take (``False`` for a subclass, which may take others)
+    :raises ValueError: naming the argument at fault and what it must be
+    """
+    if policy_kwargs is None:
+        return
+    if not isinstance(policy_kwargs, dict):
+        raise ValueError(f"policy_kwargs must be a dict such as {{'net_arch': [64, 64]}}, got {policy_kwargs!r}.")
+    known = {"net_arch", "activation_fn", "log_std_init"}
+    if strict and set(policy_kwargs) - known:
+        raise ValueError(f"Unknown policy_kwargs {sorted(set(policy_kwargs) - known)}: MetaPolicy takes {sorted(known)}.")
+    net_arch = policy_kwargs.get("net_arch", [])
+    if not isinstance(net_arch, (list, tuple)) or not all(is_integer(size) and size >= 1 for size in net_arch):
+        raise ValueError(f"policy_kwargs['net_arch'] must be a list of layer sizes >= 1 such as [64, 64], got {net_arch!r}.")
+    activation = policy_kwargs.get("activation_fn", nn.Tanh)
+    if not (isinstance(activation, type) and issubclass(activation, nn.Module)):
+        raise ValueError(
+            f"policy_kwargs['activation_fn'] must be a torch.nn.Module class such as torch.nn.Tanh (not an instance "
+            f"or a name; run configs take the names), got {activation!r}."
+        )
+    log_std_init = policy_kwargs.get("log_std_init", 0.0)
+    if not is_number(log_std_init) or not np.isfinite(log_std_init):
+        raise ValueError(f"policy_kwargs['log_std_init'] must be a finite number, got {log_std_init!r}.")
 
 
 class MetaPolicy(BasePolicy):

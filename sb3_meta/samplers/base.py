@@ -69,6 +69,27 @@ class TaskSampler(ABC):
             self.task_space = make_task_space(self.low, self.high, env_task_space.shape)  # type: ignore[arg-type]
         self._setup()
 
+    def check_unused(self, env_task_space: spaces.Box) -> None:
+        """
+        :raises ValueError: if the sampler already took its box from another env than one of ``env_task_space``
+            (a second model given the first one's sampler would train on the first one's box)
+        """
+        box = self.task_space
+        if (
+            self.low is None
+            and box is not None
+            and (box.low.tolist(), box.high.tolist())
+            != (
+                env_task_space.low.tolist(),
+                env_task_space.high.tolist(),
+            )
+        ):
+            raise ValueError(
+                f"This {type(self).__name__} is bound to the task box [{box.low}, {box.high}] of the env it was first used "
+                f"with, not this env's [{env_task_space.low}, {env_task_space.high}]; a sampler holds one model's "
+                "curriculum: give this model a new sampler (or copy.deepcopy(sampler) to start from that state)."
+            )
+
     def seed(self, seed: int | None = None) -> None:
         """Reset the sampler's random generator."""
         self.rng = np.random.default_rng(seed)

@@ -12,7 +12,7 @@ import numpy as np
 from sb3_meta.samplers.base import TaskSampler
 from sb3_meta.samplers.discriminator import TransitionDiscriminator, check_discriminator_options
 from sb3_meta.samplers.svpg import SVPG, check_svpg_arguments, check_svpg_options
-from sb3_meta.utils.checks import is_integer
+from sb3_meta.utils.checks import is_integer, is_number
 
 if TYPE_CHECKING:
     from sb3_meta.common.episodes import EpisodeBatch
@@ -124,21 +124,25 @@ class MetaADR(TaskSampler):
         super().__init__(low, high)
         check_svpg_arguments(n_particles, rollout_length, horizon, max_step_length, temperature, svpg_lr, svpg_gamma)
         check_svpg_options(action_type, svpg_critic_lr, svpg_baseline, svpg_epochs)
-        if not (np.isfinite(discriminator_lr) and discriminator_lr > 0):
+        if not (is_number(discriminator_lr) and np.isfinite(discriminator_lr) and discriminator_lr > 0):
             raise ValueError(f"discriminator_lr must be a finite number > 0, got {discriminator_lr!r}.")
-        if discriminator_batch_size < 1 or discriminator_updates < 1:
-            raise ValueError(
-                f"discriminator_batch_size and discriminator_updates must be >= 1, got {discriminator_batch_size} "
-                f"and {discriminator_updates}."
-            )
+        counts = {"discriminator_batch_size": discriminator_batch_size, "discriminator_updates": discriminator_updates}
+        for name, value in counts.items():
+            if not is_integer(value) or value < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {value!r}.")
+        for name, sizes in (("hidden_sizes", hidden_sizes), ("discriminator_hidden_sizes", discriminator_hidden_sizes)):
+            if not isinstance(sizes, (list, tuple)) or not all(is_integer(size) and size >= 1 for size in sizes):
+                raise ValueError(f"{name} must be a sequence of layer sizes >= 1 such as (32, 32), got {sizes!r}.")
+        if not isinstance(normalize_advantage, (bool, np.bool_)):
+            raise ValueError(f"normalize_advantage must be True or False, got {normalize_advantage!r}.")
         check_discriminator_options(reward_form, label_smoothing)
         reset_every = discriminator_reset_every
         if reset_every is not None and (not is_integer(reset_every) or reset_every < 1):
             raise ValueError(
                 f"discriminator_reset_every must be an integer >= 1 (meta-iterations) or None, got {reset_every!r}."
             )
-        if warmup_iterations < 0:
-            raise ValueError(f"warmup_iterations must be >= 0, got {warmup_iterations}.")
+        if not is_integer(warmup_iterations) or warmup_iterations < 0:
+            raise ValueError(f"warmup_iterations must be an integer >= 0, got {warmup_iterations!r}.")
         self.n_particles = n_particles
         self.rollout_length = rollout_length
         self.horizon = horizon

@@ -1,0 +1,44 @@
+"""Validation of MAML's hyperparameters, at construction and when ``MAML.load`` overrides them."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from sb3_meta.utils.checks import is_integer, is_number
+
+#: the least value of each count
+COUNTS = {"meta_batch_size": 1, "fast_batch_size": 1, "n_inner_steps": 0, "cg_max_steps": 1, "line_search_max_iter": 1}
+#: switches, which must be real booleans: a string such as "false" would be truthy
+SWITCHES = ("first_order", "normalize_advantage")
+
+
+def _number(name: str, value: Any) -> float:
+    if not is_number(value) or not np.isfinite(value):
+        raise ValueError(f"{name} must be a finite number, got {value!r}.")
+    return float(value)
+
+
+def check_hyperparameters(values: dict[str, Any]) -> None:
+    """
+    :param values: MAML's hyperparameters by name (those given are checked)
+    :raises ValueError: naming the first one out of its range or of the wrong type
+    """
+    for name, least in COUNTS.items():
+        if name in values and (not is_integer(values[name]) or values[name] < least):
+            raise ValueError(f"{name} must be an integer >= {least}, got {values[name]!r}.")
+    for name in SWITCHES:
+        if name in values and not isinstance(values[name], (bool, np.bool_)):
+            raise ValueError(f"{name} must be True or False, got {values[name]!r} ({type(values[name]).__name__}).")
+    for name in ("fast_lr", "target_kl"):
+        if name in values and not _number(name, values[name]) > 0:
+            raise ValueError(f"{name} must be a finite number > 0, got {values[name]!r}.")
+    for name in ("gamma", "gae_lambda"):
+        if name in values and not 0.0 <= _number(name, values[name]) <= 1.0:
+            raise ValueError(f"{name} must lie in [0, 1], got {values[name]!r}.")
+    if "cg_damping" in values and not _number("cg_damping", values["cg_damping"]) >= 0:
+        raise ValueError(f"cg_damping must be >= 0, got {values['cg_damping']!r}.")
+    factor = values.get("line_search_shrinking_factor")
+    if factor is not None and not 0.0 < _number("line_search_shrinking_factor", factor) < 1.0:
+        raise ValueError(f"line_search_shrinking_factor must lie in (0, 1), got {factor!r}.")
