@@ -30,7 +30,7 @@ from sb3_meta.envs.task_space import get_task_env
 from sb3_meta.envs.vec_task_env import find_horizon
 from sb3_meta.evaluation import evaluate_adaptation
 from sb3_meta.evaluation.video import HeadlessRenderingError, record_adaptation
-from sb3_meta.experiments.config import ConfigError, RunConfig, load_run_config
+from sb3_meta.experiments.config import ConfigError, RunConfig, load_run_config, make_checked_env
 from sb3_meta.experiments.runner import train_run
 from sb3_meta.experiments.sweep_cli import add_sweep_command, run_sweep_command
 from sb3_meta.presets import find_preset, sampler_factories
@@ -284,10 +284,13 @@ def evaluate(args: argparse.Namespace) -> pathlib.Path:
     """Adapt on a task grid and write ``evaluation.csv`` / ``evaluation.json``."""
     model_path = args.run / "model.zip" if args.run.is_dir() else args.run
     config_path = model_path.parent / "config.json"
-    config = json.loads(config_path.read_text()) if config_path.exists() else {}
+    try:
+        config = json.loads(config_path.read_text()) if config_path.exists() else {}
+    except json.JSONDecodeError as error:
+        raise ValueError(f"{config_path} is not valid JSON ({error}): restore it, or pass --env.") from None
     env_id = args.env or config.get("env", DEFAULT_ENV)
     env_kwargs = args.env_kwargs if args.env_kwargs is not None else config.get("env_kwargs", {})
-    env = gym.make(env_id, **env_kwargs)
+    env = make_checked_env("--env" if args.env else str(config_path), env_id, env_kwargs)
     model = sb3_meta.MAML.load(model_path, env=env, device="cpu")
     low, high, step = args.grid
     tasks = task_grid(low, high, step, dim=int(np.prod(get_task_env(env).task_space.shape)))

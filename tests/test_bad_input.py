@@ -7,6 +7,7 @@ from gymnasium import spaces
 
 import sb3_meta
 from sb3_meta import MAML, MetaADR, Uniform, UniformTaskWrapper, evaluate_adaptation, task_grid
+from sb3_meta.common.results import AdaptationResults
 from sb3_meta.envs import TaskEnv
 from sb3_meta.experiments.config import ConfigError, RunConfig
 from tests.conftest import small_env
@@ -42,6 +43,10 @@ class DiscreteTaskEnv(TaskEnv):
         ({"policy_kwargs": {"log_std_init": float("nan")}}, "log_std_init"),
         ({"policy_kwargs": {"bogus": 1}}, "Unknown policy_kwargs"),
         ({"policy_kwargs": [1]}, "policy_kwargs must be a dict"),
+        ({"seed": -1}, "seed must be None or an integer"),
+        ({"seed": 1.5}, "seed must be None or an integer"),
+        ({"device": "foo"}, "device must be"),
+        ({"vec_env_cls": "foo"}, "vec_env_cls must be a TaskVecEnv subclass"),
     ],
 )
 def test_bad_hyperparameters(kwargs, message):
@@ -195,3 +200,19 @@ def test_a_run_config_with_non_finite_evaluation_tasks_fails_before_training():
     data = {"env": "sb3_meta/Navigation2D-v0", "evaluation": {"tasks": [[0.0, 0.0], [float("nan"), 0.0]]}}
     with pytest.raises(ConfigError, match=r"evaluation\.tasks.*task 1 \[nan, 0\.0\] is not finite"):
         RunConfig.from_dict(data, source="run.yaml")
+
+
+def test_results_files_of_another_shape_are_named(tmp_path):
+    (tmp_path / "list.json").write_text("[1, 2]")
+    (tmp_path / "ragged.json").write_text(
+        '{"task_0": [1, 2], "pre_mean": [1], "pre_std": [1], "post_mean": [1], "post_std": [1], "in_distribution": [1]}'
+    )
+    with pytest.raises(ValueError, match="expected a JSON object of columns"):
+        AdaptationResults.load(tmp_path / "list.json")
+    with pytest.raises(ValueError, match="columns differ in length"):
+        AdaptationResults.load(tmp_path / "ragged.json")
+
+
+def test_a_run_config_with_a_seed_numpy_cannot_take_fails_naming_it():
+    with pytest.raises(ConfigError, match="seed: must lie in"):
+        RunConfig.from_dict({"env": "sb3_meta/Navigation2D-v0", "seed": -1}, source="run.yaml")

@@ -21,6 +21,10 @@ TINY = ["--env-kwargs", '{"max_episode_steps": 5}', "--meta-batch-size", "2", "-
         (["train", "--config", "missing.yaml"], "missing.yaml: no such config file"),
         (["evaluate", "not-a-model.zip"], "is not a saved model"),
         (["evaluate", "missing.zip"], "No saved model"),
+        (["evaluate", "not-a-model.zip", "--env", "Nope-v0"], "unknown env id 'Nope-v0'"),
+        (["evaluate", "not-a-model.zip", "--env-kwargs", '{"bogus": 1}'], "does not take these kwargs"),
+        (["train", "--seed", "-1"], "--seed: must lie in [0, 2**32 - 1]"),
+        (["train", "--sampler", "meta-adr", "--sampler-kwargs", '{"discriminator_updates": 2.5}'], "discriminator_updates"),
     ],
 )
 def test_user_mistakes_are_one_line_with_exit_code_2_and_leave_nothing(tmp_path, monkeypatch, capsys, argv, expected):

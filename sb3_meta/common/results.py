@@ -144,15 +144,22 @@ class AdaptationResults:
             header, values = rows[0], np.array(rows[1:], dtype=np.float64).reshape(-1, len(rows[0]))
             columns = {name: values[:, i] for i, name in enumerate(header)}
         elif path.suffix == ".json":
-            payload = json.loads(path.read_text())
-            info = payload.pop("info", {})
-            columns = {name: np.asarray(v, dtype=np.float64) for name, v in payload.items()}
+            try:
+                payload = json.loads(path.read_text())
+                if not isinstance(payload, dict):
+                    raise ValueError("expected a JSON object of columns")
+                info = payload.pop("info", {})
+                columns = {name: np.asarray(v, dtype=np.float64) for name, v in payload.items()}
+            except (ValueError, TypeError) as error:
+                raise ValueError(f"{str(path)!r} is not an AdaptationResults file ({error}).") from None
         else:
             raise ValueError(f"Results files are .csv or .json, got {str(path)!r}.")
         task_names = sorted((n for n in columns if n.startswith("task_")), key=lambda n: int(n.split("_")[1]))
         required = {"pre_mean", "pre_std", "post_mean", "post_std", "in_distribution"}
         if not task_names or not required <= set(columns):
             raise ValueError(f"{str(path)!r} is not an AdaptationResults file (missing {sorted(required - set(columns))}).")
+        if len({column.shape for column in columns.values()}) != 1 or columns["pre_mean"].ndim != 1:
+            raise ValueError(f"{str(path)!r} is not an AdaptationResults file: its columns differ in length.")
         return cls(
             tasks=np.stack([columns[n] for n in task_names], axis=-1),
             pre_mean=columns["pre_mean"],

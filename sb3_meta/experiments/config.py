@@ -257,6 +257,8 @@ class RunConfig:
             _expect(source, key, values[key], dict, "a mapping")
         for key in ("seed", "iterations", "checkpoint_freq"):
             _expect(source, key, values[key], int, "an integer")
+        if not 0 <= values["seed"] < 2**32:
+            raise ConfigError(source, "seed", f"must lie in [0, 2**32 - 1], got {values['seed']}")
         if values["iterations"] < 1:
             raise ConfigError(source, "iterations", f"must be at least 1, got {values['iterations']}")
         if values["checkpoint_freq"] < 1:
@@ -264,7 +266,7 @@ class RunConfig:
         if values["name"] is not None:
             _expect(source, "name", values["name"], str, "a string")
         _apply_preset(values, data)
-        env = _check_env(source, values["env"], values["env_kwargs"])
+        env = make_checked_env(source, values["env"], values["env_kwargs"])
         task_dim = int(np.prod(get_task_env(env).task_space.shape))
         _check_sampler(source, values["sampler"], values["sampler_kwargs"], env)
         _check_maml_kwargs(source, values["maml_kwargs"], env)
@@ -274,7 +276,8 @@ class RunConfig:
         return cls(**values)
 
 
-def _check_env(source: str, env_id: str, env_kwargs: dict[str, Any]) -> gym.Env:
+def make_checked_env(source: str, env_id: str, env_kwargs: dict[str, Any]) -> gym.Env:
+    """:return: the task env ``gym.make(env_id, **env_kwargs)``; :raises ConfigError: naming ``source`` and the key at fault"""
     if ":" not in env_id and env_id not in gym.registry:
         suggestions = [name for name in gym.registry if name.startswith("sb3_meta/")]
         raise ConfigError(source, "env", f"unknown env id {env_id!r} (registered task envs: {', '.join(sorted(suggestions))})")

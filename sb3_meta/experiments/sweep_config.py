@@ -215,8 +215,8 @@ def _read_seeds(source: str, seeds: Any, key: str = "seeds") -> list[int]:
     if not isinstance(seeds, list) or not seeds:
         raise ConfigError(source, key, f"expected a non-empty list of integers, got {seeds!r}")
     for index, seed in enumerate(seeds):
-        if not is_integer(seed):
-            raise ConfigError(source, f"{key}[{index}]", f"expected an integer, got {seed!r}")
+        if not is_integer(seed) or not 0 <= seed < 2**32:
+            raise ConfigError(source, f"{key}[{index}]", f"expected an integer in [0, 2**32 - 1], got {seed!r}")
     if len(set(seeds)) != len(seeds):
         raise ConfigError(source, key, f"seeds repeat: {seeds}")
     return [int(seed) for seed in seeds]

@@ -5,7 +5,9 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+import torch as th
 
+from sb3_meta.envs.vec_task_env import TaskVecEnv
 from sb3_meta.utils.checks import is_integer, is_number
 
 #: the least value of each count
@@ -42,3 +44,18 @@ def check_hyperparameters(values: dict[str, Any]) -> None:
     factor = values.get("line_search_shrinking_factor")
     if factor is not None and not 0.0 < _number("line_search_shrinking_factor", factor) < 1.0:
         raise ValueError(f"line_search_shrinking_factor must lie in (0, 1), got {factor!r}.")
+
+
+def check_setup(seed: Any, device: Any, vec_env_cls: Any) -> None:
+    """:raises ValueError: for a seed numpy cannot take, a device torch does not know, or a collector class that is not one"""
+    if seed is not None and not (is_integer(seed) and 0 <= seed < 2**32):
+        raise ValueError(f"seed must be None or an integer in [0, 2**32 - 1], got {seed!r}.")
+    if device != "auto":
+        try:
+            th.device(device)
+        except (RuntimeError, TypeError):
+            raise ValueError(f"device must be 'auto', 'cpu', 'cuda', 'cuda:N' or a torch.device, got {device!r}.") from None
+    if vec_env_cls is not None and not (isinstance(vec_env_cls, type) and issubclass(vec_env_cls, TaskVecEnv)):
+        raise ValueError(
+            f"vec_env_cls must be a TaskVecEnv subclass such as SubprocTaskVecEnv (or None to choose), got {vec_env_cls!r}."
+        )

@@ -17,7 +17,7 @@ from sb3_meta.common.random import TorchRNG
 from sb3_meta.common.type_aliases import Params
 from sb3_meta.envs.task_space import check_task
 from sb3_meta.envs.vec_task_env import TaskVecEnv
-from sb3_meta.maml.hyperparameters import check_hyperparameters
+from sb3_meta.maml.hyperparameters import check_hyperparameters, check_setup
 from sb3_meta.maml.inner_loop import (
     InnerStep,
     compute_advantages,
@@ -141,6 +141,7 @@ class MAML(MetaAlgorithm):
             )
         )
         check_policy_kwargs(policy_kwargs, strict=policy in ("MlpPolicy", MetaPolicy))
+        check_setup(seed, device, vec_env_cls)
         super().__init__(
             policy=policy,
             env=env,
