@@ -445,7 +445,7 @@ def _main(argv: list[str]) -> int:
     except KeyboardInterrupt:
         if args.command == "train" and args.run_dir is not None:
             print(
-                "sb3-meta train: interrupted; continue from the last checkpoint with:\n"
+                "sb3-meta train: interrupted; continue (from its last checkpoint, if one was written) with:\n"
                 f"  {_resume_command(argv, args.run_dir)}",
                 file=sys.stderr,
             )

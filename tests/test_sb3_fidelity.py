@@ -25,9 +25,11 @@ class LocalsRecorder(BaseCallback):
         super().__init__()
         self.steps = []
 
+    keys = ("new_obs", "rewards", "dones", "infos", "tasks", "env_tasks", "phase", "inner_step", "meta_iteration")
+
     def _on_step(self):
-        keys = ("new_obs", "rewards", "dones", "infos", "tasks", "env_tasks", "phase", "inner_step", "meta_iteration")
-        self.steps.append({key: self.locals[key] for key in keys})
+        self.steps.append({key: self.locals[key] for key in self.keys})
+        self.all_keys = set(self.locals)
         return True
 
 
@@ -41,6 +43,9 @@ def test_callback_locals_hold_the_vec_env_step_and_the_meta_iteration():
     assert len(first["infos"]) == n_envs and first["tasks"].shape == (2, 2) and first["env_tasks"].shape == (n_envs, 2)
     assert [s["phase"] for s in recorder.steps[:6]] == ["pre_adaptation"] * 5 + ["post_adaptation"]
     assert {s["meta_iteration"] for s in recorder.steps} == {0, 1, 2}  # the third is the one the stopper cancels
+    documented = {"total_timesteps", "n_transitions", "actions", *LocalsRecorder.keys, "pre_episodes", "post_episodes"}
+    documented |= {"post_advantages", "inner_steps", "adapted_params"}
+    assert recorder.all_keys == documented  # what README and docs/callbacks.md list, no learn() internals
     # Every episode ends exactly once, with Monitor's episode info whose return is the sum of its rewards.
     returns, ended = np.zeros(n_envs), 0
     for step in recorder.steps[:5]:

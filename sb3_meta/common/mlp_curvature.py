@@ -19,8 +19,11 @@ Shapes: ``n`` tasks, ``N`` samples per task; weights ``[n, out, in]``, biases ``
 
 from __future__ import annotations
 
+import functools
+import operator
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
+from typing import Any
 
 import torch as th
 from torch import nn
@@ -179,7 +182,8 @@ class MLPCache:
         """
         grads: Params = {}
         g = output_grad
-        kept_g, kept_q_d2 = [], []
+        kept_g: list[th.Tensor] = []
+        kept_q_d2: list[th.Tensor] = []
         for k in reversed(range(len(self.plan.prefixes))):
             self._parameter_grads(grads, k, g)
             if keep:
@@ -369,7 +373,7 @@ def mlp_inner_loss_hessian_product(
     sum_of_blocks = _summed([_inner_loss_hessian_block(cache, log_std_name, inv_var, a, w, folded) for cache, a, w in blocks])
     if not folded:
         return sum_of_blocks
-    moments = sum(cache.first_layer_moments() for cache in caches)
+    moments = functools.reduce(operator.add, [cache.first_layer_moments() for cache in caches])
 
     def product(tangent: Params) -> Params:
         out = sum_of_blocks(tangent)
@@ -379,7 +383,7 @@ def mlp_inner_loss_hessian_product(
     return product
 
 
-def _cached_blocks(caches: list[MLPCache], *tensors: th.Tensor) -> list[tuple[MLPCache, ...]]:
+def _cached_blocks(caches: list[MLPCache], *tensors: th.Tensor) -> list[tuple[Any, ...]]:
     """:return: each cache with its block of the per-sample ``tensors``"""
     blocks = list(_blocks(*tensors))
     if len(blocks) != len(caches) or any(c.output.shape[1] != b[0].shape[1] for c, b in zip(caches, blocks)):

@@ -406,7 +406,7 @@ class MetaAlgorithm(BaseAlgorithm):
         total_timesteps, callback = self._setup_learn(
             total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar
         )
-        callback.on_training_start(locals(), globals())
+        callback.on_training_start({"total_timesteps": total_timesteps}, globals())  # documented keys only
         try:
             while self.num_timesteps < total_timesteps:
                 if not self._meta_iteration(callback):
