@@ -9,6 +9,7 @@ import sb3_meta
 from sb3_meta import MAML, MetaADR, Uniform, UniformTaskWrapper, evaluate_adaptation, task_grid
 from sb3_meta.common.results import AdaptationResults
 from sb3_meta.envs import TaskEnv
+from sb3_meta.evaluation import MetaEvalCallback
 from sb3_meta.experiments.config import ConfigError, RunConfig
 from tests.conftest import small_env
 
@@ -87,7 +88,7 @@ def test_wrapper_and_sampler_together():
 def test_sampler_box_errors():
     with pytest.raises(ValueError, match="both"):
         Uniform(low=0.0)
-    with pytest.raises(ValueError, match="task_low"):
+    with pytest.raises(ValueError, match="low=1.0 must be strictly below high=0.0"):  # the sampler's names, not the env's
         UniformTaskWrapper(small_env(), low=1.0, high=0.0)
     with pytest.raises(ValueError, match="shape"):
         UniformTaskWrapper(small_env(), low=[0, 0, 0], high=[1, 1, 1])
@@ -216,3 +217,18 @@ def test_results_files_of_another_shape_are_named(tmp_path):
 def test_a_run_config_with_a_seed_numpy_cannot_take_fails_naming_it():
     with pytest.raises(ConfigError, match="seed: must lie in"):
         RunConfig.from_dict({"env": "sb3_meta/Navigation2D-v0", "seed": -1}, source="run.yaml")
+
+
+def test_sampler_bounds_and_eval_callback_arguments_are_named():
+    with pytest.raises(ValueError, match="Uniform: low=1 must be strictly below high=-1"):
+        Uniform(1, -1)
+    with pytest.raises(ValueError, match="Cannot make env 'Nope-v0'"):
+        MetaEvalCallback("Nope-v0", [[0.0, 0.0]])
+    with pytest.raises(ValueError, match="n_episodes >= 1"):
+        MetaEvalCallback(small_env(), [[0.0, 0.0]], n_episodes=0)
+
+
+def test_load_names_an_unknown_device(tmp_path):
+    MAML("MlpPolicy", small_env()).save(tmp_path / "m.zip")
+    with pytest.raises(ValueError, match="device must be"):
+        MAML.load(tmp_path / "m.zip", env=small_env(), device="foo")

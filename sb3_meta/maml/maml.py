@@ -179,6 +179,7 @@ class MAML(MetaAlgorithm):
     def _check_overrides(cls, overrides: dict[str, Any]) -> None:
         super()._check_overrides(overrides)
         check_hyperparameters(overrides)
+        check_setup(overrides.get("seed"), overrides.get("device", "auto"), overrides.get("vec_env_cls"))
         if "sampler" in overrides and not isinstance(overrides["sampler"], TaskSampler):
             raise ValueError(f"sampler must be a sb3_meta TaskSampler such as MetaADR(), got {overrides['sampler']!r}.")
         if "policy_kwargs" in overrides:

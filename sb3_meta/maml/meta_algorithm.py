@@ -316,7 +316,7 @@ class MetaAlgorithm(BaseAlgorithm):
         if env is not None:
             env = cls._check_task_env(env)
         kwargs = rename_keys(kwargs, cls._renamed_attributes, f"{cls.__name__}.load()")
-        cls._check_overrides(kwargs)
+        cls._check_overrides({**kwargs, "device": device})
         try:
             model = super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
         except ValueError as error:

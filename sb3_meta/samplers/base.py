@@ -25,6 +25,14 @@ if TYPE_CHECKING:
     from sb3_meta.common.episodes import EpisodeBatch
 
 
+def _below_or_unknown(low: Any, high: Any) -> bool | None:
+    """:return: whether ``low < high`` everywhere; ``None`` where the bounds do not compare (``bind`` says why)"""
+    try:
+        return bool(np.all(np.asarray(low, dtype=np.float64) < np.asarray(high, dtype=np.float64)))
+    except (ValueError, TypeError):
+        return None
+
+
 class TaskSampler(ABC):
     """
     Base class of task samplers.
@@ -37,6 +45,8 @@ class TaskSampler(ABC):
     def __init__(self, low: float | np.ndarray | None = None, high: float | np.ndarray | None = None) -> None:
         if (low is None) != (high is None):
             raise ValueError("Pass both `low` and `high` to a task sampler, or neither (to use the env's task_space).")
+        if low is not None and _below_or_unknown(low, high) is False:
+            raise ValueError(f"{type(self).__name__}: low={low!r} must be strictly below high={high!r} in every dimension.")
         self.low = low
         self.high = high
         self.task_space: spaces.Box | None = None
