@@ -1,5 +1,7 @@
 """Bad input gives a clear ValueError and changes nothing."""
 
+import zipfile
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -7,6 +9,7 @@ from gymnasium import spaces
 
 import sb3_meta
 from sb3_meta import MAML, MetaADR, Uniform, UniformTaskWrapper, evaluate_adaptation, task_grid
+from sb3_meta.common.callbacks import StopTrainingOnMaxIterations
 from sb3_meta.common.results import AdaptationResults
 from sb3_meta.envs import TaskEnv
 from sb3_meta.evaluation import MetaEvalCallback
@@ -232,3 +235,21 @@ def test_load_names_an_unknown_device(tmp_path):
     MAML("MlpPolicy", small_env()).save(tmp_path / "m.zip")
     with pytest.raises(ValueError, match="device must be"):
         MAML.load(tmp_path / "m.zip", env=small_env(), device="foo")
+
+
+def test_load_names_a_path_of_another_type_and_a_corrupted_data_member(tmp_path):
+    MAML("MlpPolicy", small_env()).save(tmp_path / "m.zip")
+    with zipfile.ZipFile(tmp_path / "m.zip") as saved, zipfile.ZipFile(tmp_path / "bad.zip", "w") as bad:
+        for name in saved.namelist():
+            bad.writestr(name, b"not json" if name == "data" else saved.read(name))
+    with pytest.raises(ValueError, match="the file is corrupted"):
+        MAML.load(tmp_path / "bad.zip", env=small_env())
+    with pytest.raises(ValueError, match="needs a file path or an open binary file"):
+        MAML.load(123)
+
+
+def test_counts_and_discounts_of_callbacks_and_particles_are_checked():
+    with pytest.raises(ValueError, match="max_iterations must be an integer"):
+        StopTrainingOnMaxIterations(1.5)
+    with pytest.raises(ValueError, match="svpg_gamma"):
+        MetaADR(svpg_gamma="x")

@@ -108,8 +108,8 @@ class StopTrainingOnMaxIterations(BaseCallback):
 
     def __init__(self, max_iterations: int, verbose: int = 0) -> None:
         super().__init__(verbose)
-        if max_iterations < 1:
-            raise ValueError(f"max_iterations must be at least 1, got {max_iterations}.")
+        if not is_integer(max_iterations) or max_iterations < 1:
+            raise ValueError(f"max_iterations must be an integer >= 1, got {max_iterations!r}.")
         self.max_iterations = max_iterations
         self.n_iterations = 0
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import inspect
 import io
+import json
 import pathlib
 import sys
 import time
@@ -307,6 +308,8 @@ class MetaAlgorithm(BaseAlgorithm):
 
         :raises ValueError: if the file is missing, corrupted, or not a MAML model
         """
+        if not isinstance(path, (str, pathlib.Path, io.IOBase)):
+            raise ValueError(f"{cls.__name__}.load() needs a file path or an open binary file, got {path!r}.")
         if (
             isinstance(path, (str, pathlib.Path))
             and not pathlib.Path(path).exists()
@@ -319,6 +322,8 @@ class MetaAlgorithm(BaseAlgorithm):
         cls._check_overrides({**kwargs, "device": device})
         try:
             model = super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
+        except json.JSONDecodeError as error:  # a zip archive whose data member is not SB3's JSON
+            raise ValueError(f"Could not load a MAML model from {str(path)!r}: the file is corrupted ({error}).") from None
         except ValueError as error:
             if str(error).startswith("Error: "):  # SB3's words for a file that is not a zip archive
                 raise ValueError(f"{str(path)!r} is not a saved model (not a zip file written by MAML.save).") from None

@@ -21,7 +21,7 @@ import torch as th
 from torch import nn
 from torch.nn.utils import parameters_to_vector, vector_to_parameters
 
-from sb3_meta.utils.checks import is_integer
+from sb3_meta.utils.checks import is_integer, is_number
 
 
 def pairwise_squared_distances(points: th.Tensor) -> th.Tensor:
@@ -456,5 +456,5 @@ def check_svpg_arguments(
     for name, value in positive:
         if not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0):
             raise ValueError(f"{name} must be a finite number > 0, got {value!r}.")
-    if not 0.0 <= gamma <= 1.0:
-        raise ValueError(f"gamma must lie in [0, 1], got {gamma!r}.")
+    if not (is_number(gamma) and 0.0 <= gamma <= 1.0):
+        raise ValueError(f"svpg_gamma / gamma must be a number in [0, 1], got {gamma!r}.")
