@@ -298,7 +298,10 @@ def evaluate(args: argparse.Namespace) -> pathlib.Path:
     stem = args.output or model_path.parent / "evaluation"
     written = [pathlib.Path(f"{stem}.csv"), pathlib.Path(f"{stem}.json")]
     for path in written:
-        results.save(path)
+        try:
+            results.save(path)
+        except OSError as error:
+            raise ValueError(f"Cannot write {path} ({error.strerror}): give an --output you can write to.") from None
     if results.tasks.shape[1] == 2:
         written.append(pathlib.Path(f"{stem}_heatmap.png"))
         plot_task_heatmap(results, titles=[model_path.parent.name], path=written[-1])

@@ -10,7 +10,7 @@ from gymnasium import spaces
 import sb3_meta
 from sb3_meta import MAML, MetaADR, Uniform, UniformTaskWrapper, evaluate_adaptation, task_grid
 from sb3_meta.common.callbacks import StopTrainingOnMaxIterations
-from sb3_meta.common.results import AdaptationResults
+from sb3_meta.common.results import AdaptationResults, merge_results
 from sb3_meta.envs import TaskEnv
 from sb3_meta.evaluation import MetaEvalCallback
 from sb3_meta.experiments.config import ConfigError, RunConfig
@@ -253,3 +253,8 @@ def test_counts_and_discounts_of_callbacks_and_particles_are_checked():
         StopTrainingOnMaxIterations(1.5)
     with pytest.raises(ValueError, match="svpg_gamma"):
         MetaADR(svpg_gamma="x")
+
+
+def test_merge_results_names_what_it_was_given():
+    with pytest.raises(ValueError, match="non-empty list of AdaptationResults"):
+        merge_results([1, 2])

@@ -4,6 +4,7 @@ training prints compact lines and a summary."""
 import pytest
 from stable_baselines3.common import logger as sb3_logger
 
+import sb3_meta
 from sb3_meta.cli import main
 
 TINY = ["--env-kwargs", '{"max_episode_steps": 5}', "--meta-batch-size", "2", "--fast-batch-size", "2", "--no-progress-bar"]
@@ -72,3 +73,11 @@ def test_train_prints_compact_lines_and_a_summary(tmp_path, capsys):
     # The same command again finds the finished run and does nothing.
     assert main(args) == 0
     assert "already holds this finished run" in capsys.readouterr().out
+
+
+def test_evaluate_to_a_folder_it_cannot_write_is_one_line(tmp_path, capsys):
+    sb3_meta.MAML("MlpPolicy", "sb3_meta/Navigation2D-v0").save(tmp_path / "model.zip")
+    argv = ["evaluate", str(tmp_path / "model.zip"), "--grid", "0:0:1", "--episodes", "1", "--output", "/proc/none/x"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Cannot write /proc/none/x.csv" in err and "Traceback" not in err

@@ -183,8 +183,8 @@ def merge_results(results: Sequence[AdaptationResults], converged_threshold: flo
         returns: :data:`sb3_meta.experiments.report.CONVERGED_DEFINITION` (what sweep reports count).
     :return: the merged results (``info["n_seeds"]`` seeds)
     """
-    if len(results) == 0:
-        raise ValueError("merge_results needs at least one AdaptationResults.")
+    if len(results) == 0 or not all(isinstance(r, AdaptationResults) for r in results):
+        raise ValueError(f"merge_results needs a non-empty list of AdaptationResults, got {results!r:.200}.")
     tasks = results[0].tasks
     for other in results[1:]:
         if other.tasks.shape != tasks.shape or not np.allclose(other.tasks, tasks):
