@@ -256,5 +256,5 @@ def test_counts_and_discounts_of_callbacks_and_particles_are_checked():
 
 
 def test_merge_results_names_what_it_was_given():
-    with pytest.raises(ValueError, match="non-empty list of AdaptationResults"):
+    with pytest.raises(ValueError, match="at least one AdaptationResults \\(and nothing else\\)"):
         merge_results([1, 2])

@@ -184,7 +184,7 @@ def merge_results(results: Sequence[AdaptationResults], converged_threshold: flo
     :return: the merged results (``info["n_seeds"]`` seeds)
     """
     if len(results) == 0 or not all(isinstance(r, AdaptationResults) for r in results):
-        raise ValueError(f"merge_results needs a non-empty list of AdaptationResults, got {results!r:.200}.")
+        raise ValueError(f"merge_results needs at least one AdaptationResults (and nothing else), got {results!r:.200}.")
     tasks = results[0].tasks
     for other in results[1:]:
         if other.tasks.shape != tasks.shape or not np.allclose(other.tasks, tasks):
