@@ -12,11 +12,13 @@ evaluation needs it. The helpers here validate tasks and find the task env under
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, TypeVar, overload
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+
+EnvT = TypeVar("EnvT")
 
 
 def make_task_space(low: float | np.ndarray, high: float | np.ndarray, shape: tuple[int, ...]) -> spaces.Box:
@@ -87,6 +89,24 @@ def check_tasks(tasks: Any, task_space: spaces.Box) -> np.ndarray:
     if not np.all(np.isfinite(array)):
         raise ValueError("Tasks contain NaN or inf; tasks must be finite.")
     return array
+
+
+@overload
+def make_env(env: str) -> gym.Env: ...
+
+
+@overload
+def make_env(env: EnvT) -> EnvT: ...
+
+
+def make_env(env: Any) -> Any:
+    """:return: ``env`` as given, or made from its registered id; :raises ValueError: for an id gymnasium cannot make"""
+    if not isinstance(env, str):
+        return env
+    try:
+        return gym.make(env)
+    except gym.error.Error as error:
+        raise ValueError(f"Cannot make env {env!r}: {error}. Did you `import sb3_meta` first?") from None
 
 
 def is_task_env(env: gym.Env) -> bool:

@@ -12,7 +12,7 @@ from tqdm.auto import tqdm
 from sb3_meta.common.episodes import EpisodeBatch, collect_episodes
 from sb3_meta.common.random import TorchRNG
 from sb3_meta.common.results import AdaptationResults
-from sb3_meta.envs.task_space import check_tasks, get_task_env
+from sb3_meta.envs.task_space import check_tasks, get_task_env, make_env
 from sb3_meta.envs.vec_task_env import TaskVecEnv
 from sb3_meta.maml.maml import MAML
 from sb3_meta.utils.checks import is_integer
@@ -83,11 +83,7 @@ def evaluate_adaptation(
 
 def _check_env_of(model: MAML, env: gym.Env | str) -> gym.Env:
     """:return: ``env`` (made from its id), checked to have the model's observation, action and task spaces"""
-    if isinstance(env, str):
-        try:
-            env = gym.make(env)
-        except gym.error.Error as error:
-            raise ValueError(f"Cannot make env {env!r}: {error}. Did you `import sb3_meta` first?") from None
+    env = make_env(env)
     task_shape = get_task_env(env).task_space.shape
     check_for_correct_spaces(env, model.observation_space, model.action_space)
     model_shape = model.sampler.task_space.shape if model.sampler.task_space is not None else task_shape

@@ -5,12 +5,11 @@ from __future__ import annotations
 import pathlib
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_meta.common.results import AdaptationResults
-from sb3_meta.envs.task_space import check_tasks, get_task_env
+from sb3_meta.envs.task_space import check_tasks, get_task_env, make_env
 from sb3_meta.evaluation.adaptation import evaluate_adaptation
 from sb3_meta.utils.checks import is_integer
 from sb3_meta.utils.deprecation import RenamedAttribute, renamed_kwargs
@@ -59,10 +58,7 @@ class MetaEvalCallback(BaseCallback):
         for name, (value, least) in counts.items():
             if not is_integer(value) or value < least:
                 raise ValueError(f"MetaEvalCallback needs an integer {name} >= {least}, got {value!r}.")
-        try:
-            self.eval_env = gym.make(eval_env) if isinstance(eval_env, str) else eval_env
-        except gym.error.Error as error:
-            raise ValueError(f"Cannot make env {eval_env!r}: {error}. Did you `import sb3_meta` first?") from None
+        self.eval_env = make_env(eval_env)
         self.eval_tasks = check_tasks(eval_tasks, get_task_env(self.eval_env).task_space)
         self.eval_freq = eval_freq
         self.n_episodes = n_episodes

@@ -28,7 +28,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 from sb3_meta.common.callbacks import MetaProgressBarCallback
 from sb3_meta.common.random import TorchRNG
 from sb3_meta.common.type_aliases import Params
-from sb3_meta.envs.task_space import get_task_env
+from sb3_meta.envs.task_space import get_task_env, make_env
 from sb3_meta.envs.vec_env_choice import make_task_vec_env
 from sb3_meta.envs.vec_task_env import TaskVecEnv
 from sb3_meta.maml.policies import MetaPolicy
@@ -150,11 +150,7 @@ class MetaAlgorithm(BaseAlgorithm):
     @staticmethod
     def _check_task_env(env: GymEnv | str) -> gym.Env:
         """:return: ``env`` as one validated gymnasium task env (made from its id, taken out of a 1-env DummyVecEnv)."""
-        if isinstance(env, str):
-            try:
-                env = gym.make(env)
-            except gym.error.Error as error:
-                raise ValueError(f"Cannot make env {env!r}: {error}. Did you `import sb3_meta` first?") from None
+        env = make_env(env)
         if isinstance(env, VecEnv):
             if not isinstance(env, DummyVecEnv) or env.num_envs != 1:
                 raise ValueError("sb3-meta vectorises task envs itself: pass one gymnasium env, not a VecEnv.")
