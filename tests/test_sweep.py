@@ -432,3 +432,19 @@ def test_two_sweeps_on_one_folder_train_every_run_once_and_report_no_failure(tmp
     assert sum(trained for trained, _, _ in counts) == 8  # every run trained once, by one of the two
     assert all(sum(count) == 8 for count in counts)
     assert len(list(output.glob(f"*/*/seed*/{FINISHED_FILE}"))) == 8
+
+
+def test_paper_mujoco_distributions_name_their_own_env_iterations_seeds_and_curves():
+    sweep = load_sweep_config("paper-mujoco")
+    by_distribution: dict[str, list] = {}
+    for run in sweep.runs:
+        by_distribution.setdefault(run.distribution, []).append(run)
+    assert [len(runs) for runs in by_distribution.values()] == [10, 10, 4, 4, 4, 4]
+    ant_velocity, navigation, humanoid = (
+        by_distribution[label][0].config for label in ("antvel-v0-5", "antnav-pm3", "humanoid-deg0-180")
+    )
+    assert (ant_velocity.iterations, navigation.iterations, humanoid.iterations) == (200, 100, 100)
+    assert ant_velocity.learning_curves is not None and ant_velocity.learning_curves.every == 10
+    assert navigation.learning_curves is None and navigation.env == "sb3_meta/AntNavigation-v0"
+    assert humanoid.env_kwargs["task_high"] == 3.141593 and len(humanoid.evaluation.tasks) == 12
+    assert describe_sweeps(["paper-mujoco"])[0]["iterations"] == 20 * 200 + 16 * 100

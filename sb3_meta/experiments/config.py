@@ -101,17 +101,18 @@ class EvaluationConfig:
         return task_grid(self.low, self.high, self.step, dim=task_dim)  # type: ignore[arg-type]
 
     @classmethod
-    def from_dict(cls, data: Any, source: str, task_dim: int) -> EvaluationConfig:
-        key = "evaluation"
+    def from_dict(cls, data: Any, source: str, task_dim: int, key: str = "evaluation") -> EvaluationConfig:
         _expect(source, key, data, dict, "a mapping with grid (low, high, step) or tasks, n_episodes, n_steps, seed")
-        data = rename_old_keys({key: data}, source)[key]
+        data = rename_old_keys({"evaluation": data}, source)["evaluation"]
         known = set(cls.__dataclass_fields__)
         unknown = sorted(set(data) - known)
         if unknown:
             raise ConfigError(source, f"{key}.{unknown[0]}", f"unknown key (known: {', '.join(sorted(known))})")
         config = cls(**data)
-        for name in ("n_episodes", "seed"):
+        for name in ("n_episodes", "seed", *(("every",) if "every" in known else ())):
             _expect(source, f"{key}.{name}", getattr(config, name), int, "an integer")
+        if getattr(config, "every", 1) < 1:
+            raise ConfigError(source, f"{key}.every", f"must be at least 1, got {config.every}")  # type: ignore[attr-defined]
         _expect(source, f"{key}.n_steps", config.n_steps, int, "an integer")
         if config.n_episodes < 1 or config.n_steps < 0:
             raise ConfigError(
@@ -138,6 +139,19 @@ class EvaluationConfig:
 
 # The dataclass's own __init__, taking the old keyword too (a decorator above @dataclass would see no __init__).
 EvaluationConfig.__init__ = renamed_kwargs(num_steps="n_steps")(EvaluationConfig.__init__)  # type: ignore[method-assign]
+
+
+@dataclass
+class LearningCurvesConfig(EvaluationConfig):
+    """
+    Evaluation during training, for per-task learning curves: the protocol of :class:`EvaluationConfig`, run on
+    the policy after every ``every`` meta-iterations (iteration 0, the untrained policy, included), written to the
+    run folder's ``learning_curves.csv``.
+
+    :param every: meta-iterations between evaluations
+    """
+
+    every: int = 10
 
 
 def rename_old_keys(data: Any, source: str, prefix: str = "", warn: bool = True) -> Any:
@@ -182,6 +196,8 @@ class RunConfig:
     :param evaluation: evaluation of the final policy (``None``: none)
     :param checkpoint_freq: meta-iterations between checkpoints (exact resume points)
     :param name: label of the run (defaults to the env name)
+    :param learning_curves: evaluation during training, every ``learning_curves.every`` meta-iterations
+        (``None``: none)
     """
 
     env: str = "sb3_meta/Navigation2D-v0"
@@ -194,6 +210,7 @@ class RunConfig:
     evaluation: EvaluationConfig | None = None
     checkpoint_freq: int = 10
     name: str | None = None
+    learning_curves: LearningCurvesConfig | None = None
 
     def make_env(self) -> gym.Env:
         """:return: a new instance of the run's task env."""
@@ -231,6 +248,7 @@ class RunConfig:
             "evaluation": None if self.evaluation is None else dict(self.evaluation.__dict__),
             "checkpoint_freq": self.checkpoint_freq,
             "name": self.name,
+            "learning_curves": None if self.learning_curves is None else dict(self.learning_curves.__dict__),
         }
         return json.loads(json.dumps(data))
 
@@ -273,6 +291,9 @@ class RunConfig:
         env.close()
         if values["evaluation"] is not None and not isinstance(values["evaluation"], EvaluationConfig):
             values["evaluation"] = EvaluationConfig.from_dict(values["evaluation"], source, task_dim)
+        curves = values["learning_curves"]
+        if curves is not None and not isinstance(curves, LearningCurvesConfig):
+            values["learning_curves"] = LearningCurvesConfig.from_dict(curves, source, task_dim, key="learning_curves")
         return cls(**values)
 
 

@@ -80,17 +80,16 @@ def describe_sweeps(names: Sequence[str] | None = None, cores: int | None = None
         data = read_config_file(path)
         base = data.get("base", {})
         cpus = int((data.get("resources") or {}).get("cpus_per_run", 1))
-        per_env: dict[str, int] = {}  # the grid's runs by env (a distribution may name its own env and seeds)
+        per_env: dict[str, int] = {}  # the grid's iterations by env (a distribution may name its own env, seeds, iterations)
+        runs = 0
         for distribution in data.get("distributions", []):
             env = str(distribution.get("env", base.get("env", RunConfig.env)))
             n_runs = len(data.get("samplers", [])) * len(distribution.get("seeds", data.get("seeds", [])))
-            per_env[env] = per_env.get(env, 0) + n_runs
-        runs = sum(per_env.values())
-        iterations = runs * int(base.get("iterations", RunConfig.iterations))
-        estimates = [
-            estimate_hours(env, n * int(base.get("iterations", RunConfig.iterations)), cpus, cores)
-            for env, n in per_env.items()
-        ]
+            runs += n_runs
+            n_iterations = int(distribution.get("iterations", base.get("iterations", RunConfig.iterations)))
+            per_env[env] = per_env.get(env, 0) + n_runs * n_iterations
+        iterations = sum(per_env.values())
+        estimates = [estimate_hours(env, n, cpus, cores) for env, n in per_env.items()]
         known = [hours for hours, _ in estimates if hours is not None]
         hours = sum(known) if len(known) == len(estimates) else None
         rows.append(

@@ -2,7 +2,8 @@
 
 Folder layout: ``config.json`` (the resolved config), ``progress.csv`` (logger, one row per meta-iteration),
 ``checkpoints/`` (exact resume points), ``model.zip``, ``curriculum.csv``/``.png`` (samplers that record proposals),
-``evaluation.csv``/``.json`` and a heatmap or curve figure (when the config has an evaluation), and last
+``learning_curves.csv`` (when the config has ``learning_curves``), ``evaluation.csv``/``.json`` and a heatmap or
+curve figure (when the config has an evaluation), and last
 ``summary.json``: its presence means the run is finished.
 """
 
@@ -14,6 +15,7 @@ import pathlib
 import time
 from typing import Any
 
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import CSVOutputFormat, KVWriter, Logger, filter_excluded_keys, make_output_format
 
 from sb3_meta.common.callbacks import IterationPrinter, MetaCheckpointCallback, StopTrainingOnMaxIterations, list_checkpoints
@@ -21,6 +23,7 @@ from sb3_meta.common.plotting import plot_curriculum, plot_task_curve, plot_task
 from sb3_meta.common.threads import AdaptiveThreads
 from sb3_meta.envs.task_space import get_task_env
 from sb3_meta.evaluation.adaptation import evaluate_adaptation
+from sb3_meta.evaluation.learning_curves import TaskLearningCurves
 from sb3_meta.experiments.config import RunConfig, rename_old_keys
 from sb3_meta.experiments.run_folder import FINISHED_FILE, is_finished
 from sb3_meta.maml.maml import MAML
@@ -87,6 +90,7 @@ def _check_same_run(run_dir: pathlib.Path, config: RunConfig) -> None:
         # A folder written before keys were renamed holds their old names: the same run, resumed without a warning
         # (the package wrote that file, not the user), rewritten with the new names when the run goes on.
         saved = rename_old_keys(saved, str(saved_path), warn=False)
+        saved.setdefault("learning_curves", None)  # a folder written before the key existed
         if saved != config.to_dict():
             raise ValueError(
                 f"{run_dir} holds another run (its config.json differs from this config); choose another run folder "
@@ -158,11 +162,27 @@ def train_run(
         formats.append(make_output_format("tensorboard", str(run_dir / "tensorboard")))
     model.set_logger(Logger(str(run_dir), formats))  # type: ignore[arg-type]
     remaining = config.iterations - model.n_iterations
+    files = ["config.json", "progress.csv", "checkpoints/", *(["tensorboard/"] if tensorboard else [])]
     if remaining > 0:
-        callbacks = [
+        callbacks: list[BaseCallback] = [
             StopTrainingOnMaxIterations(remaining),
             MetaCheckpointCallback(config.checkpoint_freq, run_dir / "checkpoints", CHECKPOINT_PREFIX, keep_last=2),
         ]
+        if config.learning_curves is not None:
+            curves = config.learning_curves
+            curve_env = config.make_env()
+            callbacks.append(
+                TaskLearningCurves(
+                    curve_env,
+                    curves.task_array(int(get_task_env(curve_env).task_space.shape[0])),
+                    run_dir / "learning_curves.csv",
+                    every=curves.every,
+                    n_episodes=curves.n_episodes,
+                    n_steps=curves.n_steps,
+                    seed=curves.seed,
+                    resume_from=resumed_from,
+                )
+            )
         if verbose == 1:
             callbacks.append(IterationPrinter(print_freq, max_iterations=config.iterations))
         if adaptive_threads:
@@ -170,7 +190,8 @@ def train_run(
         budget = remaining * model.max_timesteps_per_iteration
         model.learn(budget, callback=callbacks, reset_num_timesteps=resumed_from == 0, progress_bar=progress_bar)
     model.logger.close()
-    files = ["config.json", "progress.csv", "checkpoints/", *(["tensorboard/"] if tensorboard else [])]
+    if config.learning_curves is not None:
+        files.append("learning_curves.csv")
     model.save(run_dir / "model.zip")
     files.append("model.zip")
     if model.sampler_history:

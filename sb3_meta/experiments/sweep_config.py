@@ -17,7 +17,8 @@ An experiment config (YAML or JSON) is a base run config plus the axes of the gr
     resources: {cpus_per_run: 1}
     report: {...}               # see sb3_meta.experiments.report
 
-A distribution may also name its own ``env``, ``evaluation`` and ``seeds`` (a grid over several task families);
+A distribution may also name its own ``env``, ``evaluation``, ``learning_curves``, ``iterations`` and ``seeds`` (a
+grid over several task families);
 a sampler entry's ``maml_kwargs`` are merged into the base's (a method variant, e.g. ``n_inner_steps: 0`` for
 joint training), and the sampler name ``preset`` takes the env family's preset sampler (uniform where it has none).
 
@@ -81,7 +82,7 @@ class SweepConfig:
     :param source: the file it was read from
     :param description: what the experiment reproduces
     :param distributions: ``(label, env_kwargs, overrides)`` per training distribution (``overrides``: its own
-        ``env``, ``evaluation`` or ``seeds``, if it names them)
+        ``env``, ``evaluation``, ``learning_curves``, ``iterations`` or ``seeds``, if it names them)
     :param samplers: ``(label, sampler name, sampler_kwargs, maml_kwargs)`` per sampler
     :param seeds: the seeds (of the distributions that do not name their own)
     :param runs: every run of the grid, distributions varying slowest, then samplers, then seeds
@@ -157,7 +158,9 @@ def _check_box(source: str, key: str, env_kwargs: dict[str, Any]) -> None:
         )
 
 
-_DISTRIBUTION_KEYS = {"label", "env_kwargs", "env", "evaluation", "seeds"}
+_DISTRIBUTION_KEYS = {"label", "env_kwargs", "env", "evaluation", "learning_curves", "iterations", "seeds"}
+_DISTRIBUTION_OVERRIDES = ("env", "evaluation", "learning_curves", "iterations")
+_OPTIONAL = ", ".join([*_DISTRIBUTION_OVERRIDES, "seeds"])
 
 
 def _read_distributions(source: str, entries: Any) -> list[tuple[str, dict[str, Any], dict[str, Any]]]:
@@ -168,7 +171,9 @@ def _read_distributions(source: str, entries: Any) -> list[tuple[str, dict[str, 
         key = f"distributions[{index}]"
         if not isinstance(entry, dict) or set(entry) - _DISTRIBUTION_KEYS or "label" not in entry:
             raise ConfigError(
-                source, key, f"expected {{label: ..., env_kwargs: {{...}}}} (optional: env, evaluation, seeds), got {entry!r}"
+                source,
+                key,
+                f"expected {{label: ..., env_kwargs: {{...}}}} (optional: {_OPTIONAL}), got {entry!r}",
             )
         label = _check_label(source, f"{key}.label", entry["label"])
         env_kwargs = entry.get("env_kwargs") or {}
@@ -177,7 +182,7 @@ def _read_distributions(source: str, entries: Any) -> list[tuple[str, dict[str, 
         _check_box(source, key, env_kwargs)
         # Old key names are renamed here, once per file, so that the runs' checks below meet only new ones.
         overrides = rename_old_keys(
-            {name: copy.deepcopy(entry[name]) for name in ("env", "evaluation") if name in entry}, source, f"{key}."
+            {name: copy.deepcopy(entry[name]) for name in _DISTRIBUTION_OVERRIDES if name in entry}, source, f"{key}."
         )
         if "seeds" in entry:
             overrides["seeds"] = _read_seeds(source, entry["seeds"], f"{key}.seeds")

@@ -1,0 +1,51 @@
+# The paper's MuJoCo experiments on one 2-core machine (issue 31): Ant-Velocity at the paper's scale, then
+# Ant-Navigation and Humanoid-Direction cut to 2 seeds and 100 iterations. MAML and env settings: each family's
+# preset (meta-batch 40, 20 episodes, horizon 100, action scale 10); uniform vs Meta-ADR (the preset's particles).
+#
+# Plan and cost (two runs side by side, one torch thread and one physics thread each, mujoco 4.2; the measured
+# per-iteration times are in sb3_meta/experiments/costs.py and `sb3-meta sweep --list`):
+#   Ant-Velocity      2 ranges x 2 samplers x 5 seeds x 200 iterations = 4000 iterations
+#   Ant-Navigation    1 box    x 2 samplers x 2 seeds x 100 iterations =  400 iterations, 841-goal evaluation
+#   Humanoid-Direction 3 ranges x 2 samplers x 2 seeds x 100 iterations = 1200 iterations
+# Runs go in this order (distributions slowest), so Ant-Velocity finishes first.
+name: paper-mujoco
+description: >-
+  The paper's MuJoCo section on one machine: Ant-Velocity (v in [0, 3] and [0, 5], 5 seeds, 200 iterations, per-speed
+  learning curves), Ant-Navigation ([-3, 3]^2, 2 seeds, 100 iterations, the [-7, 7]^2 grid) and Humanoid-Direction
+  (0-360, 0-180 and 180-360 degrees, 2 seeds, 100 iterations), uniform vs Meta-ADR.
+base:
+  env: sb3_meta/AntVelocity-v0
+  iterations: 200
+  checkpoint_freq: 5
+  evaluation: {low: 0.0, high: 5.0, step: 0.25, n_episodes: 20, n_steps: 1, seed: 0}
+  learning_curves: {every: 10, low: 0.0, high: 5.0, step: 1.0, n_episodes: 20, n_steps: 1, seed: 0}
+distributions:
+  - {label: antvel-v0-3, env_kwargs: {task_low: 0.0, task_high: 3.0}}
+  - {label: antvel-v0-5, env_kwargs: {task_low: 0.0, task_high: 5.0}}
+  - label: antnav-pm3
+    env: sb3_meta/AntNavigation-v0
+    env_kwargs: {task_low: -3.0, task_high: 3.0}
+    iterations: 100
+    seeds: [0, 1]
+    evaluation: {low: -7.0, high: 7.0, step: 0.5, n_episodes: 20, n_steps: 1, seed: 0}
+    learning_curves: null
+  - &humanoid
+    label: humanoid-deg0-360
+    env: sb3_meta/HumanoidDirection-v0
+    env_kwargs: {task_low: 0.0, task_high: 6.283185}
+    iterations: 100
+    seeds: [0, 1]
+    learning_curves: null
+    evaluation:
+      n_episodes: 20
+      n_steps: 1
+      seed: 0
+      tasks: [[0.0], [0.523599], [1.047198], [1.570796], [2.094395], [2.617994], [3.141593], [3.665191], [4.18879],
+              [4.712389], [5.235988], [5.759587]]  # every 30 degrees
+  - {<<: *humanoid, label: humanoid-deg0-180, env_kwargs: {task_low: 0.0, task_high: 3.141593}}
+  - {<<: *humanoid, label: humanoid-deg180-360, env_kwargs: {task_low: 3.141593, task_high: 6.283185}}
+samplers:
+  - uniform
+  - meta-adr
+seeds: [0, 1, 2, 3, 4]
+resources: {cpus_per_run: 1}
