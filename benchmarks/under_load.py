@@ -1,10 +1,12 @@
-"""Under-load benchmark: seconds per Navigation2D meta-iteration (README's main job: second order, 20 tasks x 20
-episodes x 100 steps) with 1 torch thread, 2 threads and ``AdaptiveThreads`` (``sb3-meta train``'s default), on a
-quiet machine and with one core kept busy by a CPU burner this script starts and stops itself (a second Python
-process spinning in a loop).
+"""Under-load benchmark: seconds per Navigation2D meta-iteration of the design card's usage,
+``MAML("MlpPolicy", "sb3_meta/Navigation2D-v0", sampler=MetaADR())`` (README's main job: second order, 20 tasks x
+20 episodes x 100 steps), with ``threads=1``, ``threads=2`` and the default (``threads="auto"``, torch at its own
+default of one thread per core, as in a fresh interpreter), on a quiet machine and with one core kept busy by a CPU
+burner this script starts and stops itself (a second Python process spinning in a loop).
 
-Bars (issue 19): with one core busy, the adaptive choice takes at most 1.2x the 1-thread iteration under the same
-load; quiet, it keeps at least 90% of the 2-thread speed.
+Bars: with one core busy, the default takes at most 1.3x the 1-thread iteration under the same load (issue 30;
+issue 19 asked 1.2x of ``sb3-meta train --threads auto``, which runs the same code); quiet, it keeps at least 90%
+of the 2-thread speed.
 
     python benchmarks/under_load.py --iterations 5
 """
@@ -25,19 +27,25 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 import sb3_meta
 from sb3_meta.common.callbacks import StopTrainingOnMaxIterations
+from sb3_meta.utils.system import available_cores
 
-SETTINGS = ("1 thread", "2 threads", "auto")
+SETTINGS = ("threads=1", "threads=2", "default (auto)")
 
 
 class IterationClock(BaseCallback):
-    """Wall time of each meta-iteration, from one rollout start to the next."""
+    """Wall time of each meta-iteration, from one rollout start to the next, and torch's threads in each."""
 
     def __init__(self) -> None:
         super().__init__()
         self.starts: list[float] = []
+        self.threads: list[int] = []
 
     def _on_rollout_start(self) -> None:
         self.starts.append(time.perf_counter())
+
+    def _on_rollout_end(self) -> None:
+        # After every callback's rollout start (the algorithm's own AdaptiveThreads runs last) and the collection.
+        self.threads.append(th.get_num_threads())
 
     def _on_training_end(self) -> None:
         self.starts.append(time.perf_counter())
@@ -51,20 +59,13 @@ class IterationClock(BaseCallback):
 
 def measure(setting: str, iterations: int, warmup: int, seed: int) -> tuple[list[float], list[int]]:
     """:return: seconds of each measured iteration and the torch threads each ran with"""
-    callbacks: list[BaseCallback] = [StopTrainingOnMaxIterations(warmup + iterations)]
-    adaptive = None
-    if setting == "auto":
-        adaptive = sb3_meta.AdaptiveThreads()
-        callbacks.append(adaptive)
-        th.set_num_threads(2)
-    else:
-        th.set_num_threads(int(setting.split()[0]))
+    th.set_num_threads(available_cores())  # torch's own default in a fresh interpreter
+    kwargs = {} if setting.startswith("default") else {"threads": int(setting.split("=")[1])}
     clock = IterationClock()
-    model = sb3_meta.MAML("MlpPolicy", "sb3_meta/Navigation2D-v0", seed=seed, device="cpu")
-    model.learn(10**9, callback=[clock, *callbacks])
-    threads = adaptive.history if adaptive is not None else [th.get_num_threads()] * (warmup + iterations)
+    model = sb3_meta.MAML("MlpPolicy", "sb3_meta/Navigation2D-v0", sampler=sb3_meta.MetaADR(), seed=seed, **kwargs)
+    model.learn(10**9, callback=[clock, StopTrainingOnMaxIterations(warmup + iterations)])
     # The stop cancels one more iteration after the last: only the completed ones count.
-    return clock.seconds()[warmup : warmup + iterations], threads[warmup : warmup + iterations]
+    return clock.seconds()[warmup : warmup + iterations], clock.threads[warmup : warmup + iterations]
 
 
 def main() -> None:
@@ -97,8 +98,9 @@ def main() -> None:
             seconds, threads = measured[setting]
             row.append(f"{median_range(seconds, '{:.2f}')} [{'/'.join(str(t) for t in sorted(set(threads)))}]")
         rows.append(row)
-    busy_ratio = median["one core busy"]["auto"] / median["one core busy"]["1 thread"]
-    quiet_speed = median["quiet"]["2 threads"] / median["quiet"]["auto"]
+    default, one, two = SETTINGS[2], SETTINGS[0], SETTINGS[1]
+    busy_ratio = median["one core busy"][default] / median["one core busy"][one]
+    quiet_speed = median["quiet"][two] / median["quiet"][default]
     print()
     print(machine_line().replace(f"torch threads {th.get_num_threads()}", "torch threads per column"))
     print(command_line())
@@ -107,8 +109,9 @@ def main() -> None:
     print()
     print_table(["load", *SETTINGS], rows)
     print()
-    print(f"one core busy: auto / 1 thread = {busy_ratio:.2f} (bar <= 1.2: {'met' if busy_ratio <= 1.2 else 'NOT met'})")
-    print(f"quiet: auto speed / 2-thread speed = {quiet_speed:.2f} (bar >= 0.9: {'met' if quiet_speed >= 0.9 else 'NOT met'})")
+    print(f"one core busy: default / 1 thread = {busy_ratio:.2f} (bar <= 1.3: {'met' if busy_ratio <= 1.3 else 'NOT met'})")
+    quiet_verdict = "met" if quiet_speed >= 0.9 else "NOT met"
+    print(f"quiet: default speed / 2-thread speed = {quiet_speed:.2f} (bar >= 0.9: {quiet_verdict})")
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps({"command": command_line(), "results": results}, indent=1))

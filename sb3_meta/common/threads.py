@@ -15,9 +15,10 @@ import os
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
+from typing import Any
 
 import torch as th
-from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
 from sb3_meta.utils.checks import is_integer
 from sb3_meta.utils.system import available_cores
@@ -123,3 +124,24 @@ class AdaptiveThreads(BaseCallback):
 
     def _on_step(self) -> bool:
         return True
+
+
+def check_threads(threads: Any) -> None:
+    """:raises ValueError: unless ``threads`` is ``"auto"``, ``None`` or an integer >= 1 (an algorithm's ``threads``)"""
+    if threads is None or threads == "auto" or (is_integer(threads) and threads >= 1):
+        return
+    raise ValueError(
+        f"threads must be 'auto' (follow the free cores), an integer >= 1 (fixed torch threads) or None "
+        f"(leave torch's setting), got {threads!r}."
+    )
+
+
+def has_adaptive_threads(callback: Any) -> bool:
+    """:return: whether ``callback`` (one, a list or a :class:`CallbackList`) holds an :class:`AdaptiveThreads`"""
+    if isinstance(callback, AdaptiveThreads):
+        return True
+    if isinstance(callback, CallbackList):
+        return any(has_adaptive_threads(inner) for inner in callback.callbacks)
+    if isinstance(callback, list):
+        return any(has_adaptive_threads(inner) for inner in callback)
+    return False

@@ -25,7 +25,18 @@ from sb3_meta.samplers.base import TaskSampler
 from sb3_meta.utils.deprecation import RenamedAttribute, rename_keys, renamed_kwargs
 
 #: MAML arguments a run config may set (the others are the run's own keys or execution settings)
-_NOT_MAML_KWARGS = {"self", "policy", "env", "sampler", "seed", "device", "verbose", "tensorboard_log", "_init_setup_model"}
+_NOT_MAML_KWARGS = {
+    "self",
+    "policy",
+    "env",
+    "sampler",
+    "seed",
+    "device",
+    "threads",
+    "verbose",
+    "tensorboard_log",
+    "_init_setup_model",
+}
 MAML_KWARGS = [name for name in inspect.signature(MAML.__init__).parameters if name not in _NOT_MAML_KWARGS]
 #: renamed keys of a run config, by section: old name -> new name (the old names work for one release)
 RENAMED_KEYS: dict[str, dict[str, str]] = {

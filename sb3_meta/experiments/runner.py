@@ -20,7 +20,6 @@ from stable_baselines3.common.logger import CSVOutputFormat, KVWriter, Logger, f
 
 from sb3_meta.common.callbacks import IterationPrinter, MetaCheckpointCallback, StopTrainingOnMaxIterations, list_checkpoints
 from sb3_meta.common.plotting import plot_curriculum, plot_task_curve, plot_task_heatmap, save_curriculum_csv
-from sb3_meta.common.threads import AdaptiveThreads
 from sb3_meta.envs.task_space import get_task_env
 from sb3_meta.evaluation.adaptation import evaluate_adaptation
 from sb3_meta.evaluation.learning_curves import TaskLearningCurves
@@ -152,6 +151,8 @@ def train_run(
     else:
         model = config.make_model(device=device, tensorboard_log=tensorboard_log, n_workers=n_workers)
     resumed_from = model.n_iterations
+    # The caller has set torch's threads; "auto" lets them follow the free cores from there.
+    model.threads = "auto" if adaptive_threads else None
     run_dir.mkdir(parents=True, exist_ok=True)
     write_text_atomic(run_dir / "config.json", json.dumps(config.to_dict(), indent=2))
 
@@ -185,8 +186,6 @@ def train_run(
             )
         if verbose == 1:
             callbacks.append(IterationPrinter(print_freq, max_iterations=config.iterations))
-        if adaptive_threads:
-            callbacks.append(AdaptiveThreads())
         budget = remaining * model.max_timesteps_per_iteration
         model.learn(budget, callback=callbacks, reset_num_timesteps=resumed_from == 0, progress_bar=progress_bar)
     model.logger.close()

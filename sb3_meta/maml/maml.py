@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import copy
 import time
-from typing import Any, ClassVar, TypeVar
+from typing import Any, ClassVar, Literal, TypeVar
 
 import numpy as np
 import torch as th
@@ -80,6 +80,10 @@ class MAML(MetaAlgorithm):
     :param vec_env_cls: the :class:`TaskVecEnv` class to collect with, as SB3's ``vec_env_cls`` (``None``: chosen
         from ``n_workers`` and the env)
     :param vec_env_kwargs: extra arguments of ``vec_env_cls``
+    :param threads: torch threads while ``learn`` runs: ``"auto"`` (default) follows the cores other processes
+        leave free, up to torch's count at the start of ``learn``
+        (:class:`~sb3_meta.common.threads.AdaptiveThreads`); an integer fixes them (needed for bitwise-reproducible
+        runs); ``None`` leaves torch's setting alone
     :param policy_kwargs: extra arguments of the policy (``net_arch``, ``activation_fn``, ``log_std_init``)
     :param tensorboard_log: tensorboard log folder (None: no tensorboard)
     :param verbose: 0 none, 1 training information, 2 debug
@@ -116,6 +120,7 @@ class MAML(MetaAlgorithm):
         n_workers: int | None = None,
         vec_env_cls: type[TaskVecEnv] | None = None,
         vec_env_kwargs: dict[str, Any] | None = None,
+        threads: int | Literal["auto"] | None = "auto",
         policy_kwargs: dict[str, Any] | None = None,
         tensorboard_log: str | None = None,
         verbose: int = 0,
@@ -150,6 +155,7 @@ class MAML(MetaAlgorithm):
             n_workers=n_workers,
             vec_env_cls=vec_env_cls,
             vec_env_kwargs=vec_env_kwargs,
+            threads=threads,
             policy_kwargs=policy_kwargs,
             tensorboard_log=tensorboard_log,
             verbose=verbose,

@@ -13,7 +13,7 @@ import time
 import warnings
 from abc import abstractmethod
 from collections.abc import Callable, Iterable
-from typing import Any, ClassVar, TypeVar
+from typing import Any, ClassVar, Literal, TypeVar
 
 import gymnasium as gym
 import numpy as np
@@ -27,6 +27,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
 from sb3_meta.common.callbacks import MetaProgressBarCallback
 from sb3_meta.common.random import TorchRNG
+from sb3_meta.common.threads import AdaptiveThreads, check_threads, has_adaptive_threads
 from sb3_meta.common.type_aliases import Params
 from sb3_meta.envs.task_space import get_task_env, make_env
 from sb3_meta.envs.vec_env_choice import make_task_vec_env
@@ -56,6 +57,11 @@ class MetaAlgorithm(BaseAlgorithm):
     :param n_workers: cores that step the sub-envs (``None``: what is fastest for the env)
     :param vec_env_cls: the :class:`TaskVecEnv` class to collect with (``None``: chosen from ``n_workers`` and the env)
     :param vec_env_kwargs: extra arguments of ``vec_env_cls``
+    :param threads: torch threads while ``learn`` runs: ``"auto"`` (the default) sets them before each
+        meta-iteration to the cores other processes left free, up to torch's count when ``learn`` starts
+        (:class:`~sb3_meta.common.threads.AdaptiveThreads`: on a busy machine this avoids threads that wait for each
+        other); an integer fixes them (bitwise-reproducible runs need a fixed count); ``None`` leaves torch's setting
+        alone. ``learn`` restores torch's count when it returns.
     :param policy_kwargs: extra arguments of the policy
     :param tensorboard_log: tensorboard log folder (None: no tensorboard)
     :param verbose: 0 none, 1 training information, 2 debug
@@ -77,6 +83,7 @@ class MetaAlgorithm(BaseAlgorithm):
         n_workers: int | None = None,
         vec_env_cls: type[TaskVecEnv] | None = None,
         vec_env_kwargs: dict[str, Any] | None = None,
+        threads: int | Literal["auto"] | None = "auto",
         policy_kwargs: dict[str, Any] | None = None,
         tensorboard_log: str | None = None,
         verbose: int = 0,
@@ -85,6 +92,7 @@ class MetaAlgorithm(BaseAlgorithm):
         _init_setup_model: bool = True,
     ) -> None:
         self._check_policy(policy)
+        check_threads(threads)
         if sampler is not None and not isinstance(sampler, TaskSampler):
             raise ValueError(f"sampler must be a sb3_meta TaskSampler such as Uniform() or MetaADR(), got {sampler!r}.")
         if tensorboard_log is not None and sb3_logger.SummaryWriter is None:
@@ -126,6 +134,7 @@ class MetaAlgorithm(BaseAlgorithm):
         self.n_workers = n_workers
         self.vec_env_cls = vec_env_cls
         self.vec_env_kwargs = dict(vec_env_kwargs or {})
+        self.threads = threads
         self._n_updates = 0
         #: wall-clock seconds of the last meta-iteration's phases (``sampling``, ``adaptation``, ``post_advantages``,
         #: ``curriculum``, ``trpo_step``; logged as ``time/<phase>_s``)
@@ -401,9 +410,32 @@ class MetaAlgorithm(BaseAlgorithm):
         :return: the trained model
         """
         _ = self.collection_env  # fail before set-up, with the message that says what to do, if there is no env
-        iteration = 0
         if not is_integer(total_timesteps) or not (log_interval is None or (is_integer(log_interval) and log_interval >= 1)):
             raise ValueError(f"learn needs integers total_timesteps, log_interval >= 1: {total_timesteps!r} {log_interval!r}")
+        check_threads(self.threads)
+        threads_before = th.get_num_threads()
+        if self.threads == "auto" and threads_before > 1 and not has_adaptive_threads(callback):
+            given = [] if callback is None else callback if isinstance(callback, list) else [callback]
+            callback = [c if isinstance(c, BaseCallback) else ConvertCallback(c) for c in given]
+            callback.append(AdaptiveThreads(max_threads=threads_before))
+        elif is_integer(self.threads) and self.threads != threads_before:
+            th.set_num_threads(self.threads)
+        try:
+            return self._learn(total_timesteps, callback, log_interval, tb_log_name, reset_num_timesteps, progress_bar)
+        finally:
+            if th.get_num_threads() != threads_before:
+                th.set_num_threads(threads_before)
+
+    def _learn(
+        self: SelfMetaAlgorithm,
+        total_timesteps: int,
+        callback: MaybeCallback,
+        log_interval: int,
+        tb_log_name: str,
+        reset_num_timesteps: bool,
+        progress_bar: bool,
+    ) -> SelfMetaAlgorithm:
+        iteration = 0
         total_timesteps, callback = self._setup_learn(
             total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar
         )
