@@ -267,8 +267,6 @@ def train(args: argparse.Namespace) -> pathlib.Path:
 def _print_summary(summary: dict[str, Any], run_dir: pathlib.Path) -> None:
     if summary.get("skipped"):
         print(f"{run_dir} already holds this finished run; nothing to do.")
-    elif summary["resumed_from_iteration"]:
-        print(f"Resumed from the checkpoint of iteration {summary['resumed_from_iteration']}.")
     returns = [
         f"{phase}-adaptation return {summary[f'{phase}_adaptation_return']:.2f}"
         for phase in ("post", "pre")

@@ -104,7 +104,9 @@ def test_ctrl_c_prints_the_command_that_continues_the_run_to_the_same_end(tmp_pa
     assert command == shlex.join(["sb3-meta", *args, "--run-dir", printed_dir])
     monkeypatch.setattr(MAML, "_meta_iteration", real)
     assert main(shlex.split(command)[1:]) == 0
-    assert "Resumed from the checkpoint of iteration 1" in capsys.readouterr().out
+    out = capsys.readouterr().out.splitlines()
+    # Said at the start of the resumed run, right after the run folder, not after its training.
+    assert out[1] == "Resumed from the checkpoint of iteration 1 (of 4)."
     assert _progress(tmp_path / printed_dir) == _progress(tmp_path / "whole")
     whole = MAML.load(tmp_path / "whole" / "model.zip").policy.state_dict()
     resumed = MAML.load(tmp_path / printed_dir / "model.zip").policy.state_dict()

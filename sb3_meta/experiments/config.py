@@ -236,15 +236,12 @@ class RunConfig:
         :param n_workers: collection worker processes when the config does not set them (results do not depend on it)
         :return: a new MAML model of this run
         """
-        return MAML(
-            "MlpPolicy",
-            self.make_env(),
-            sampler=self.make_sampler(),
-            seed=self.seed,
-            device=device,
-            tensorboard_log=tensorboard_log,
-            **{"n_workers": n_workers, **resolve_maml_kwargs(self.maml_kwargs)},
-        )
+        kwargs = {"n_workers": n_workers, **resolve_maml_kwargs(self.maml_kwargs)}
+        common = {"sampler": self.make_sampler(), "seed": self.seed, "device": device, "tensorboard_log": tensorboard_log}
+        if find_preset(self.env) is not None:
+            # The preset's settings are in this config already (config.json records them); the same line as Python's.
+            return MAML.from_preset(self.env, env_kwargs=self.env_kwargs, **common, **kwargs)
+        return MAML("MlpPolicy", self.make_env(), **common, **kwargs)
 
     def to_dict(self) -> dict[str, Any]:
         """:return: the config as plain JSON types (what ``config.json`` holds)."""

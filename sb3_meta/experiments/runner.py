@@ -126,7 +126,8 @@ def train_run(
     :param config: the run
     :param run_dir: its folder (created only once the model is built, so a config that cannot run leaves nothing)
     :param progress_bar: show a progress bar
-    :param verbose: 0 quiet, 1 one line every ``print_freq`` iterations, 2 also SB3's logger table
+    :param verbose: 0 quiet, 1 the checkpoint a resumed run starts from and one line every ``print_freq``
+        iterations, 2 also SB3's logger table
     :param print_freq: iterations between lines at ``verbose=1``
     :param tensorboard: also log to ``run_dir/tensorboard``
     :param device: torch device
@@ -151,6 +152,8 @@ def train_run(
     else:
         model = config.make_model(device=device, tensorboard_log=tensorboard_log, n_workers=n_workers)
     resumed_from = model.n_iterations
+    if resumed_from and verbose >= 1:
+        print(f"Resumed from the checkpoint of iteration {resumed_from} (of {config.iterations}).", flush=True)
     # The caller has set torch's threads; "auto" lets them follow the free cores from there.
     model.threads = "auto" if adaptive_threads else None
     run_dir.mkdir(parents=True, exist_ok=True)

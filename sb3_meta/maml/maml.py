@@ -6,6 +6,7 @@ import copy
 import time
 from typing import Any, ClassVar, Literal, TypeVar
 
+import gymnasium as gym
 import numpy as np
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
@@ -29,6 +30,7 @@ from sb3_meta.maml.inner_loop import (
 from sb3_meta.maml.meta_algorithm import MetaAlgorithm
 from sb3_meta.maml.outer_step import OuterStep, trpo_outer_step
 from sb3_meta.maml.policies import MetaPolicy, check_policy_kwargs
+from sb3_meta.presets import PRESETS, find_preset, resolve_maml_kwargs
 from sb3_meta.samplers.base import TaskSampler
 from sb3_meta.utils.checks import is_integer
 from sb3_meta.utils.deprecation import RenamedAttribute, renamed_kwargs
@@ -180,6 +182,39 @@ class MAML(MetaAlgorithm):
             self._setup_model()
 
     # ----------------------------------------------------------------------------------------------- set-up
+
+    @classmethod
+    def from_preset(
+        cls: type[SelfMAML],
+        env_id: str,
+        env_kwargs: dict[str, Any] | None = None,
+        sampler: TaskSampler | None = None,
+        **kwargs: Any,
+    ) -> SelfMAML:
+        """
+        The model ``sb3-meta train`` and the sweeps build for a task family: its preset (:mod:`sb3_meta.presets`,
+        the reference's hyperparameters, env settings and sampler), with any of them overridden::
+
+            model = MAML.from_preset("sb3_meta/HumanoidDirection-v0", sampler=MetaADR(), seed=0)
+
+        :param env_id: a registered sb3-meta env id with a preset (or a preset name such as ``"ant-velocity"``)
+        :param env_kwargs: ``gym.make`` arguments merged over the preset's (e.g. ``task_low``/``task_high``)
+        :param sampler: the training-task sampler (``None``: the preset's, uniform where it has none)
+        :param kwargs: :class:`MAML` arguments merged over the preset's (a ``policy_kwargs`` given replaces the
+            preset's whole)
+        :raises ValueError: for an env id without a preset (naming the ones that have one)
+        """
+        preset = find_preset(env_id)
+        if preset is None:
+            known = ", ".join(sorted(p.env_id for p in PRESETS.values()))
+            raise ValueError(f"No preset for {env_id!r}: presets exist for {known}; for other envs build MAML(...) directly.")
+        env = gym.make(preset.env_id, **{**copy.deepcopy(preset.env_kwargs), **(env_kwargs or {})})
+        return cls(
+            kwargs.pop("policy", "MlpPolicy"),
+            env,
+            sampler=sampler if sampler is not None else preset.make_sampler(),
+            **{**preset.maml_kwargs(), **resolve_maml_kwargs(kwargs)},
+        )
 
     @classmethod
     def _check_overrides(cls, overrides: dict[str, Any]) -> None:
