@@ -4,16 +4,21 @@ MAML refits the baseline (:func:`sb3_meta.common.baselines.linear_baseline_value
 twice per meta-iteration (pre- and post-adaptation). Its features are ``2 * obs_dim + 4`` wide, so its normal
 equations grow with the square and their solve with the cube of the observation's size. This times, on one batch
 of each family's preset shape (tasks x episodes x horizon, every step real) with random observations of the
-family's width, in float64 as the fit runs: the features, ``X^T X`` and ``X^T y``, LAPACK's ``gelsd`` solve that
-the fit uses (:func:`sb3_meta.common.baselines.least_squares`), and the whole ``linear_baseline_values``. A
-Cholesky solve of the same systems is timed beside them for scale; the package does not use it, since it has no
-minimum-norm answer when the regularised system is numerically singular. Median (min-max) of ``--runs``.
+family's width, in float64 as the fit runs: the features, ``X^T X`` and ``X^T y``, the Cholesky solve the fit uses
+(:func:`sb3_meta.common.baselines.solve_normal_equations`), LAPACK's ``gelsd`` solve that the fit used before
+(:func:`sb3_meta.common.baselines.least_squares`, the minimum-norm answer), and the whole
+``linear_baseline_values``. Median (min-max) of ``--runs``.
 
 ``--real`` also collects one batch per family as MAML's first meta-iteration does (the preset, seed 0) and prints
 its share of real steps and the computed eigenvalues of its regularised systems (median over tasks of the smallest
 and the largest): a negative smallest one means the system is not positive definite in float64.
 
-    python benchmarks/baseline_fit.py --threads 1 [--real]
+``--iterations N`` trains HumanoidDirection at its preset (seed 0) for N meta-iterations and prints, per
+iteration, its wall time and the share of it the baseline's fits take (both fits: the inner step's and the
+post-adaptation one), with the Cholesky fit the package uses ("after") and with the ``gelsd`` fit it used before
+("before", timed on the same batches right after each fit and left out of the iteration's time).
+
+    python benchmarks/baseline_fit.py --threads 1 [--real] [--iterations 3]
 """
 
 from __future__ import annotations
@@ -26,10 +31,19 @@ import gymnasium as gym
 import numpy as np
 import torch as th
 from bench_utils import command_line, machine_line, median_range, print_table
+from stable_baselines3.common.callbacks import BaseCallback
 
 import sb3_meta
-from sb3_meta.common.baselines import baseline_features, least_squares, linear_baseline_values
+import sb3_meta.maml.inner_loop
+from sb3_meta.common.baselines import (
+    baseline_features,
+    least_squares,
+    linear_baseline_values,
+    solve_normal_equations,
+)
+from sb3_meta.common.callbacks import StopTrainingOnMaxIterations
 from sb3_meta.common.episodes import collect_episodes
+from sb3_meta.common.returns import discounted_returns
 from sb3_meta.envs.vec_task_env import find_horizon
 from sb3_meta.presets import PRESETS
 
@@ -63,9 +77,9 @@ def time_family(name: str, runs: int, generator: th.Generator) -> tuple[list[str
     timings = {
         "features": _seconds(lambda: baseline_features(observations, masks), runs),
         "X^T X, X^T y": _seconds(lambda: (x.transpose(1, 2) @ x, x.transpose(1, 2) @ y), runs),
-        "gelsd": _seconds(lambda: least_squares(system, xty), runs),
+        "Cholesky (the fit's)": _seconds(lambda: [solve_normal_equations(a, b) for a, b in zip(xtx, xty)], runs),
+        "gelsd (before)": _seconds(lambda: least_squares(system, xty), runs),
         "whole fit and values": _seconds(lambda: linear_baseline_values(observations, rewards, masks, 0.99), runs),
-        "Cholesky (not used)": _seconds(lambda: th.cholesky_solve(xty, th.linalg.cholesky(system)), runs),
     }
     return [name, f"{n_tasks} x {n_episodes} x {horizon}", str(x.shape[-1])], timings
 
@@ -88,12 +102,91 @@ def real_batch_row(name: str) -> list[str]:
     ]
 
 
+def gelsd_baseline_values(observations: th.Tensor, rewards: th.Tensor, masks: th.Tensor, gamma: float) -> th.Tensor:
+    """The fit before this change: the same normal equations per task, solved by ``gelsd`` (minimum norm)."""
+    features = baseline_features(observations, masks)
+    returns = discounted_returns(rewards, masks, gamma)
+    real = masks.flatten(1) != 0
+    x, y = features.flatten(1, 2), returns.flatten(1, 2)
+    rows = [(x[i][real[i]].double(), y[i][real[i]].double().unsqueeze(-1)) for i in range(len(x))]
+    xtx, xty = th.stack([a.T @ a for a, _ in rows]), th.stack([a.T @ b for a, b in rows])
+    coeffs = least_squares(xtx + 1e-5 * th.eye(xtx.shape[-1], dtype=xtx.dtype), xty).squeeze(-1).to(features.dtype)
+    return th.einsum("bneh,bh->bne", features, coeffs) * masks
+
+
+class IterationClock(StopTrainingOnMaxIterations):
+    """Stops after ``n`` iterations and keeps each one's wall time."""
+
+    def __init__(self, n: int) -> None:
+        super().__init__(n)
+        self.starts: list[float] = []
+
+    def _on_rollout_start(self) -> None:
+        self.starts.append(time.perf_counter())
+
+    def _on_training_end(self) -> None:
+        self.starts.append(time.perf_counter())
+
+
+def iteration_rows(n_iterations: int) -> list[list[str]]:
+    """:return: per HumanoidDirection meta-iteration: steps, seconds, and the fits' share after and before"""
+    fits: list[tuple[float, float, float]] = []  # (end time, Cholesky seconds, gelsd seconds) per fit
+
+    def timed(observations: th.Tensor, rewards: th.Tensor, masks: th.Tensor, gamma: float) -> th.Tensor:
+        start = time.perf_counter()
+        values = linear_baseline_values(observations, rewards, masks, gamma)
+        middle = time.perf_counter()
+        gelsd_baseline_values(observations, rewards, masks, gamma)
+        fits.append((time.perf_counter(), middle - start, time.perf_counter() - middle))
+        return values
+
+    sb3_meta.maml.inner_loop.linear_baseline_values = timed  # type: ignore[assignment]
+    try:
+        model = sb3_meta.MAML.from_preset("sb3_meta/HumanoidDirection-v0", seed=0, threads=None)
+        clock = IterationClock(n_iterations)
+        steps: list[int] = []
+        model.learn(10**9, callback=[clock, _StepCounter(steps)])
+    finally:
+        sb3_meta.maml.inner_loop.linear_baseline_values = linear_baseline_values
+    rows = []
+    for index, (start, end) in enumerate(zip(clock.starts, clock.starts[1 : n_iterations + 1])):
+        inside = [fit for fit in fits if start < fit[0] <= end]
+        after, before = sum(f[1] for f in inside), sum(f[2] for f in inside)
+        seconds = end - start - before  # the gelsd fits ran only to be timed
+        rows.append(
+            [
+                str(index + 1),
+                str(steps[index]),
+                f"{seconds:.2f}",
+                f"{after:.2f} ({after / seconds:.1%})",
+                f"{before:.2f} ({before / (seconds - after + before):.1%})",
+            ]
+        )
+    return rows
+
+
+class _StepCounter(BaseCallback):
+    def __init__(self, steps: list[int]) -> None:
+        super().__init__()
+        self.steps = steps
+
+    def _on_rollout_start(self) -> None:
+        self._start = self.num_timesteps
+
+    def _on_rollout_end(self) -> None:
+        self.steps.append(self.num_timesteps - self._start)
+
+    def _on_step(self) -> bool:
+        return True
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--runs", type=int, default=3)
     parser.add_argument("--families", nargs="+", default=list(FAMILIES), choices=sorted(PRESETS))
     parser.add_argument("--real", action="store_true", help="also check each family's first real batch")
+    parser.add_argument("--iterations", type=int, default=0, help="also time this many HumanoidDirection iterations")
     args = parser.parse_args()
     th.set_num_threads(args.threads)
     generator = th.Generator().manual_seed(0)
@@ -111,6 +204,11 @@ def main() -> None:
         print("one batch of each family's first meta-iteration (preset, seed 0): X^T X + 1e-5 I per task")
         real_rows = [real_batch_row(name) for name in args.families]
         print_table(["family", "real steps", "smallest eigenvalue (median)", "largest eigenvalue (median)"], real_rows)
+    if args.iterations:
+        print()
+        print(f"HumanoidDirection at its preset, seed 0, {args.threads} torch threads: both baseline fits of each iteration")
+        headers = ["iteration", "env steps", "seconds", "fits after: s (share)", "fits before (gelsd): s (share)"]
+        print_table(headers, iteration_rows(args.iterations))
 
 
 if __name__ == "__main__":

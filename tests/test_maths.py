@@ -8,7 +8,13 @@ import pytest
 import torch as th
 from torch.distributions import Normal, kl_divergence
 
-from sb3_meta.common.baselines import baseline_features, fit_linear_baseline, least_squares, linear_baseline_values
+from sb3_meta.common.baselines import (
+    baseline_features,
+    fit_linear_baseline,
+    least_squares,
+    linear_baseline_values,
+    solve_normal_equations,
+)
 from sb3_meta.common.episodes import collect_episodes
 from sb3_meta.common.policy_gradient import episode_mean, gaussian_kl, gaussian_log_prob, reinforce_loss, surrogate_loss
 from sb3_meta.common.returns import discounted_returns, generalized_advantages, normalize_advantages
@@ -104,6 +110,48 @@ def test_least_squares_does_not_depend_on_where_its_inputs_lie_in_memory():
     th.testing.assert_close(expected, th.linalg.solve(a, b), rtol=1e-10, atol=0)
 
 
+def test_normal_equations_by_cholesky_agree_with_gelsd_where_well_posed():
+    generator = th.Generator().manual_seed(2)
+    for n_features in (8, 38, 214):  # Navigation2D's, HalfCheetah's and Ant's feature counts
+        x = th.randn(2000, n_features, generator=generator, dtype=th.float64)
+        y = x @ th.randn(n_features, 1, generator=generator, dtype=th.float64) + th.randn(2000, 1, generator=generator)
+        xtx, xty = x.T @ x, x.T @ y
+        expected = least_squares((xtx + 1e-5 * th.eye(n_features, dtype=th.float64)).unsqueeze(0), xty.unsqueeze(0))[0]
+        th.testing.assert_close(solve_normal_equations(xtx, xty), expected, rtol=1e-10, atol=1e-12)
+
+
+def test_normal_equations_solved_by_hand():
+    # (X^T X + 1e-5 I) w = X^T y with X^T X = [[2, 1], [1, 2]], X^T y = [3, 3]: w = 3 / (3 + 1e-5) * [1, 1].
+    w = solve_normal_equations(th.tensor([[2.0, 1.0], [1.0, 2.0]], dtype=th.float64), th.tensor([[3.0], [3.0]]).double())
+    th.testing.assert_close(w, th.full((2, 1), 3 / (3 + 1e-5), dtype=th.float64), rtol=1e-14, atol=0)
+
+
+def test_the_regulariser_rises_tenfold_until_the_factorisation_succeeds():
+    # X^T X = diag(1, -1e-3) is not positive definite until reg > 1e-3: 1e-5, 1e-4 and 1e-3 fail, 1e-2 succeeds.
+    xtx, xty = th.diag(th.tensor([1.0, -1e-3], dtype=th.float64)), th.ones(2, 1, dtype=th.float64)
+    th.testing.assert_close(solve_normal_equations(xtx, xty), 1 / th.tensor([[1.01], [1e-2 - 1e-3]], dtype=th.float64))
+    # Out of tries (1e-5, 1e-4): the minimum-norm answer of the last system, diag(1 + 1e-4, -9e-4).
+    th.testing.assert_close(
+        solve_normal_equations(xtx, xty, n_tries=2), 1 / th.tensor([[1 + 1e-4], [1e-4 - 1e-3]], dtype=th.float64)
+    )
+
+
+def test_normal_equations_do_not_depend_on_where_their_inputs_lie_in_memory():
+    generator = th.Generator().manual_seed(3)
+    x = th.randn(500, 38, generator=generator, dtype=th.float64)
+    xtx, xty = x.T @ x, x.T @ th.randn(500, 1, generator=generator, dtype=th.float64)
+
+    def at_offset(tensor, offset):
+        buffer = th.empty(tensor.numel() + 16, dtype=tensor.dtype)
+        view = buffer[offset : offset + tensor.numel()].view(tensor.shape)
+        view.copy_(tensor)
+        return view
+
+    expected = solve_normal_equations(xtx, xty)
+    for offset in range(1, 16):
+        assert th.equal(solve_normal_equations(at_offset(xtx, offset), at_offset(xty, offset)), expected), offset
+
+
 def test_linear_baseline_uses_lstsq_in_the_right_order():
     # A constant return per step is fitted exactly by the constant feature.
     observations = th.zeros(1, 3, 4, 2)
@@ -112,6 +160,19 @@ def test_linear_baseline_uses_lstsq_in_the_right_order():
     masks = th.ones(1, 3, 4)
     values = linear_baseline_values(observations, rewards, masks, gamma=1.0)
     th.testing.assert_close(values, th.ones(1, 3, 4), atol=1e-4, rtol=0)
+
+
+def test_baseline_values_equal_the_padded_fit_evaluated_on_real_steps():
+    generator = th.Generator().manual_seed(4)
+    observations = th.randn(3, 5, 12, 2, generator=generator)
+    rewards = th.randn(3, 5, 12, generator=generator)
+    lengths = th.randint(3, 13, (3, 5), generator=generator)
+    masks = (th.arange(12) < lengths.unsqueeze(-1)).float()
+    features = baseline_features(observations, masks)
+    coeffs = fit_linear_baseline(features, discounted_returns(rewards, masks, 0.9), masks)
+    expected = th.einsum("bneh,bh->bne", features, coeffs) * masks
+    garbage = th.where(masks.unsqueeze(-1) > 0, observations, th.full_like(observations, float("nan")))
+    th.testing.assert_close(linear_baseline_values(garbage, rewards, masks, 0.9), expected, rtol=1e-5, atol=1e-5)
 
 
 def test_gaussian_log_prob_and_kl_match_torch():

@@ -114,3 +114,22 @@ class TaskLearningCurves(BaseCallback):
         ]
         self._write(rows)
         self._done.add(iteration)
+
+
+def read_learning_curves(path: str | pathlib.Path) -> dict[tuple[float, ...], tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """
+    Read a file written by :class:`TaskLearningCurves`.
+
+    :return: per task (a tuple of its values): the iterations, pre- and post-adaptation mean returns, by iteration
+    """
+    with pathlib.Path(path).open(newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    curves: dict[tuple[float, ...], list[tuple[int, float, float]]] = {}
+    for row in rows:
+        task = tuple(float(value) for key, value in row.items() if key.startswith("task_"))
+        curves.setdefault(task, []).append((int(row["iteration"]), float(row["pre_mean"]), float(row["post_mean"])))
+    out = {}
+    for task, points in curves.items():
+        iterations, pre, post = (np.asarray(column) for column in zip(*sorted(points)))
+        out[task] = (iterations, pre, post)
+    return out

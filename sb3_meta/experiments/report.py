@@ -25,7 +25,7 @@ from __future__ import annotations
 import json
 import pathlib
 import sys
-from typing import TextIO
+from typing import Any, TextIO
 
 import numpy as np
 
@@ -49,6 +49,7 @@ from sb3_meta.experiments.tables import (
     task_table,
     write_csv,
 )
+from sb3_meta.experiments.task_claims import TASK_CLAIM_KINDS, judge_task_claims
 from sb3_meta.experiments.verdicts import judge_claims
 
 __all__ = [
@@ -63,6 +64,13 @@ __all__ = [
     "write_figures",
     "write_report",
 ]
+
+
+def _judge(claims: list[dict[str, Any]], rows: list[dict[str, Any]], cells: list[Cell]) -> list[dict[str, str]]:
+    """:return: the verdict of every claim, in the config's order (summary-row claims and per-task claims)"""
+    on_rows = iter(judge_claims([c for c in claims if c["kind"] not in TASK_CLAIM_KINDS], rows))
+    on_tasks = iter(judge_task_claims([c for c in claims if c["kind"] in TASK_CLAIM_KINDS], cells))
+    return [next(on_tasks) if claim["kind"] in TASK_CLAIM_KINDS else next(on_rows) for claim in claims]
 
 
 def write_report(
@@ -115,7 +123,7 @@ def write_report(
         files[f"table_{table['name']}.md"] = folder / f"table_{table['name']}.md"
         files[f"table_{table['name']}.md"].write_text(markdown)
         table_md.append(f"### {table['name']}: post-adaptation return, mean ± std over seeds\n\n{markdown}")
-    claims = judge_claims(sweep.report.get("claims") or [], rows)
+    claims = _judge(sweep.report.get("claims") or [], rows, cells)
     claims_md = markdown_table(["claim", "measured", "verdict"], [[c["claim"], c["measured"], c["verdict"]] for c in claims])
     if claims:
         files["claims.md"] = folder / "claims.md"

@@ -9,7 +9,6 @@ from sb3_meta.experiments.convergence import DEFAULT_WINDOW
 from sb3_meta.utils.checks import is_integer, is_number
 
 _REPORT_KEYS = {"converged_threshold", "converged_window", "tables", "include", "claims"}
-_CLAIM_KINDS = {"converged", "better", "lower_seed_std"}
 #: the summary columns a ``better`` claim may compare
 _METRICS = {"in_post_mean", "out_post_mean", "all_post_mean"}
 #: what each kind of claim must name
@@ -17,7 +16,17 @@ _CLAIM_KEYS = {
     "converged": {"distribution", "sampler", "expected"},
     "better": {"sampler", "baseline", "metric"},
     "lower_seed_std": {"sampler", "baseline"},
+    # judged on each seed's per-task results (sb3_meta.experiments.task_claims)
+    "no_difference": {"sampler", "baseline", "margin"},
+    "distributions_differ": {"distributions"},
+    "best_near": {"near", "within"},
+    "trend": {"rising"},
+    "lower_spread": {"sampler", "baseline"},
+    "mirrored_differ": {"distributions"},
+    "worst_task_better": {"sampler", "baseline"},
+    "correlation": set(),
 }
+_CLAIM_KINDS = set(_CLAIM_KEYS)
 
 
 def check_report_config(
@@ -87,5 +96,10 @@ def _check_claims(source: str, claims: list[Any], has_threshold: bool) -> None:
             raise ConfigError(source, key, f"a {claim['kind']!r} claim needs {missing[0]!r}")
         if claim["kind"] == "better" and claim["metric"] not in _METRICS:
             raise ConfigError(source, f"{key}.metric", f"expected one of {sorted(_METRICS)}, got {claim['metric']!r}")
+        pair = claim.get("distributions")
+        if claim["kind"] in ("distributions_differ", "mirrored_differ") and (not isinstance(pair, list) or len(pair) != 2):
+            raise ConfigError(source, f"{key}.distributions", f"a {claim['kind']!r} claim compares two, got {pair!r}")
+        if claim["kind"] == "no_difference" and (not is_number(claim["margin"]) or claim["margin"] <= 0):
+            raise ConfigError(source, f"{key}.margin", f"expected a number > 0 (in return units), got {claim['margin']!r}")
         if claim["kind"] == "converged" and not has_threshold:
             raise ConfigError(source, key, "a 'converged' claim needs report.converged_threshold")

@@ -49,3 +49,62 @@ samplers:
   - meta-adr
 seeds: [0, 1, 2, 3, 4]
 resources: {cpus_per_run: 1}
+report:
+  # Equivalence margins, fixed before any result: 10 return units over a 100-step episode, i.e. 0.1 m/s of mean
+  # speed error for Ant-Velocity and 0.1 m of mean L1 distance to the goal for Ant-Navigation (their task terms are
+  # -|v - v*| and -||xy - goal||_1 per step). Humanoid and Ant-Navigation have 2 seeds a side, which gets no
+  # interval over seeds (3 are needed): their claims over seeds can only say "not significant".
+  claims:
+    - claim: "Ant-Velocity [0, 3]: Meta-ADR and uniform do not differ (the paper: an insignificant improvement)"
+      kind: no_difference
+      sampler: meta-adr
+      baseline: uniform
+      margin: 10.0
+      distributions: [antvel-v0-3]
+    - claim: "Ant-Velocity [0, 5]: Meta-ADR and uniform do not differ"
+      kind: no_difference
+      sampler: meta-adr
+      baseline: uniform
+      margin: 10.0
+      distributions: [antvel-v0-5]
+    - claim: "Ant-Velocity: the training range changes the result on the same evaluated speeds ([0, 3] vs [0, 5])"
+      kind: distributions_differ
+      distributions: [antvel-v0-3, antvel-v0-5]
+    - claim: "Ant-Velocity: the best speeds are near 0 (speeds 0-0.5 beat the others)"
+      kind: best_near
+      near: 0.0
+      within: 0.5
+      distributions: [antvel-v0-3, antvel-v0-5]
+    - claim: "Ant-Velocity: out-of-distribution speeds near 0 beat in-distribution high speeds"
+      kind: best_near
+      near: 0.0
+      within: 0.5
+      out_of_distribution: true
+      distributions: [antvel-v0-3, antvel-v0-5]
+    - claim: "Ant-Velocity: only the low speeds' learning curves rise (v = 0, 1 rise; v = 3, 4, 5 do not)"
+      kind: trend
+      rising: [[0.0], [1.0]]
+      not_rising: [[3.0], [4.0], [5.0]]
+      distributions: [antvel-v0-3, antvel-v0-5]
+    - claim: "Ant-Velocity [0, 5]: Meta-ADR's seed-to-seed spread is lower"
+      kind: lower_spread
+      sampler: meta-adr
+      baseline: uniform
+      distributions: [antvel-v0-5]
+    - claim: "Humanoid: mirrored training ranges give different returns on mirrored headings (0-180 on theta vs 180-360 on 360 - theta)"
+      kind: mirrored_differ
+      distributions: [humanoid-deg0-180, humanoid-deg180-360]
+    - claim: "Humanoid: Meta-ADR's worst heading is better than uniform's (it generalizes across the range)"
+      kind: worst_task_better
+      sampler: meta-adr
+      baseline: uniform
+      distributions: [humanoid-deg0-360, humanoid-deg0-180, humanoid-deg180-360]
+    - claim: "Humanoid: negative adaptation correlates positively with performance for both samplers, and Meta-ADR does not change it"
+      kind: correlation
+      distributions: [humanoid-deg0-360, humanoid-deg0-180, humanoid-deg180-360]
+    - claim: "Ant-Navigation: the samplers do not differ"
+      kind: no_difference
+      sampler: meta-adr
+      baseline: uniform
+      margin: 10.0
+      distributions: [antnav-pm3]
