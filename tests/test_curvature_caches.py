@@ -5,12 +5,12 @@ import pytest
 import torch as th
 
 from sb3_meta.common.episodes import collect_episodes
-from sb3_meta.common.mlp_curvature import mlp_inner_loss_hessian_product, mlp_nll_gradient, tanh
+from sb3_meta.maml.curvature import curvature_for
 from sb3_meta.maml.inner_loop import InnerStep, repeat_over_tasks, take_inner_step
+from sb3_meta.maml.mlp_curvature import mlp_inner_loss_hessian_product, mlp_nll_gradient, tanh
 from sb3_meta.maml.outer_step import (
     PostAdaptationSurrogate,
     fisher_product,
-    inner_hessian_product,
     inner_jacobian_products,
 )
 
@@ -50,8 +50,8 @@ def test_inner_step_keeps_its_passes_only_when_asked_and_they_give_the_same_hess
     for name in adapted:
         th.testing.assert_close(adapted[name], plain_adapted[name], rtol=0, atol=0, msg=name)
     tangent = _tangent(kept.params, 1)
-    reused = inner_hessian_product(model.policy, kept)(tangent)
-    fresh = inner_hessian_product(model.policy, plain)(tangent)
+    reused = curvature_for(model.policy).inner_hessian_product(kept)(tangent)
+    fresh = curvature_for(model.policy).inner_hessian_product(plain)(tangent)
     assert set(reused) == set(kept.params)
     for name in kept.params:
         assert reused[name].abs().max() > 0, name

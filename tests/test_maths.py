@@ -18,9 +18,9 @@ from sb3_meta.common.baselines import (
 from sb3_meta.common.episodes import collect_episodes
 from sb3_meta.common.policy_gradient import episode_mean, gaussian_kl, gaussian_log_prob, reinforce_loss, surrogate_loss
 from sb3_meta.common.returns import discounted_returns, generalized_advantages, normalize_advantages
-from sb3_meta.common.trpo import backtracking_line_search, flatten_params, unflatten_params
 from sb3_meta.maml.inner_loop import InnerStep, repeat_over_tasks, replay_inner_steps
 from sb3_meta.maml.outer_step import fisher_product, inner_jacobian_products, meta_hessian_vector_product
+from sb3_meta.maml.trpo import backtracking_line_search, flatten_params, unflatten_params
 
 
 def test_discounted_returns_by_hand():
@@ -344,7 +344,7 @@ def test_meta_gradient_chain_rule_matches_autograd_through_the_inner_steps(model
 def test_analytic_curvature_supports_relu_and_rejects_other_networks():
     from torch import nn
 
-    from sb3_meta.common.mlp_curvature import mlp_plan
+    from sb3_meta.maml.mlp_curvature import mlp_plan
 
     assert mlp_plan(nn.Sequential(nn.Linear(2, 3), nn.ReLU(), nn.Linear(3, 1)), "m") is not None
     assert mlp_plan(nn.Sequential(nn.Linear(2, 3), nn.ELU(), nn.Linear(3, 1)), "m") is None
@@ -386,7 +386,7 @@ def test_mlp_inner_loss_hessian_product_matches_autograd_across_blocks(monkeypat
     from torch import nn
     from torch.func import functional_call
 
-    import sb3_meta.common.mlp_curvature as curvature
+    import sb3_meta.maml.mlp_curvature as curvature
 
     monkeypatch.setattr(curvature, "BLOCK_SIZE", 4)
     th.manual_seed(0)

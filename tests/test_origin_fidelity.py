@@ -9,9 +9,9 @@ import torch as th
 
 import sb3_meta
 from sb3_meta.common.episodes import collect_episodes
-from sb3_meta.common.trpo import conjugate_gradient
 from sb3_meta.envs.navigation import Navigation2DEnv
 from sb3_meta.maml.outer_step import trpo_outer_step
+from sb3_meta.maml.trpo import conjugate_gradient
 
 
 def reference_conjugate_gradient(a: np.ndarray, b: np.ndarray, cg_iters: int, residual_tol: float = 1e-10) -> np.ndarray:

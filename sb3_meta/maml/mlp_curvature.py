@@ -422,7 +422,7 @@ def mlp_fisher_product(
 ) -> Callable[[Params], Params]:
     """
     ``u -> F u`` with ``F = J^T diag(w / sigma**2, 2 w) J``: the Hessian of ``sum_n w_n KL(pi_new || pi_params)``
-    at ``pi_new = pi_params`` (see :func:`sb3_meta.common.trpo.gaussian_fisher_product`, its autograd twin).
+    at ``pi_new = pi_params`` (see :func:`sb3_meta.maml.trpo.gaussian_fisher_product`, its autograd twin).
 
     :param observations: ``[n, N, obs_dim]``
     :param step_weights: ``[n, N]``

@@ -4,8 +4,8 @@ inner updates.
 The Hessian-vector product uses that, at the current parameters, the Hessian of the mean KL between old and new
 *adapted* policies is exactly ``J^T F' J``, with ``F'`` the Fisher matrix at the adapted parameters and ``J`` the
 Jacobian of the inner updates (``I - fast_lr * S`` per step, ``S`` the Hessian of the inner loss): no third-order
-derivative is needed. With the default MLP policy, ``S v`` and ``F u`` come from cached activations
-(:mod:`sb3_meta.common.mlp_curvature`); other policies use autograd's double backward.
+derivative is needed. ``S v``, ``F u`` and the surrogate's passes come from the policy's
+:class:`~sb3_meta.maml.curvature.PolicyCurvature` (cached MLP passes, or autograd for other policies).
 """
 
 from __future__ import annotations
@@ -18,25 +18,13 @@ import numpy as np
 import torch as th
 
 from sb3_meta.common.episodes import EpisodeBatch
-from sb3_meta.common.mlp_curvature import (
-    MLPCache,
-    mlp_fisher_product,
-    mlp_inner_loss_hessian_product,
-    mlp_mean,
-    mlp_nll_gradient,
-)
-from sb3_meta.common.policy_gradient import episode_mean, gaussian_kl, gaussian_log_prob, reinforce_weights, surrogate_loss
-from sb3_meta.common.trpo import (
-    backtracking_line_search,
-    conjugate_gradient,
-    flatten_params,
-    gaussian_fisher_product,
-    hessian_vector_product,
-    unflatten_params,
-)
+from sb3_meta.common.policy_gradient import episode_mean, gaussian_kl, gaussian_log_prob, surrogate_loss
 from sb3_meta.common.type_aliases import Params
-from sb3_meta.maml.inner_loop import InnerStep, flat_samples, inner_losses, repeat_over_tasks, replay_inner_steps
+from sb3_meta.maml.curvature import PolicyCurvature, curvature_for
+from sb3_meta.maml.inner_loop import InnerStep, repeat_over_tasks
+from sb3_meta.maml.mlp_curvature import MLPCache
 from sb3_meta.maml.policies import MetaPolicy
+from sb3_meta.maml.trpo import backtracking_line_search, conjugate_gradient, flatten_params, unflatten_params
 
 ParamsProduct = Callable[[Params], Params]
 
@@ -69,51 +57,41 @@ class OuterStep:
     timings: dict[str, float] = field(default_factory=dict)
 
 
-def inner_hessian_product(policy: MetaPolicy, step: InnerStep) -> ParamsProduct:
-    """
-    :return: ``v -> S v``, the Hessian of each task's inner loss at the step's starting parameters (from the step's
-        kept passes when it has them)
-    """
-    plan = policy.curvature_plan()
-    if plan is not None:
-        return mlp_inner_loss_hessian_product(plan, "log_std", step.params, *step.loss_samples(), caches=step.caches)
-    return hessian_vector_product(lambda p: inner_losses(policy, p, step.batch, step.advantages), step.params)
-
-
 def inner_jacobian_products(
-    policy: MetaPolicy, inner_steps: list[InnerStep], fast_lr: float, first_order: bool
+    policy: MetaPolicy | PolicyCurvature, inner_steps: list[InnerStep], fast_lr: float, first_order: bool
 ) -> JacobianProducts:
     """
+    :param policy: the meta-policy, or its curvature products (:func:`~sb3_meta.maml.curvature.curvature_for`)
     :param first_order: FOMAML: the Jacobian is taken as the identity
     :return: the products with the Jacobian of the inner updates of ``inner_steps``
     """
     if first_order:
         return JacobianProducts(jvp=lambda v: v, vjp=lambda w: w)
-    hessians = [inner_hessian_product(policy, step) for step in inner_steps]
+    curvature = _curvature(policy)
+    hessians = [curvature.inner_hessian_product(step) for step in inner_steps]
 
     def apply(vector: Params, order: list[ParamsProduct]) -> Params:
         for hessian in order:
-            curvature = hessian(vector)
-            vector = {k: v - fast_lr * curvature[k] for k, v in vector.items()}
+            product = hessian(vector)
+            vector = {k: v - fast_lr * product[k] for k, v in vector.items()}
         return vector
 
     return JacobianProducts(jvp=lambda v: apply(v, hessians), vjp=lambda w: apply(w, hessians[::-1]))
 
 
 def fisher_product(
-    policy: MetaPolicy, adapted: Params, post: EpisodeBatch, caches: list[MLPCache] | None = None
+    policy: MetaPolicy | PolicyCurvature, adapted: Params, post: EpisodeBatch, caches: list[MLPCache] | None = None
 ) -> ParamsProduct:
     """
     ``u -> F u``, the Fisher matrix of the mean KL of the adapted policies on the post-adaptation episodes.
 
     :param caches: the adapted policies' forward pass on ``post`` (:attr:`PostAdaptationSurrogate.caches`), reused
     """
-    weights = post.masks / (post.lengths.clamp(min=1.0).unsqueeze(-1) * post.n_episodes * post.n_tasks)
-    plan = policy.curvature_plan()
-    if plan is not None:
-        observations = flat_samples(post.observations).to(adapted["log_std"].dtype)
-        return mlp_fisher_product(plan, "log_std", adapted, observations, weights.flatten(1), caches)
-    return gaussian_fisher_product(lambda p: policy.distribution_params(p, post.observations, batched=True), adapted, weights)
+    return _curvature(policy).fisher_product(adapted, post, caches)
+
+
+def _curvature(policy: MetaPolicy | PolicyCurvature) -> PolicyCurvature:
+    return policy if isinstance(policy, PolicyCurvature) else curvature_for(policy)
 
 
 def meta_hessian_vector_product(
@@ -142,33 +120,17 @@ class PostAdaptationSurrogate:
     TRPO's surrogate on the post-adaptation episodes, relative to the adapted policies that collected them: its
     value and gradient there, and the value and mean KL of other adapted parameters (the line search's).
 
-    With the default MLP policy the passes run on cached blocks (:mod:`sb3_meta.common.mlp_curvature`), with no
-    autograd graph; other policies use autograd.
+    :param policy: the meta-policy, or its curvature products (:func:`~sb3_meta.maml.curvature.curvature_for`)
     """
 
-    def __init__(self, policy: MetaPolicy, adapted: Params, post: EpisodeBatch, advantages: th.Tensor) -> None:
-        self.policy, self.post, self.advantages = policy, post, advantages
-        self.plan = policy.curvature_plan()
-        #: with the default MLP policy, the forward pass at the adapted parameters (for :func:`fisher_product`)
-        self.caches: list[MLPCache] | None = None
-        if self.plan is not None:
-            dtype = adapted["log_std"].dtype
-            self.observations = flat_samples(post.observations).to(dtype)
-            # At the old policy the ratio's gradient is the log-likelihood's: the REINFORCE gradient, mean over tasks.
-            weights = reinforce_weights(advantages, post.masks).flatten(1) / post.n_tasks
-            mean, self.gradient, self.caches = mlp_nll_gradient(
-                self.plan, "log_std", adapted, self.observations, flat_samples(post.actions), weights
-            )
-            self.old_mean = mean.view(*post.actions.shape)
-            self.old_log_std = adapted["log_std"].reshape(post.n_tasks, 1, 1, -1)
-        else:
-            leaves = {k: v.detach().requires_grad_(True) for k, v in adapted.items()}
-            mean, log_std = policy.distribution_params(leaves, post.observations, batched=True)
-            with th.no_grad():
-                old_log_probs = gaussian_log_prob(mean, log_std, post.actions)
-            loss = surrogate_loss(gaussian_log_prob(mean, log_std, post.actions), old_log_probs, advantages, post.masks)
-            self.gradient = dict(zip(leaves, th.autograd.grad(loss.mean(), list(leaves.values()))))
-            self.old_mean, self.old_log_std = mean.detach(), log_std.detach()
+    def __init__(
+        self, policy: MetaPolicy | PolicyCurvature, adapted: Params, post: EpisodeBatch, advantages: th.Tensor
+    ) -> None:
+        self.curvature, self.post, self.advantages = _curvature(policy), post, advantages
+        start = self.curvature.surrogate_pass(adapted, post, advantages)
+        self.gradient, self.old_mean, self.old_log_std = start.gradient, start.old_mean, start.old_log_std
+        #: the adapted policies' forward pass, where the curvature keeps one (for :func:`fisher_product`)
+        self.caches = start.caches
         with th.no_grad():
             self.old_log_probs = gaussian_log_prob(self.old_mean, self.old_log_std, post.actions)
             #: the surrogate's value at the adapted parameters (ratio 1)
@@ -177,32 +139,11 @@ class PostAdaptationSurrogate:
     @th.no_grad()
     def loss_and_kl(self, adapted: Params) -> tuple[float, float]:
         """:return: the surrogate and the mean KL(old || new) of the task-batched ``adapted`` parameters"""
-        if self.plan is not None:
-            mean = mlp_mean(self.plan, adapted, self.observations).view_as(self.old_mean)
-            log_std = adapted["log_std"].reshape(self.post.n_tasks, 1, 1, -1)
-        else:
-            mean, log_std = self.policy.distribution_params(adapted, self.post.observations, batched=True)
+        mean, log_std = self.curvature.distribution(adapted, self.post)
         log_probs = gaussian_log_prob(mean, log_std, self.post.actions)
         loss = surrogate_loss(log_probs, self.old_log_probs, self.advantages, self.post.masks).mean()
         kl = episode_mean(gaussian_kl(mean, log_std, self.old_mean, self.old_log_std), self.post.masks).mean()
         return float(loss), float(kl)
-
-
-def readaptation(policy: MetaPolicy, inner_steps: list[InnerStep], fast_lr: float) -> Callable[[Params], Params]:
-    """:return: ``params -> adapted``: the inner steps of ``inner_steps`` taken again from other parameters."""
-    plan = policy.curvature_plan()
-    if plan is None:
-        return lambda params: replay_inner_steps(policy, params, inner_steps, fast_lr, create_graph=False)
-    steps = [step.loss_samples() for step in inner_steps]
-
-    @th.no_grad()
-    def readapt(params: Params) -> Params:
-        for observations, actions, weights in steps:
-            grads = mlp_nll_gradient(plan, "log_std", params, observations, actions, weights)[1]
-            params = {name: value - fast_lr * grads[name] for name, value in params.items()}
-        return params
-
-    return readapt
 
 
 def trpo_outer_step(
@@ -240,15 +181,16 @@ def trpo_outer_step(
     """
     start = time.perf_counter()
     theta = policy.meta_parameters()
-    surrogate = PostAdaptationSurrogate(policy, adapted, post, post_advantages)
-    jacobians = inner_jacobian_products(policy, inner_steps, fast_lr, first_order)
+    products = curvature_for(policy)
+    surrogate = PostAdaptationSurrogate(products, adapted, post, post_advantages)
+    jacobians = inner_jacobian_products(products, inner_steps, fast_lr, first_order)
     # The meta-gradient by the chain rule through the inner steps: J^T times the gradient at the adapted parameters.
     meta_grads = jacobians.vjp(surrogate.gradient)
     gradient = flatten_params([meta_grads[name].sum(dim=0) for name in theta])
     timings = {"meta_gradient": time.perf_counter() - start}
 
     start = time.perf_counter()
-    fisher = fisher_product(policy, adapted, post, surrogate.caches)
+    fisher = products.fisher_product(adapted, post, surrogate.caches)
     product = meta_hessian_vector_product(jacobians, fisher, adapted, damping)
     # Started at zero as in the reference (sb3-contrib's solver starts from noise): the step depends on the data only.
     direction = conjugate_gradient(product, -gradient, max_iter=cg_max_steps)
@@ -271,7 +213,7 @@ def trpo_outer_step(
     full_step = np.sqrt(2 * target_kl / curvature) * direction
     theta_flat = flatten_params(list(theta_now.values()))
 
-    readapt = readaptation(policy, inner_steps, fast_lr)
+    readapt = products.readaptation(inner_steps, fast_lr)
 
     def evaluate(fraction: float) -> tuple[float, float]:
         candidate = unflatten_params(theta_flat + fraction * full_step, theta_now)

@@ -14,8 +14,8 @@ from stable_baselines3.common.torch_layers import create_mlp
 from torch import nn
 from torch.func import functional_call
 
-from sb3_meta.common.mlp_curvature import ACTIVATION_VALUES, MLPPlan, mlp_plan
 from sb3_meta.common.type_aliases import Params
+from sb3_meta.maml.mlp_curvature import ACTIVATION_VALUES, MLPPlan, mlp_plan
 from sb3_meta.utils.checks import is_integer, is_number
 
 

@@ -63,7 +63,7 @@ def gaussian_fisher_product(
 def hessian_vector_product(loss_fn: Callable[[Params], th.Tensor], params: Params) -> Callable[[Params], Params]:
     """
     ``v -> (d^2 loss / d params^2) v`` by double backward through a cached gradient graph (the generic
-    counterpart of :func:`sb3_meta.common.mlp_curvature.mlp_inner_loss_hessian_product`).
+    counterpart of :func:`sb3_meta.maml.mlp_curvature.mlp_inner_loss_hessian_product`).
 
     :param loss_fn: parameters -> losses (summed before differentiating; task-batched losses stay separate)
     :param params: the point of the product
