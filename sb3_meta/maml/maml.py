@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import copy
-import time
 from typing import Any, ClassVar, Literal, TypeVar
 
 import gymnasium as gym
@@ -13,6 +12,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback
 
+from sb3_meta.common.callback_locals import IterationLocals, RolloutEndLocals
 from sb3_meta.common.episodes import EpisodeBatch, StepCallback, collect_episodes
 from sb3_meta.common.random import TorchRNG
 from sb3_meta.common.type_aliases import Params
@@ -22,7 +22,6 @@ from sb3_meta.maml.hyperparameters import check_hyperparameters, check_setup
 from sb3_meta.maml.inner_loop import (
     InnerStep,
     compute_advantages,
-    inner_losses,
     inner_update,
     repeat_over_tasks,
     take_inner_step,
@@ -34,6 +33,7 @@ from sb3_meta.presets import PRESETS, find_preset, resolve_maml_kwargs
 from sb3_meta.samplers.base import TaskSampler
 from sb3_meta.utils.checks import is_integer
 from sb3_meta.utils.deprecation import RenamedAttribute, renamed_kwargs
+from sb3_meta.utils.timing import PhaseTimes
 
 SelfMAML = TypeVar("SelfMAML", bound="MAML")
 
@@ -236,10 +236,6 @@ class MAML(MetaAlgorithm):
         """
         return compute_advantages(batch, self.gamma, self.gae_lambda, self.normalize_advantage)
 
-    def inner_losses(self, params: Params, batch: EpisodeBatch, advantages: th.Tensor) -> th.Tensor:
-        """:return: ``[n_tasks]`` REINFORCE losses of task-batched ``params`` on their tasks' episodes."""
-        return inner_losses(self.policy, params, batch, advantages)
-
     def inner_update(self, params: Params, batch: EpisodeBatch, advantages: th.Tensor, create_graph: bool) -> Params:
         """
         One inner step per task with this model's ``fast_lr`` (see :func:`~sb3_meta.maml.inner_loop.inner_update`).
@@ -273,28 +269,31 @@ class MAML(MetaAlgorithm):
         :return: each step's episodes and advantages, and the adapted task-batched parameters (detached);
             ``None`` if ``on_step`` stopped the collection
         """
-        result = self._collect_and_adapt(tasks, n_episodes, n_steps, vec_env or self.collection_env, rng, on_step)
-        return None if result is None else result[:2]
+        return self._collect_and_adapt(
+            tasks, n_episodes=n_episodes, n_steps=n_steps, vec_env=vec_env or self.collection_env, rng=rng, on_step=on_step
+        )
 
     def _collect_and_adapt(
         self,
         tasks: np.ndarray,
+        *,
         n_episodes: int,
         n_steps: int,
         vec_env: TaskVecEnv,
-        rng: TorchRNG | None,
-        on_step: StepCallback | None,
+        rng: TorchRNG | None = None,
+        on_step: StepCallback | None = None,
         keep_curvature: bool = False,
-    ) -> tuple[list[InnerStep], Params, float] | None:
+        times: PhaseTimes | None = None,
+    ) -> tuple[list[InnerStep], Params] | None:
         """
-        :meth:`adapt_to_tasks`, also returning the seconds spent in the inner updates (not collecting).
+        :meth:`adapt_to_tasks`, timing the inner updates as ``adaptation`` in ``times``.
 
         :param keep_curvature: keep the inner steps' passes for the outer step (:func:`take_inner_step`)
         """
         rng = rng or self.rng
+        times = times or PhaseTimes()
         params = repeat_over_tasks(self.policy.meta_parameters(), len(tasks))
         inner_steps: list[InnerStep] = []
-        seconds = 0.0
         for step in range(n_steps):
             batch = collect_episodes(
                 vec_env,
@@ -308,13 +307,12 @@ class MAML(MetaAlgorithm):
             )
             if batch is None:
                 return None
-            start = time.perf_counter()
-            step_record, params = take_inner_step(
-                self.policy, params, batch, self.compute_advantages(batch), self.fast_lr, keep_curvature
-            )
+            with times("adaptation"):
+                step_record, params = take_inner_step(
+                    self.policy, params, batch, self.compute_advantages(batch), self.fast_lr, keep_curvature
+                )
             inner_steps.append(step_record)
-            seconds += time.perf_counter() - start
-        return inner_steps, params, seconds
+        return inner_steps, params
 
     @renamed_kwargs(num_steps="n_steps")
     def adapt(self, task: Any, n_episodes: int | None = None, n_steps: int | None = None) -> MetaPolicy:
@@ -396,30 +394,70 @@ class MAML(MetaAlgorithm):
     def _run_meta_iteration(self, callback: BaseCallback, rng_state: dict[str, Any], sampler_state: Any) -> bool:
         callback.on_rollout_start()
         tasks = self.sampler.sample_tasks(self.meta_batch_size)
-        meta_locals: dict[str, Any] = {
-            "tasks": tasks,
-            "env_tasks": np.repeat(tasks, self.fast_batch_size, axis=0),
-            "meta_iteration": self._n_updates,
-        }
+        iteration = IterationLocals(
+            tasks=tasks, env_tasks=np.repeat(tasks, self.fast_batch_size, axis=0), meta_iteration=self._n_updates
+        )
 
         def on_step(step_locals: dict[str, Any]) -> bool:
             self.num_timesteps += step_locals["n_transitions"]
-            callback.update_locals({**step_locals, **meta_locals})
+            callback.update_locals({**step_locals, **iteration})
             return callback.on_step()
 
-        def cancel() -> bool:
+        times = PhaseTimes()
+        with times("collection"):
+            adaptation = self._collect_and_adapt(
+                tasks,
+                n_episodes=self.fast_batch_size,
+                n_steps=self.n_inner_steps,
+                vec_env=self.collection_env,
+                on_step=on_step,
+                keep_curvature=not self.first_order,
+                times=times,
+            )
+            post = None if adaptation is None else self._collect_post_adaptation(tasks, adaptation[1], on_step)
+        if adaptation is None or post is None:
             self.rng.load_state_dict(rng_state)
             self.sampler.restore_sampling_state(sampler_state)
             return False
-
-        start = time.perf_counter()
-        result = self._collect_and_adapt(
-            tasks, self.fast_batch_size, self.n_inner_steps, self.collection_env, None, on_step, not self.first_order
+        inner_steps, adapted = adaptation
+        with times("post_advantages"):
+            post_advantages = self.compute_advantages(post)
+        # With no inner step (joint training) the policy before adaptation is the one that collected the post batch.
+        pre = inner_steps[0].batch if inner_steps else post
+        callback.update_locals(
+            {
+                **iteration,
+                **RolloutEndLocals(
+                    inner_steps=inner_steps,  # type: ignore[typeddict-item]
+                    adapted_params=adapted,
+                    pre_episodes=pre,
+                    post_episodes=post,
+                    post_advantages=post_advantages,
+                ),
+            }
         )
-        if result is None:
-            return cancel()
-        inner_steps, adapted, adaptation_time = result
-        post = collect_episodes(
+        callback.on_rollout_end()
+        with times("curriculum"):
+            curriculum_stats = self.sampler.update(tasks, pre, post)
+        step = self.outer_step(inner_steps, adapted, post, post_advantages)
+        with th.no_grad():
+            for name, param in self.policy.meta_parameters().items():
+                param.copy_(step.parameters[name])
+        self._n_updates += 1
+        seconds = times.seconds
+        self.last_timings = {
+            "sampling": seconds["collection"] - seconds.get("adaptation", 0.0),
+            "adaptation": seconds.get("adaptation", 0.0),
+            "post_advantages": seconds["post_advantages"],
+            "curriculum": seconds["curriculum"],
+            "trpo_step": sum(step.timings.values()),
+        }
+        self._record_iteration(pre, post, {**step.stats, **curriculum_stats})
+        return True
+
+    def _collect_post_adaptation(self, tasks: np.ndarray, adapted: Params, on_step: StepCallback) -> EpisodeBatch | None:
+        """:return: the adapted policies' episodes, ``None`` if a callback stopped the collection"""
+        return collect_episodes(
             self.collection_env,
             self.policy_fn(adapted),
             tasks,
@@ -429,47 +467,14 @@ class MAML(MetaAlgorithm):
             seed=self.rng.integers(),
             on_step=_with_locals(on_step, phase="post_adaptation", inner_step=None),
         )
-        if post is None:
-            return cancel()
-        advantages_start = time.perf_counter()
-        post_advantages = self.compute_advantages(post)
-        post_advantages_time = time.perf_counter() - advantages_start
-        # With no inner step (joint training) the policy before adaptation is the one that collected the post batch.
-        pre = inner_steps[0].batch if inner_steps else post
-        callback.update_locals(
-            {
-                **meta_locals,
-                "inner_steps": inner_steps,
-                "adapted_params": adapted,
-                "pre_episodes": pre,
-                "post_episodes": post,
-                "post_advantages": post_advantages,
-            }
-        )
-        callback.on_rollout_end()
-        sampling_and_adaptation = time.perf_counter() - start
-        start = time.perf_counter()
-        curriculum_stats = self.sampler.update(tasks, pre, post)
-        curriculum_time = time.perf_counter() - start
-        step = self.outer_step(inner_steps, adapted, post, post_advantages)
-        with th.no_grad():
-            for name, param in self.policy.meta_parameters().items():
-                param.copy_(step.parameters[name])
-        self.last_timings = {
-            "sampling": sampling_and_adaptation - adaptation_time - post_advantages_time,
-            "adaptation": adaptation_time,
-            "post_advantages": post_advantages_time,
-            "curriculum": curriculum_time,
-            "trpo_step": sum(step.timings.values()),
-        }
-        train_stats = step.stats
-        self._n_updates += 1
+
+    def _record_iteration(self, pre: EpisodeBatch, post: EpisodeBatch, stats: dict[str, float]) -> None:
+        """Record the iteration's returns, training and curriculum statistics and phase times in SB3's logger."""
         self.logger.record("rollout/pre_adaptation_return", pre.episode_returns().mean().item())
         self.logger.record("rollout/post_adaptation_return", post.episode_returns().mean().item())
-        for key, value in {**train_stats, **curriculum_stats}.items():
+        for key, value in stats.items():
             self.logger.record(key, value)
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         self.logger.record("time/torch_threads", th.get_num_threads())
         for phase, seconds in self.last_timings.items():
             self.logger.record(f"time/{phase}_s", seconds)
-        return True
