@@ -1,4 +1,4 @@
-"""Speed of torch's ``tanh`` against sb3-meta's ``tanh`` (``2 sigmoid(2 z) - 1``, :mod:`sb3_meta.common.mlp_curvature`)
+"""Speed of torch's ``tanh`` against sb3-meta's ``tanh`` (``2 sigmoid(2 z) - 1``, :mod:`sb3_meta.maml.mlp_curvature`)
 and of the value-and-derivatives pass of the curvature caches, on the shapes of a Navigation2D iteration: one
 hidden layer of a ``[20 tasks, 256 samples]`` block, and of one sampling step (400 envs). Each row is the median
 (min-max) of ``--runs`` timings of ``--calls`` calls, the variants alternating; the largest absolute difference to
@@ -9,14 +9,13 @@ hidden layer of a ``[20 tasks, 256 samples]`` block, and of one sampling step (4
 
 from __future__ import annotations
 
-import argparse
 import time
 from collections.abc import Callable
 
 import torch as th
-from bench_utils import command_line, machine_line, median_range, print_table
+from bench_utils import command_line, machine_line, make_parser, median_range, parse, print_table
 
-from sb3_meta.common.mlp_curvature import ACTIVATIONS, tanh
+from sb3_meta.maml.mlp_curvature import ACTIVATIONS, tanh
 
 
 def _torch_tanh_with_derivatives(z: th.Tensor) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
@@ -34,12 +33,10 @@ def _microseconds(function: Callable[[], object], calls: int) -> float:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--threads", type=int, default=2)
+    parser = make_parser(__doc__)
     parser.add_argument("--runs", type=int, default=7)
     parser.add_argument("--calls", type=int, default=200)
-    args = parser.parse_args()
-    th.set_num_threads(args.threads)
+    args = parse(parser)
     print(machine_line())
     print(command_line())
     rows = []

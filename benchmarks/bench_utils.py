@@ -1,18 +1,79 @@
-"""Shared helpers of the benchmark scripts: machine description and table printing."""
+"""Shared set-up of the benchmark scripts: the command line (``--threads``, ``--seed``), the Navigation2D and preset
+models, machine description, tables and FLOP counting."""
 
 from __future__ import annotations
 
+import argparse
 import os
 import pathlib
 import platform
 import statistics
 import sys
+from typing import Any
 
+import gymnasium as gym
 import torch as th
 from torch.utils.flop_counter import FlopCounterMode
 
+import sb3_meta
+
 #: ``benchmarks/results/``, wherever a script is run from (``python benchmarks/x.py`` or ``cd benchmarks && python x.py``)
 RESULTS = pathlib.Path(__file__).resolve().parent / "results"
+NAVIGATION = "sb3_meta/Navigation2D-v0"
+
+
+def make_parser(
+    description: str | None, threads: int | None = 2, threads_help: str = "torch threads", seed: int | None = None
+) -> argparse.ArgumentParser:
+    """
+    :param description: the script's docstring, which ``--help`` prints as written
+    :param threads: the default of ``--threads``, which :func:`parse` gives torch (``None``: no ``--threads``)
+    :param threads_help: its help text
+    :param seed: the default of ``--seed`` (``None``: no ``--seed``)
+    :return: the script's parser, to which it adds its own arguments
+    """
+    parser = argparse.ArgumentParser(description=description, formatter_class=argparse.RawDescriptionHelpFormatter)
+    if threads is not None:
+        parser.add_argument("--threads", type=int, default=threads, help=threads_help)
+    if seed is not None:
+        parser.add_argument("--seed", type=int, default=seed)
+    return parser
+
+
+def parse(parser: argparse.ArgumentParser) -> argparse.Namespace:
+    """:return: the command line's arguments, torch's threads set to ``--threads`` where the parser has it"""
+    args = parser.parse_args()
+    if getattr(args, "threads", None) is not None:
+        if args.threads < 1:
+            parser.error(f"--threads must be at least 1, not {args.threads}")
+        th.set_num_threads(args.threads)
+    return args
+
+
+def navigation_maml(seed: int = 0, env: str | gym.Env = NAVIGATION, **kwargs: Any) -> sb3_meta.MAML:
+    """
+    :param env: the env (default Navigation2D with its default task box)
+    :param kwargs: other :class:`~sb3_meta.MAML` arguments (default: the reference settings)
+    :return: MAML-TRPO with an MLP policy on the CPU; it leaves torch's threads alone (``threads=None``, not MAML's
+        ``"auto"``), so that a script's ``--threads`` holds for the timings and runs are bitwise reproducible
+    """
+    return sb3_meta.MAML("MlpPolicy", env, seed=seed, **{"device": "cpu", "threads": None, **kwargs})
+
+
+def preset_maml(env_id: str, seed: int = 0, **kwargs: Any) -> sb3_meta.MAML:
+    """
+    :param env_id: an env id with a preset (:mod:`sb3_meta.presets`)
+    :param kwargs: :class:`~sb3_meta.MAML` arguments over the preset's
+    :return: :meth:`~sb3_meta.MAML.from_preset`'s model on the CPU, torch's threads left alone as by
+        :func:`navigation_maml`
+    """
+    return sb3_meta.MAML.from_preset(env_id, seed=seed, **{"device": "cpu", "threads": None, **kwargs})
+
+
+def run_iterations(model: sb3_meta.MAML, iterations: int) -> None:
+    """Run exactly ``iterations`` meta-iterations (the timesteps of one vary with the episodes that end early)."""
+    for _ in range(iterations):
+        model.learn(total_timesteps=1, reset_num_timesteps=False)
 
 
 def machine_line() -> str:

@@ -7,11 +7,11 @@ of ``a/.../seedN/progress.csv`` against ``b/.../seedN/progress.csv``, and the fi
 
 from __future__ import annotations
 
-import argparse
 import csv
 import pathlib
 
 import torch as th
+from bench_utils import make_parser, parse
 
 from sb3_meta import MAML
 
@@ -22,9 +22,9 @@ def rows(path: pathlib.Path) -> list[dict[str, str]]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = make_parser(__doc__, threads=None)
     parser.add_argument("runs", type=pathlib.Path)
-    args = parser.parse_args()
+    args = parse(parser)
     for first in sorted(args.runs.glob("a/*/seed*")):
         second = args.runs / "b" / first.relative_to(args.runs / "a")
         a, b = rows(first / "progress.csv"), rows(second / "progress.csv")

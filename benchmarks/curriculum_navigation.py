@@ -22,8 +22,7 @@ import time
 
 import gymnasium as gym
 import numpy as np
-import torch as th
-from bench_utils import RESULTS, command_line, machine_line, print_table
+from bench_utils import NAVIGATION, RESULTS, command_line, machine_line, make_parser, navigation_maml, parse, print_table
 from stable_baselines3.common.logger import configure
 
 import sb3_meta
@@ -35,7 +34,7 @@ SAMPLERS = {
     "meta-adr": lambda: sb3_meta.MetaADR(),
     "meta-adr-adr-defaults": lambda: sb3_meta.MetaADR.adr_defaults(),
 }
-ENV_ID = "sb3_meta/Navigation2D-v0"
+ENV_ID = NAVIGATION
 
 
 def grid_lookup(grid: np.ndarray, values: np.ndarray, tasks: np.ndarray) -> np.ndarray:
@@ -45,18 +44,15 @@ def grid_lookup(grid: np.ndarray, values: np.ndarray, tasks: np.ndarray) -> np.n
 
 
 def train(args: argparse.Namespace) -> None:
-    th.set_num_threads(args.threads)
     run_dir = args.runs / f"{args.sampler}_box{args.box}_seed{args.seed}"
     run_dir.mkdir(parents=True, exist_ok=True)
     env = gym.make(ENV_ID, task_low=-args.box, task_high=args.box)
-    model = sb3_meta.MAML(
-        "MlpPolicy",
+    model = navigation_maml(
+        args.seed,
         env,
         sampler=SAMPLERS[args.sampler](),
         meta_batch_size=args.meta_batch_size,
         fast_batch_size=args.fast_batch_size,
-        seed=args.seed,
-        device="cpu",
     )
     model.set_logger(configure(str(run_dir), ["csv"]))
     box_grid = task_grid(-args.box, args.box, args.box / 4)
@@ -217,21 +213,19 @@ def aggregate(args: argparse.Namespace) -> None:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = make_parser(__doc__, threads=1, seed=0)
     parser.add_argument("--sampler", choices=sorted(SAMPLERS), default="meta-adr")
     parser.add_argument("--box", type=float, default=0.5, help="training goals U[-box, box]^2")
-    parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--iterations", type=int, default=100)
     parser.add_argument("--checkpoints", type=int, nargs="+", default=[10, 40, 70])
     parser.add_argument("--meta-batch-size", type=int, default=20)
     parser.add_argument("--fast-batch-size", type=int, default=20)
-    parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--runs", type=pathlib.Path, default=pathlib.Path("runs/curriculum"))
     parser.add_argument("--aggregate", action="store_true")
     parser.add_argument("--intervals", action="store_true", help="only the interval table, from --output's JSON")
     parser.add_argument("--output", type=pathlib.Path, default=RESULTS / "curriculum_navigation.json")
     parser.add_argument("--figure", type=pathlib.Path, default=pathlib.Path("docs/images/curriculum_navigation.png"))
-    args = parser.parse_args()
+    args = parse(parser)
     if args.intervals:
         interval_table(json.loads(args.output.read_text()))
         return

@@ -35,7 +35,18 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch as th
-from bench_utils import busy_and_stolen, command_line, cpu_times, machine_line, median_range, print_table
+from bench_utils import (
+    NAVIGATION,
+    busy_and_stolen,
+    command_line,
+    cpu_times,
+    machine_line,
+    make_parser,
+    median_range,
+    navigation_maml,
+    parse,
+    print_table,
+)
 from stable_baselines3.common.logger import KVWriter, Logger
 
 import sb3_meta
@@ -44,7 +55,7 @@ from sb3_meta.common.statistics import mean_interval
 from sb3_meta.evaluation import CurriculumDiagnosticsCallback
 from sb3_meta.utils.files import write_text_atomic
 
-ENV_ID = "sb3_meta/Navigation2D-v0"
+ENV_ID = NAVIGATION
 #: the MAML settings of sb3_meta/experiments/configs/navigation-meta-adr.yaml
 MAML_KWARGS = {"meta_batch_size": 20, "fast_batch_size": 20, "fast_lr": 0.1, "n_inner_steps": 1, "target_kl": 0.01}
 CONFIGS: dict[str, Callable[[], sb3_meta.MetaADR]] = {
@@ -80,9 +91,9 @@ def run_path(out: pathlib.Path, config: str, box: float, seed: int) -> pathlib.P
 
 def train(config: str, box: float, seed: int, args: argparse.Namespace) -> dict[str, Any]:
     """Train one run and write its JSON: one row per meta-iteration, the diagnostics' records, the settings."""
-    th.set_num_threads(args.threads)
+    th.set_num_threads(args.threads)  # again here: a spawned worker process starts with torch's default
     env = gym.make(ENV_ID, task_low=-box, task_high=box)
-    model = sb3_meta.MAML("MlpPolicy", env, sampler=CONFIGS[config](), seed=seed, device="cpu", **MAML_KWARGS)
+    model = navigation_maml(seed, env, sampler=CONFIGS[config](), **MAML_KWARGS)
     recorder = DumpRecorder()
     model.set_logger(Logger(folder=None, output_formats=[recorder]))
     diagnostics = CurriculumDiagnosticsCallback(n_episodes=args.n_episodes, every=args.every, seed=seed)
@@ -241,7 +252,7 @@ def draw(results: list[dict[str, Any]], args: argparse.Namespace) -> None:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = make_parser(__doc__, threads=1, threads_help="torch threads per run")
     parser.add_argument("--configs", nargs="+", choices=list(CONFIGS), default=list(CONFIGS))
     parser.add_argument("--boxes", nargs="+", type=float, default=[0.5, 2.0], help="training goals U[-box, box]^2")
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
@@ -250,16 +261,14 @@ def main() -> None:
     parser.add_argument("--n-episodes", type=int, default=10, help="fresh episodes per task for the diagnostics")
     parser.add_argument("--every", type=int, default=1, help="meta-iterations between diagnostics")
     parser.add_argument("--smooth", type=int, default=10, help="moving-average window of the plotted correlations")
-    parser.add_argument("--threads", type=int, default=1, help="torch threads per run")
     parser.add_argument("--workers", type=int, default=1, help="runs in parallel processes")
     parser.add_argument("--out", type=pathlib.Path, default=pathlib.Path("runs/discriminator_reward"))
     parser.add_argument("--figure", type=pathlib.Path, default=None, help="default: --out/discriminator_reward.png")
-    args = parser.parse_args()
-    if args.iterations < 1 or args.workers < 1 or args.threads < 1:
-        parser.error("--iterations, --workers and --threads must be at least 1")
+    args = parse(parser)
+    if args.iterations < 1 or args.workers < 1:
+        parser.error("--iterations and --workers must be at least 1")
     args.out.mkdir(parents=True, exist_ok=True)
     args.figure = args.figure or args.out / "discriminator_reward.png"
-    th.set_num_threads(args.threads)
 
     jobs = [(c, b, s) for c in args.configs for b in args.boxes for s in args.seeds]
     done = {job: run_path(args.out, *job) for job in jobs if run_path(args.out, *job).exists()}

@@ -1,7 +1,8 @@
 """Per-step cost of the sb3-meta task envs against the raw gymnasium / gymnasium-robotics env they build on.
 
-Each row steps one env in this process with random actions (drawn beforehand; reset when an episode ends) for
-``--steps`` steps, ``--runs`` times, alternating raw and task env; it prints steps per second as median
+Each row times ``env.step`` of one env in this process as sb3-meta's choice of vectorised env does
+(:func:`~sb3_meta.envs.vec_env_choice.measure_step_seconds`: on a copy, random actions drawn beforehand, resets
+not timed) over ``--steps`` steps, ``--runs`` times, alternating raw and task env; it prints steps per second as median
 (min-max) and the task env's rate as a fraction of the raw one. For the task envs that step in batches
 (``step_batch``), ``batched`` is the rate per sub-env of ``--copies`` copies stepped together by
 ``BatchStepTaskVecEnv`` (as in each sampling worker), the same number of steps in all.
@@ -11,15 +12,15 @@ Each row steps one env in this process with random actions (drawn beforehand; re
 
 from __future__ import annotations
 
-import argparse
 import time
 
 import gymnasium as gym
 import numpy as np
-from bench_utils import command_line, machine_line, median_range, print_table
+from bench_utils import command_line, machine_line, make_parser, median_range, parse, print_table
 
 import sb3_meta  # noqa: F401 (registers the envs)
 from sb3_meta.envs import BatchStepTaskVecEnv, find_horizon
+from sb3_meta.envs.vec_env_choice import measure_step_seconds
 from sb3_meta.envs.vec_task_env import steps_in_batches
 
 PAIRS = [
@@ -32,20 +33,12 @@ PAIRS = [
 ]
 
 
-def steps_per_second(env: gym.Env, n_steps: int, seed: int) -> float:
-    """:return: ``env.step`` calls per second (resets excluded from the timing)"""
-    rng = np.random.default_rng(seed)
-    low, high = env.action_space.low, env.action_space.high
-    actions = rng.uniform(low, high, size=(n_steps, *env.action_space.shape)).astype(env.action_space.dtype)
-    env.reset(seed=seed)
-    elapsed = 0.0
-    for action in actions:
-        start = time.perf_counter()
-        _, _, terminated, truncated, _ = env.step(action)
-        elapsed += time.perf_counter() - start
-        if terminated or truncated:
-            env.reset()
-    return n_steps / elapsed
+def steps_per_second(env: gym.Env, n_steps: int) -> float:
+    """:return: ``env.step`` calls per second of one timing of ``n_steps`` steps (resets excluded)"""
+    seconds = measure_step_seconds(env, n_steps=n_steps, repeats=1)
+    if seconds == 0.0:
+        raise SystemExit(f"{env} cannot be copied, which measure_step_seconds needs")
+    return 1.0 / seconds
 
 
 def batched_steps_per_second(env: gym.Env, copies: int, n_steps: int, seed: int) -> float:
@@ -70,11 +63,11 @@ def batched_steps_per_second(env: gym.Env, copies: int, n_steps: int, seed: int)
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = make_parser(__doc__, threads=None)
     parser.add_argument("--steps", type=int, default=5000)
     parser.add_argument("--runs", type=int, default=5)
     parser.add_argument("--copies", type=int, default=100, help="sub-envs stepped together in the batched column")
-    args = parser.parse_args()
+    args = parse(parser)
     if "PointMaze_UMaze-v3" not in gym.registry:
         import gymnasium_robotics
 
@@ -86,8 +79,8 @@ def main() -> None:
         batched = steps_in_batches(gym.make(task_id))
         raw_rates, task_rates, batched_rates = [], [], []
         for run in range(args.runs):
-            raw_rates.append(steps_per_second(raw, args.steps, run))
-            task_rates.append(steps_per_second(task, args.steps, run))
+            raw_rates.append(steps_per_second(raw, args.steps))
+            task_rates.append(steps_per_second(task, args.steps))
             if batched:
                 batched_rates.append(batched_steps_per_second(gym.make(task_id), args.copies, args.steps, run))
         ratios = [t / r for t, r in zip(task_rates, raw_rates)]

@@ -14,21 +14,20 @@ first on ``PYTHONPATH``), then ``--compare`` prints the differences:
 
 from __future__ import annotations
 
-import argparse
 import pathlib
-import sys
 
 import torch as th
+from bench_utils import command_line, make_parser, navigation_maml, parse
 
 import sb3_meta
-import sb3_meta.common.mlp_curvature as mlp_curvature
+import sb3_meta.maml.mlp_curvature as mlp_curvature
 from sb3_meta.common.callbacks import StopTrainingOnMaxIterations
 
 
 def train(block_size: int, iterations: int, seed: int) -> list[th.Tensor]:
     """:return: the flat parameters after each of ``iterations`` meta-iterations"""
     mlp_curvature.BLOCK_SIZE = block_size
-    model = sb3_meta.MAML("MlpPolicy", "sb3_meta/Navigation2D-v0", seed=seed, device="cpu")
+    model = navigation_maml(seed)
     history = []
     for _ in range(iterations):
         model.learn(10**9, callback=StopTrainingOnMaxIterations(1), reset_num_timesteps=False)
@@ -37,13 +36,12 @@ def train(block_size: int, iterations: int, seed: int) -> list[th.Tensor]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = make_parser(__doc__, threads=None, seed=0)
     parser.add_argument("--iterations", type=int, default=5)
     parser.add_argument("--block-sizes", type=int, nargs=2, default=[256, 512])
-    parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--save", type=pathlib.Path, help="train once (default block size) and save the parameters")
     parser.add_argument("--compare", type=pathlib.Path, nargs=2, help="two files written by --save")
-    args = parser.parse_args()
+    args = parse(parser)
     th.set_num_threads(1)
     if args.save is not None:
         th.save(train(mlp_curvature.BLOCK_SIZE, args.iterations, args.seed), args.save)
@@ -59,7 +57,7 @@ def main() -> None:
         sizes = " vs ".join(str(size) for size in args.block_sizes)
         title = f"Navigation2D, seed {args.seed}, 1 torch thread: parameters with block sizes {sizes}"
     print(title)
-    print(f"command: python {' '.join(sys.argv)}")
+    print(command_line())
     for iteration, (a, b) in enumerate(zip(first, second), start=1):
         print(f"after iteration {iteration}: relative difference {float((a - b).norm() / a.norm()):.2e}")
 

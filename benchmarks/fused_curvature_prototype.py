@@ -1,7 +1,7 @@
 """What compiled code would gain on the 10x bar of issue 18: a prototype, not part of the package.
 
 ``fused_curvature/kernels.cpp`` computes ``S v`` and ``F u`` for a two-hidden-layer MLP mean, as
-``sb3_meta.common.mlp_curvature`` does, in one C++ call over all tasks and blocks: the hidden layers' products go
+``sb3_meta.maml.mlp_curvature`` does, in one C++ call over all tasks and blocks: the hidden layers' products go
 to BLAS (MKL's ``sgemm_`` inside torch) and every element-wise pass, narrow product and accumulation runs in loops
 over a block while it is in cache, tasks split over torch's threads. This script builds it with torch's C++
 extension builder (a C++ compiler and ``pip install ninja`` needed; about 40 s the first time), checks that its
@@ -15,7 +15,6 @@ one ``H v`` only, since each iteration's product closes over new tensors and wou
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import pathlib
 import statistics
@@ -23,13 +22,13 @@ import time
 from collections.abc import Callable, Iterator
 
 import torch as th
-from bench_utils import command_line, machine_line, median_range, print_table
+from bench_utils import command_line, machine_line, make_parser, median_range, navigation_maml, parse, print_table
 
 import sb3_meta
 import sb3_meta.maml.outer_step as outer_step
-from sb3_meta.common import mlp_curvature
 from sb3_meta.common.episodes import collect_episodes
 from sb3_meta.common.type_aliases import Params
+from sb3_meta.maml import mlp_curvature
 
 SOURCE = pathlib.Path(__file__).resolve().parent / "fused_curvature" / "kernels.cpp"
 
@@ -145,15 +144,12 @@ def hessian_vector_product(model: sb3_meta.MAML) -> Callable[[], Callable[[th.Te
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--threads", type=int, default=2)
+    parser = make_parser(__doc__, seed=0)
     parser.add_argument("--rounds", type=int, default=8, help="alternations of the two versions")
-    parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--compile", action="store_true", help="also time the package's H v under torch.compile")
-    args = parser.parse_args()
-    th.set_num_threads(args.threads)
+    args = parse(parser)
     products = fused_products(build())
-    model = sb3_meta.MAML("MlpPolicy", "sb3_meta/Navigation2D-v0", seed=args.seed, device="cpu")
+    model = navigation_maml(args.seed)
     model.learn(1)
     vector = th.randn(sum(p.numel() for p in model.policy.meta_parameters().values()), generator=th.Generator().manual_seed(0))
     build_product = hessian_vector_product(model)

@@ -13,11 +13,9 @@ take if everything else were fused into its matrix products, with MKL's kernels.
 
 from __future__ import annotations
 
-import argparse
 import time
 
-import torch as th
-from bench_utils import command_line, machine_line, print_table
+from bench_utils import command_line, machine_line, make_parser, navigation_maml, parse, print_table, run_iterations
 from outer_step_ops import replay_rows
 from torch.profiler import ProfilerActivity, profile
 
@@ -37,25 +35,21 @@ def print_replay(model: sb3_meta.MAML, iterations: int, wide: int) -> None:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--threads", type=int, default=2)
+    parser = make_parser(__doc__)
     parser.add_argument("--iterations", type=int, default=3)
     parser.add_argument("--warmup", type=int, default=2)
     parser.add_argument("--top", type=int, default=12)
     parser.add_argument("--replay", action="store_true", help="time the matrix products alone (see above)")
     parser.add_argument("--wide", type=int, default=32, help="with --replay: the hidden-layer products' least width")
-    args = parser.parse_args()
-    th.set_num_threads(args.threads)
-    model = sb3_meta.MAML("MlpPolicy", "sb3_meta/Navigation2D-v0", seed=0, device="cpu")
-    for _ in range(args.warmup):
-        model.learn(total_timesteps=1, reset_num_timesteps=False)
+    args = parse(parser)
+    model = navigation_maml()
+    run_iterations(model, args.warmup)
     if args.replay:
         print_replay(model, args.iterations, args.wide)
         return
     with profile(activities=[ProfilerActivity.CPU]) as profiler:
         start = time.perf_counter()
-        for _ in range(args.iterations):
-            model.learn(total_timesteps=1, reset_num_timesteps=False)
+        run_iterations(model, args.iterations)
         wall = (time.perf_counter() - start) / args.iterations
     events = sorted(profiler.key_averages(), key=lambda event: event.self_cpu_time_total, reverse=True)
     # self times are in microseconds, summed over the profiled iterations

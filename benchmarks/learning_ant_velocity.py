@@ -12,7 +12,6 @@ numbers (JSON) and a PNG of the curve.
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import pathlib
@@ -22,8 +21,7 @@ import time
 import gymnasium as gym
 import matplotlib
 import numpy as np
-import torch as th
-from bench_utils import command_line, machine_line, print_table
+from bench_utils import RESULTS, command_line, machine_line, make_parser, parse, preset_maml, print_table
 from stable_baselines3.common.callbacks import BaseCallback
 
 import sb3_meta
@@ -88,29 +86,18 @@ def evaluate(model: sb3_meta.MAML, env_kwargs: dict, tasks: np.ndarray, seed: in
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = make_parser(__doc__, threads=1, threads_help="torch threads of the main process", seed=0)
     parser.add_argument("--minutes", type=float, default=30.0, help="training wall time")
     parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--eval-tasks", type=int, default=10)
-    parser.add_argument("--threads", type=int, default=1, help="torch threads of the main process")
-    parser.add_argument("--out", type=pathlib.Path, default=ROOT / "benchmarks/results/learning_ant_velocity.json")
+    parser.add_argument("--out", type=pathlib.Path, default=RESULTS / "learning_ant_velocity.json")
     parser.add_argument("--png", type=pathlib.Path, default=ROOT / "docs/images/learning_ant_velocity.png")
-    args = parser.parse_args()
-    th.set_num_threads(args.threads)
+    args = parse(parser)
     preset = preset_for(ENV_ID)
-    env = gym.make(ENV_ID, **preset["env_kwargs"])
-    model = sb3_meta.MAML(
-        "MlpPolicy",
-        env,
-        sampler=preset["sampler"],
-        n_workers=args.workers,
-        seed=args.seed,
-        device="cpu",
-        **preset["maml_kwargs"],
-    )
+    model = preset_maml(ENV_ID, args.seed, n_workers=args.workers)
     # Fresh velocities: a grid over the training box, offset so that no task sits on the box edges.
-    low, high = env.unwrapped.task_space.low[0], env.unwrapped.task_space.high[0]
+    task_space = gym.make(ENV_ID, **preset["env_kwargs"]).unwrapped.task_space
+    low, high = task_space.low[0], task_space.high[0]
     tasks = (low + (np.arange(args.eval_tasks) + 0.5) * (high - low) / args.eval_tasks)[:, None]
     load_before = os.getloadavg()
     before = evaluate(model, preset["env_kwargs"], tasks, seed=10_000 + args.seed)

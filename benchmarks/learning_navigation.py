@@ -9,45 +9,35 @@ evaluates the final policy on fresh tasks from the training distribution (one in
 
 from __future__ import annotations
 
-import argparse
 import json
 import pathlib
 import statistics
 import time
 
 import numpy as np
-import torch as th
-from bench_utils import RESULTS, command_line, machine_line, print_table
+from bench_utils import RESULTS, command_line, machine_line, make_parser, navigation_maml, parse, print_table, run_iterations
 
 import sb3_meta
 
 
-def train_for_iterations(model: sb3_meta.MAML, iterations: int) -> None:
-    """Run exactly ``iterations`` meta-iterations (timesteps per iteration vary with early goal reaching)."""
-    for _ in range(iterations):
-        model.learn(total_timesteps=1, reset_num_timesteps=False)
-
-
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = make_parser(__doc__)
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--iterations", type=int, default=100)
     parser.add_argument("--sampler", choices=["uniform", "meta-adr"], default="uniform")
     parser.add_argument("--sampler-kwargs", type=json.loads, default={}, help="JSON object of sampler kwargs")
     parser.add_argument("--eval-tasks", type=int, default=40)
-    parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--output", type=pathlib.Path, default=None)
-    args = parser.parse_args()
-    th.set_num_threads(args.threads)
+    args = parse(parser)
     args.output = args.output or RESULTS / f"learning_navigation_{args.sampler}.json"
 
     eval_tasks = np.random.default_rng(12345).uniform(-0.5, 0.5, size=(args.eval_tasks, 2))
     rows, records = [], []
     for seed in args.seeds:
         sampler = (sb3_meta.MetaADR if args.sampler == "meta-adr" else sb3_meta.Uniform)(**args.sampler_kwargs)
-        model = sb3_meta.MAML("MlpPolicy", "sb3_meta/Navigation2D-v0", sampler=sampler, seed=seed, device="cpu")
+        model = navigation_maml(seed, sampler=sampler)
         start = time.perf_counter()
-        train_for_iterations(model, args.iterations)
+        run_iterations(model, args.iterations)
         seconds = time.perf_counter() - start
         results = sb3_meta.evaluate_adaptation(
             model, "sb3_meta/Navigation2D-v0", eval_tasks, n_episodes=20, n_steps=1, seed=1000 + seed

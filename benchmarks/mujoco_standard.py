@@ -19,7 +19,6 @@ Runs not finished yet are listed and left out.
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import pathlib
@@ -31,8 +30,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
-import torch as th
-from bench_utils import RESULTS, command_line, machine_line
+from bench_utils import RESULTS, command_line, machine_line, make_parser, parse
 from scipy import stats
 
 from sb3_meta import MAML, evaluate_adaptation
@@ -235,12 +233,11 @@ def plot(families: dict[str, Any], out: pathlib.Path) -> None:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = make_parser(__doc__)
     parser.add_argument("--config", default="mujoco-standard", help="the sweep config (with samplers maml, pretrained)")
     parser.add_argument("--runs", type=pathlib.Path, default=pathlib.Path("runs/mujoco-standard"))
     parser.add_argument("--out", type=pathlib.Path, default=RESULTS / "mujoco-standard")
     parser.add_argument("--n-episodes", type=int, default=20, help="episodes per task and inner step, and after")
-    parser.add_argument("--threads", type=int, default=2)
     parser.add_argument(
         "--from-results",
         action="store_true",
@@ -252,8 +249,7 @@ def main() -> None:
         default=None,
         help="evaluate only these families (sweep distribution labels); the others are kept from --out's results.json",
     )
-    args = parser.parse_args()
-    th.set_num_threads(args.threads)
+    args = parse(parser)
     saved = load_results(args.out) if args.from_results or args.families else {}
     if args.from_results:
         families = saved

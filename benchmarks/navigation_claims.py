@@ -14,11 +14,10 @@ above zero; "not significant" otherwise.
 
 from __future__ import annotations
 
-import argparse
 import csv
 import pathlib
 
-from bench_utils import RESULTS, command_line, print_table
+from bench_utils import RESULTS, command_line, make_parser, parse, print_table
 
 from sb3_meta.common.statistics import mean_interval, variance_ratio_interval, verdict, welch_difference_interval
 
@@ -49,10 +48,10 @@ def task_interval(tasks: list[dict[str, str]], box: str, sampler: str, in_distri
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = make_parser(__doc__, threads=None)
     parser.add_argument("--report", type=pathlib.Path, default=RESULTS / "navigation-meta-adr")
     parser.add_argument("--output", type=pathlib.Path, default=None, help="markdown file (default REPORT/claims_intervals.md)")
-    args = parser.parse_args()
+    args = parse(parser)
     summary = {(r["distribution"], r["sampler"]): r for r in read_csv(args.report / "summary.csv")}
     tasks = read_csv(args.report / "tasks.csv")
     rows, verdicts = [], []

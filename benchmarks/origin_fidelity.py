@@ -14,25 +14,16 @@ those evaluations show what one evaluation can give.
 
 from __future__ import annotations
 
-import argparse
 import pathlib
 import statistics
 import time
 
 import numpy as np
-import torch as th
-from bench_utils import command_line, machine_line, print_table
+from bench_utils import command_line, machine_line, make_parser, navigation_maml, parse, print_table, run_iterations
 
 import sb3_meta
 
 ENV_ID = "sb3_meta/Navigation2D-v0"
-
-
-def train(seed: int, iterations: int) -> sb3_meta.MAML:
-    model = sb3_meta.MAML("MlpPolicy", ENV_ID, seed=seed, device="cpu")
-    for _ in range(iterations):
-        model.learn(total_timesteps=1, reset_num_timesteps=False)
-    return model
 
 
 def origin_figures(model: sb3_meta.MAML, eval_seeds: int) -> dict[str, float]:
@@ -59,15 +50,13 @@ def origin_figures(model: sb3_meta.MAML, eval_seeds: int) -> dict[str, float]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = make_parser(__doc__, threads=1)
     parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
     parser.add_argument("--iterations", type=int, default=100)
     parser.add_argument("--models", type=pathlib.Path, nargs="*", default=None, help="evaluate these saved models instead")
     parser.add_argument("--eval-seeds", type=int, default=20, help="grid evaluations (seeds 0, 1, ...) for the spread")
-    parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--save-dir", type=pathlib.Path, default=None, help="save the trained models here")
-    args = parser.parse_args()
-    th.set_num_threads(args.threads)
+    args = parse(parser)
 
     rows, records = [], []
     labels = [str(p) for p in args.models] if args.models else [f"seed {s}" for s in args.seeds]
@@ -76,7 +65,8 @@ def main() -> None:
         if args.models:
             model = sb3_meta.MAML.load(args.models[index], env=ENV_ID, device="cpu")
         else:
-            model = train(args.seeds[index], args.iterations)
+            model = navigation_maml(args.seeds[index])
+            run_iterations(model, args.iterations)
             if args.save_dir is not None:
                 model.save(args.save_dir / f"origin_seed{args.seeds[index]}.zip")
         figures = origin_figures(model, args.eval_seeds)

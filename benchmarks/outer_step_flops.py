@@ -10,27 +10,35 @@ whether the outer step is bound by arithmetic, by memory traffic, or by other wo
 
 from __future__ import annotations
 
-import argparse
 import json
 import pathlib
 import time
 from collections.abc import Callable
 
 import torch as th
-from bench_utils import command_line, flop_counter, machine_line, median_range, print_table
+from bench_utils import (
+    command_line,
+    flop_counter,
+    machine_line,
+    make_parser,
+    median_range,
+    navigation_maml,
+    parse,
+    print_table,
+)
 from speed_iteration import measure
 
 import sb3_meta
 from sb3_meta.common.episodes import collect_episodes
-from sb3_meta.common.trpo import flatten_params
+from sb3_meta.maml.curvature import curvature_for
 from sb3_meta.maml.inner_loop import repeat_over_tasks
 from sb3_meta.maml.outer_step import (
     PostAdaptationSurrogate,
     fisher_product,
     inner_jacobian_products,
     meta_hessian_vector_product,
-    readaptation,
 )
+from sb3_meta.maml.trpo import flatten_params
 
 
 def bmm_rates(threads: int, samples: int, hidden: int, cold: bool, repeats: int = 30) -> list[float]:
@@ -70,7 +78,7 @@ def outer_step_phases(model: sb3_meta.MAML) -> dict[str, tuple[Callable[[], obje
     fisher = fisher_product(policy, adapted, post)
     product = meta_hessian_vector_product(jacobians, fisher, adapted, model.cg_damping)
     surrogate = PostAdaptationSurrogate(policy, adapted, post, advantages)
-    readapt = readaptation(policy, inner, model.fast_lr)
+    readapt = curvature_for(policy).readaptation(inner, model.fast_lr)
     theta = policy.meta_parameters()
     vector = th.randn(sum(p.numel() for p in theta.values()), generator=th.Generator().manual_seed(0))
     tangent = {k: v.detach().expand_as(adapted[k]).contiguous() for k, v in theta.items()}
@@ -120,14 +128,11 @@ def phase_costs(model: sb3_meta.MAML, repeats: int = 5) -> list[list[str]]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = make_parser(__doc__, seed=0)
     parser.add_argument("--iterations", type=int, default=10)
-    parser.add_argument("--threads", type=int, default=2)
-    parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--output", type=pathlib.Path, default=None, help="JSON file (default: results/)")
-    args = parser.parse_args()
-    th.set_num_threads(args.threads)
-    model = sb3_meta.MAML("MlpPolicy", "sb3_meta/Navigation2D-v0", seed=args.seed, device="cpu")
+    args = parse(parser)
+    model = navigation_maml(args.seed)
     model.learn(total_timesteps=1, reset_num_timesteps=False)  # warm-up
     with flop_counter() as counter:
         model.learn(total_timesteps=1, reset_num_timesteps=False)

@@ -13,17 +13,14 @@ matrix products replayed back to back, and only the hidden-layer ones (every ope
 
 from __future__ import annotations
 
-import argparse
 import collections
 import time
 from collections.abc import Callable
 
 import torch as th
-from bench_utils import command_line, machine_line, median_range, print_table
+from bench_utils import command_line, machine_line, make_parser, median_range, navigation_maml, parse, print_table
 from outer_step_flops import outer_step_phases
 from torch.utils._python_dispatch import TorchDispatchMode
-
-import sb3_meta
 
 #: the aten operators that are matrix products
 MATRIX_PRODUCTS = {"bmm", "baddbmm", "baddbmm_", "mm", "addmm", "addmm_", "matmul"}
@@ -101,17 +98,14 @@ def replay_rows(run: Callable[[], object], label: str, repeats: int, wide: int, 
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--threads", type=int, default=2)
+    parser = make_parser(__doc__, seed=0)
     parser.add_argument("--phase", default="CG: whole H v (J v, F u, J^T w)", help="a phase of outer_step_flops.py")
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--top", type=int, default=25)
-    parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--replay", action="store_true", help="time the phase's matrix products alone (see above)")
     parser.add_argument("--wide", type=int, default=32, help="with --replay: the hidden-layer products' least width")
-    args = parser.parse_args()
-    th.set_num_threads(args.threads)
-    model = sb3_meta.MAML("MlpPolicy", "sb3_meta/Navigation2D-v0", seed=args.seed, device="cpu")
+    args = parse(parser)
+    model = navigation_maml(args.seed)
     phases = outer_step_phases(model)
     if args.phase not in phases:
         parser.error(f"--phase must be one of {sorted(phases)}, not {args.phase!r}")

@@ -13,7 +13,6 @@ the cost of a rollout-based Ant. All rates are env steps (``frame_skip`` physics
 
 from __future__ import annotations
 
-import argparse
 import os
 import time
 
@@ -21,7 +20,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 import torch as th
-from bench_utils import command_line, machine_line, median_range, print_table
+from bench_utils import command_line, machine_line, make_parser, median_range, parse, print_table
 from mujoco import rollout
 
 import sb3_meta
@@ -79,12 +78,12 @@ def rollout_rate(env: gym.Env, n_envs: int, n_steps: int, nthread: int, cfrc_ext
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = make_parser(__doc__, threads=None)
     parser.add_argument("--envs", type=int, default=800, help="sub-envs stepped together (MAML's 40 x 20)")
     parser.add_argument("--steps", type=int, default=30, help="vectorised steps per timing")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--workers", type=int, default=2)
-    args = parser.parse_args()
+    args = parse(parser)
     th.set_num_threads(1)
     env = gym.make(ENV_ID)
     rng = np.random.default_rng(0)

@@ -8,22 +8,18 @@ its share of sampling).
 
 from __future__ import annotations
 
-import argparse
 import json
 import pathlib
 import time
 
-import torch as th
-from bench_utils import RESULTS, command_line, machine_line, median_range, print_table
+from bench_utils import RESULTS, command_line, machine_line, make_parser, median_range, navigation_maml, parse, print_table
 
 import sb3_meta
 
 
 def measure(first_order: bool, sampler: str, iterations: int, warmup: int, seed: int) -> dict[str, list[float]]:
     task_sampler = sb3_meta.MetaADR() if sampler == "meta-adr" else sb3_meta.Uniform()
-    model = sb3_meta.MAML(
-        "MlpPolicy", "sb3_meta/Navigation2D-v0", sampler=task_sampler, first_order=first_order, seed=seed, device="cpu"
-    )
+    model = navigation_maml(seed, sampler=task_sampler, first_order=first_order)
     phases: dict[str, list[float]] = {
         name: []
         for name in ("sampling", "adaptation", "post_advantages", "sampling+adaptation", "curriculum", "trpo_step", "total")
@@ -46,11 +42,9 @@ def measure(first_order: bool, sampler: str, iterations: int, warmup: int, seed:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = make_parser(__doc__, seed=0)
     parser.add_argument("--iterations", type=int, default=20)
     parser.add_argument("--warmup", type=int, default=2)
-    parser.add_argument("--threads", type=int, default=2)
-    parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
         "--configs",
         nargs="+",
@@ -58,8 +52,7 @@ def main() -> None:
         choices=["second-order", "first-order", "second-order+meta-adr", "first-order+meta-adr"],
     )
     parser.add_argument("--output", type=pathlib.Path, default=RESULTS / "speed_iteration.json")
-    args = parser.parse_args()
-    th.set_num_threads(args.threads)
+    args = parse(parser)
     results = {}
     rows = []
     columns = ("sampling", "adaptation", "post_advantages", "sampling+adaptation", "curriculum", "trpo_step", "total")

@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 import torch as th
-from bench_utils import RESULTS, command_line, machine_line, print_table
+from bench_utils import RESULTS, command_line, machine_line, make_parser, parse, print_table
 
 from sb3_meta.common.statistics import MIN_VALUES_FOR_IQM, interquartile_mean, mean_interval, probability_of_improvement
 from sb3_meta.samplers import ALPGMM, SVPG, BoundaryADR, MetaADR, PrioritizedTasks, Uniform
@@ -292,15 +292,13 @@ def _repulsion_share(svpg: SVPG, scenario: Scenario, update: int) -> float:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = make_parser(__doc__, threads=1)
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--samplers", nargs="+", choices=sorted(SAMPLERS), default=DEFAULT_SAMPLERS)
-    parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--diagnose", action="store_true", help="measure why the ADR defaults learn slowly instead")
     parser.add_argument("--output", type=pathlib.Path, default=RESULTS / "teacher.json")
     parser.add_argument("--figure", type=pathlib.Path, default=pathlib.Path("docs/images/teacher.png"))
-    args = parser.parse_args()
-    th.set_num_threads(args.threads)
+    args = parse(parser)
     if args.diagnose:
         diagnose(args.seeds)
     else:

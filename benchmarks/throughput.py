@@ -42,9 +42,18 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch as th
-from bench_utils import busy_and_stolen, command_line, cpu_times, machine_line, median_range, print_table
+from bench_utils import (
+    busy_and_stolen,
+    command_line,
+    cpu_times,
+    machine_line,
+    make_parser,
+    median_range,
+    parse,
+    preset_maml,
+    print_table,
+)
 
-import sb3_meta
 from sb3_meta.common.callbacks import StopTrainingOnMaxIterations
 from sb3_meta.common.episodes import collect_episodes
 from sb3_meta.envs import SubprocTaskVecEnv, find_horizon
@@ -92,10 +101,9 @@ def time_collection(
     return seconds, int(batch.masks.sum()), physics
 
 
-def rest_of_iteration(env_id: str, preset: dict[str, Any], seed: int) -> dict[str, float]:
+def rest_of_iteration(env_id: str, seed: int) -> dict[str, float]:
     """:return: one meta-iteration's phase timings (engine on 2 threads; the first iteration, with its set-up)"""
-    env = gym.make(env_id, **preset["env_kwargs"])
-    model = sb3_meta.MAML("MlpPolicy", env, sampler=preset["sampler"], n_workers=2, seed=seed, **preset["maml_kwargs"])
+    model = preset_maml(env_id, seed, n_workers=2)
     model.learn(model.max_timesteps_per_iteration, callback=StopTrainingOnMaxIterations(1))
     return dict(model.last_timings)
 
@@ -104,7 +112,7 @@ def measure_family(env_id: str, args: argparse.Namespace) -> dict[str, Any]:
     base_id, bar = FAMILIES[env_id]
     preset = preset_for(env_id)
     env = gym.make(env_id, **preset["env_kwargs"])
-    model = sb3_meta.MAML("MlpPolicy", env, sampler=preset["sampler"], seed=args.seed, **preset["maml_kwargs"])
+    model = preset_maml(env_id, args.seed)
     policy = model.policy
 
     def policy_fn(observations: th.Tensor) -> Any:
@@ -139,7 +147,7 @@ def measure_family(env_id: str, args: argparse.Namespace) -> dict[str, Any]:
         vec_env.close()
     # The limit: the same simulations' steps per second of the C physics calls alone.
     physics = {n: [steps / physics for _, steps, physics in samplings[f"engine {n}t"]] for n in (1, 2)}
-    timings = rest_of_iteration(env_id, preset, args.seed)
+    timings = rest_of_iteration(env_id, args.seed)
     return {
         "base_env": base_id,
         "bar": bar,
@@ -168,18 +176,15 @@ def outside_sampling(timings: dict[str, float]) -> float:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = make_parser(
+        __doc__, threads=1, threads_help="torch threads outside the samplings (gymnasium's env, inner and TRPO steps)", seed=0
+    )
     parser.add_argument("--envs", nargs="+", default=list(FAMILIES), choices=list(FAMILIES))
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--gym-steps", type=int, default=3000)
     parser.add_argument("--gym-repeats", type=int, default=3, help="gymnasium timings before each repeat of the samplings")
-    parser.add_argument(
-        "--threads", type=int, default=1, help="torch threads outside the samplings (gymnasium's env, inner and TRPO steps)"
-    )
-    parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=pathlib.Path, default=None, help="write the raw numbers to this JSON file")
-    args = parser.parse_args()
-    th.set_num_threads(args.threads)
+    args = parse(parser)
     load_before, times_before = os.getloadavg(), cpu_times()
     results = {}
     for env_id in args.envs:

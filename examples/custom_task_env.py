@@ -14,8 +14,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from sb3_meta import MAML, evaluate_adaptation, task_grid
-from sb3_meta.common.callbacks import StopTrainingOnMaxIterations
+from sb3_meta import MAML, StopTrainingOnMaxIterations, evaluate_adaptation, task_grid
 from sb3_meta.envs import TaskEnv
 
 

@@ -7,8 +7,7 @@ tasks and an evaluation on the paper's 9 x 9 goal grid.
 import gymnasium as gym
 
 import sb3_meta
-from sb3_meta import MAML, MetaADR, evaluate_adaptation, task_grid
-from sb3_meta.common.callbacks import StopTrainingOnMaxIterations
+from sb3_meta import MAML, MetaADR, StopTrainingOnMaxIterations, evaluate_adaptation, task_grid
 from sb3_meta.common.plotting import plot_curriculum
 
 env = gym.make("sb3_meta/Navigation2D-v0")  # goals in [-0.5, 0.5]^2: the box the particles explore

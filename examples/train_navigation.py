@@ -6,8 +6,7 @@ python examples/train_navigation.py
 import gymnasium as gym
 
 import sb3_meta
-from sb3_meta import MAML, Uniform, evaluate_adaptation, task_grid
-from sb3_meta.common.callbacks import StopTrainingOnMaxIterations
+from sb3_meta import MAML, StopTrainingOnMaxIterations, Uniform, evaluate_adaptation, task_grid
 
 env = gym.make("sb3_meta/Navigation2D-v0")  # training goals U[-0.5, 0.5]^2, horizon 100
 model = MAML("MlpPolicy", env, sampler=Uniform(), seed=0, verbose=1)

@@ -4,12 +4,17 @@ import os
 
 import gymnasium as gym
 
-from sb3_meta.common.callbacks import StopTrainingOnMaxIterations
+from sb3_meta.common.callbacks import (
+    IterationPrinter,
+    MetaCheckpointCallback,
+    MetaProgressBarCallback,
+    StopTrainingOnMaxIterations,
+)
 from sb3_meta.common.episodes import EpisodeBatch
 from sb3_meta.common.results import AdaptationResults, merge_results, task_grid
 from sb3_meta.common.threads import AdaptiveThreads
 from sb3_meta.envs.registration import register_envs
-from sb3_meta.evaluation import MetaEvalCallback, evaluate_adaptation
+from sb3_meta.evaluation import CurriculumDiagnosticsCallback, MetaEvalCallback, TaskLearningCurves, evaluate_adaptation
 from sb3_meta.maml import MAML, MetaPolicy
 from sb3_meta.samplers import (
     ALPGMM,
@@ -38,13 +43,18 @@ __all__ = [
     "AdaptiveThreads",
     "BoundaryADR",
     "Choice",
+    "CurriculumDiagnosticsCallback",
     "EpisodeBatch",
+    "IterationPrinter",
     "MetaADR",
     "MetaADRTaskWrapper",
+    "MetaCheckpointCallback",
     "MetaEvalCallback",
     "MetaPolicy",
+    "MetaProgressBarCallback",
     "PrioritizedTasks",
     "StopTrainingOnMaxIterations",
+    "TaskLearningCurves",
     "TaskSampler",
     "TaskSamplerWrapper",
     "Uniform",

@@ -9,7 +9,8 @@ import shlex
 import sys
 import time
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from functools import partial
 from typing import Any, NoReturn
 
 import gymnasium as gym
@@ -33,7 +34,8 @@ from sb3_meta.evaluation.video import HeadlessRenderingError, record_adaptation
 from sb3_meta.experiments.config import ConfigError, RunConfig, load_run_config, make_checked_env
 from sb3_meta.experiments.runner import train_run
 from sb3_meta.experiments.sweep_cli import add_sweep_command, run_sweep_command
-from sb3_meta.presets import find_preset, sampler_factories
+from sb3_meta.presets import find_preset, sampler_factories, sampler_kwargs_for
+from sb3_meta.utils.checks import check_count, check_finite_number
 from sb3_meta.utils.deprecation import warn_renamed
 
 DEFAULT_ENV = "sb3_meta/Navigation2D-v0"
@@ -47,6 +49,8 @@ def _parse_grid(text: str) -> tuple[float, float, float]:
         low, high, step = (float(x) for x in text.split(":"))
     except ValueError:
         raise argparse.ArgumentTypeError(f"--grid must be LOW:HIGH:STEP (e.g. -2:2:0.5), got {text!r}") from None
+    if not (np.isfinite([low, high, step]).all() and step > 0 and high >= low):
+        raise argparse.ArgumentTypeError(f"--grid needs finite LOW <= HIGH and STEP > 0 (e.g. -2:2:0.5), got {text!r}")
     return low, high, step
 
 
@@ -216,6 +220,39 @@ _MAML_FLAGS = {
 }
 
 
+#: per command, the flags whose values Python functions check under their own names: checked here first, so that a
+#: mistake names the flag (and, before anything is made, leaves nothing on disk); flag -> (attribute, check)
+_CHECKED_FLAGS: dict[str, dict[str, tuple[str, Callable[[str, Any], Any]]]] = {
+    "train": {
+        "--meta-batch-size": ("meta_batch_size", check_count),
+        "--fast-batch-size": ("fast_batch_size", check_count),
+        "--n-inner-steps": ("n_inner_steps", partial(check_count, least=0)),
+        "--workers": ("workers", check_count),
+        "--fast-lr": ("fast_lr", partial(check_finite_number, above=0)),
+        "--target-kl": ("target_kl", partial(check_finite_number, above=0)),
+        "--print-freq": ("print_freq", check_count),
+    },
+    "evaluate": {
+        "--episodes": ("episodes", check_count),
+        "--steps": ("steps", partial(check_count, least=0)),
+    },
+    "video": {
+        "--post-episodes": ("post_episodes", check_count),
+        "--steps": ("steps", partial(check_count, least=0)),
+        "--fps": ("fps", check_count),
+        "--size": ("size", lambda flag, value: [check_count(flag, side, least=16) for side in value]),
+    },
+}
+
+
+def check_flags(args: argparse.Namespace) -> None:
+    """:raises ValueError: naming the flag, for a value of :data:`_CHECKED_FLAGS` out of its range (unset ones pass)"""
+    for flag, (attribute, check) in _CHECKED_FLAGS.get(args.command, {}).items():
+        value = getattr(args, attribute, None)
+        if value is not None:
+            check(flag, value)
+
+
 def run_config_from_args(args: argparse.Namespace) -> RunConfig:
     """:return: the run config of ``sb3-meta train``: the ``--config`` file, or the run flags over the defaults."""
     given = {flag for flag in [*_RUN_FLAGS, *_MAML_FLAGS] if getattr(args, flag) is not None}
@@ -225,6 +262,11 @@ def run_config_from_args(args: argparse.Namespace) -> RunConfig:
             raise ValueError(f"give the run settings in {args.config} or as flags, not both ({flags})")
         return load_run_config(args.config)
     data: dict[str, Any] = {key: getattr(args, key) for key in _RUN_FLAGS if getattr(args, key) is not None}
+    if "sampler" in data:
+        # The family's defaults where the sampler needs values per env (BoundaryADR's thresholds).
+        data["sampler_kwargs"] = sampler_kwargs_for(
+            data.get("env", DEFAULT_ENV), data["sampler"], data.get("sampler_kwargs", {})
+        )
     data["maml_kwargs"] = {key: getattr(args, flag) for flag, key in _MAML_FLAGS.items() if getattr(args, flag) is not None}
     try:
         return RunConfig.from_dict(data, source="flags")
@@ -243,8 +285,6 @@ def train(args: argparse.Namespace) -> pathlib.Path:
     )
     if args.tensorboard and sb3_logger.SummaryWriter is None:
         raise ValueError('--tensorboard needs tensorboard, which is not installed: pip install "sb3-meta[tensorboard]"')
-    if args.print_freq < 1:
-        raise ValueError(f"--print-freq must be at least 1, got {args.print_freq}")
     args.run_dir = run_dir  # for the command that continues the run after Ctrl-C
     if args.verbose:
         print(f"Run folder: {run_dir}", flush=True)
@@ -322,6 +362,8 @@ def _results_label(path: pathlib.Path) -> str:
 
 def plot(args: argparse.Namespace) -> pathlib.Path:
     """Draw one figure from results files (or, for ``--kind curriculum``, run folders / curriculum.csv files)."""
+    if args.vmin is not None and args.vmax is not None and args.vmin > args.vmax:
+        raise ValueError(f"--vmin must be at most --vmax, got --vmin {args.vmin:g} and --vmax {args.vmax:g}")
     first = args.results[0]
     output = args.output or (first if first.is_dir() else first.parent) / f"{args.kind}.png"
     if args.kind == "curriculum":
@@ -439,6 +481,7 @@ def _main(argv: list[str]) -> int:
     if args.command == "sweep":
         return run_sweep_command(args)
     try:
+        check_flags(args)
         {"train": train, "evaluate": evaluate, "plot": plot, "envs": envs, "video": video}[args.command](args)
     except (ValueError, ImportError, HeadlessRenderingError) as error:
         print(f"sb3-meta {args.command}: error: {error}", file=sys.stderr)

@@ -111,6 +111,18 @@ class Preset:
             return None
         return sampler_factories()[self.sampler](**copy.deepcopy(self.sampler_kwargs))
 
+    def sampler_kwargs_for(self, sampler: str, kwargs: dict[str, Any]) -> dict[str, Any]:
+        """
+        :param sampler: a sampler name in :func:`sampler_factories`
+        :param kwargs: the arguments the user gave it
+        :return: ``kwargs`` over this family's defaults for the sampler (:data:`SAMPLER_DEFAULTS`), a fresh copy;
+            none are added where ``kwargs`` choose another ``score`` than the defaults', whose units they are in
+        """
+        defaults = copy.deepcopy(SAMPLER_DEFAULTS.get(sampler, {}).get(self.name, {}))
+        if kwargs.get("score", defaults.get("score")) != defaults.get("score"):
+            defaults = {}
+        return {**defaults, **copy.deepcopy(kwargs)}
+
     def to_config(self) -> dict[str, Any]:
         """:return: the preset as plain JSON-serialisable data (for a run's ``config.json``)"""
         return {
@@ -121,6 +133,38 @@ class Preset:
             "sampler": self.sampler,
             "sampler_kwargs": copy.deepcopy(self.sampler_kwargs),
         }
+
+
+#: BoundaryADR's thresholds per preset, in post-adaptation returns of the preset's 100-step episodes, fixed from each
+#: family's reward terms before any run (not tuned): a boundary shrinks where its tasks do no better than standing
+#: still, and grows where they come about halfway to the task's best. With another horizon or score, give your own.
+#: No preset for HalfCheetah- and Ant-Direction (the box's centre d = 0, where BoundaryADR starts, rewards no motion,
+#: so no return tells an easy direction from a hard one there) nor for the mazes (the returns depend on maze_map and
+#: the start cell).
+BOUNDARY_ADR_THRESHOLDS: dict[str, dict[str, Any]] = {
+    # The navigation-teachers sweep's values: -40 is about a trained policy's in-distribution return on the +-0.5
+    # box, -80 about standing still at a goal 0.8 away.
+    "navigation-2d": {"threshold_low": -80.0, "threshold_high": -40.0},
+    # -|v - v*| a step: -100 is standing still at the centre speed 1 (random policies: -102 in mujoco-standard),
+    # -50 a mean speed error of 0.5 (MAML after one inner step: -40.8 there).
+    "half-cheetah-velocity": {"threshold_low": -100.0, "threshold_high": -50.0},
+    # -|v - v*| + 1 and the survive bonus 0.05 a step: -45 is standing still at the centre speed 1.5, 55 a mean
+    # speed error of 0.5.
+    "ant-velocity": {"threshold_low": -45.0, "threshold_high": 55.0},
+    # d . v and the survive bonus 0.05 a step: 5 is standing still, 55 a mean 0.5 m/s along the heading (MAML on
+    # Ant-Direction after one inner step: 109.7 in mujoco-standard).
+    "ant-direction-2d": {"threshold_low": 5.0, "threshold_high": 55.0},
+    # 4 - ||xy - goal||_1 and the survive bonus 0.05 a step: 105 is a mean L1 distance of 3 (standing still at a goal
+    # on the default box's edge), 305 a mean distance of 1.
+    "ant-navigation": {"threshold_low": 105.0, "threshold_high": 305.0},
+    # The survive bonus 5 a step until the humanoid falls, plus 1.25 d . v: 250 is a fall halfway through, 560 up
+    # for the whole episode at about 0.5 m/s along the heading.
+    "humanoid-direction": {"threshold_low": 250.0, "threshold_high": 560.0},
+}
+#: sampler name -> preset name -> defaults of the sampler's arguments for that family (see :meth:`Preset.sampler_kwargs_for`)
+SAMPLER_DEFAULTS: dict[str, dict[str, dict[str, Any]]] = {
+    "boundary-adr": {name: {**thresholds, "score": "post"} for name, thresholds in BOUNDARY_ADR_THRESHOLDS.items()}
+}
 
 
 def _mujoco(name: str, env_id: str, **extra: Any) -> Preset:
@@ -160,6 +204,18 @@ def find_preset(env_id_or_name: str) -> Preset | None:
     if env_id_or_name in PRESETS:
         return PRESETS[env_id_or_name]
     return next((preset for preset in PRESETS.values() if preset.env_id == env_id_or_name), None)
+
+
+def sampler_kwargs_for(env_id: str, sampler: str, kwargs: dict[str, Any]) -> dict[str, Any]:
+    """
+    :param env_id: the env id (or a preset name)
+    :param sampler: a sampler name in :func:`sampler_factories`
+    :param kwargs: the arguments the user gave the sampler
+    :return: ``kwargs`` over the family preset's defaults for the sampler (:meth:`Preset.sampler_kwargs_for`), or a copy
+        of ``kwargs`` for an env without a preset
+    """
+    preset = find_preset(env_id)
+    return copy.deepcopy(kwargs) if preset is None else preset.sampler_kwargs_for(sampler, kwargs)
 
 
 def preset_for(env_id: str) -> dict[str, Any]:

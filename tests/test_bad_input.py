@@ -227,7 +227,7 @@ def test_sampler_bounds_and_eval_callback_arguments_are_named():
         Uniform(1, -1)
     with pytest.raises(ValueError, match="Cannot make env 'Nope-v0'"):
         MetaEvalCallback("Nope-v0", [[0.0, 0.0]])
-    with pytest.raises(ValueError, match="n_episodes >= 1"):
+    with pytest.raises(ValueError, match="MetaEvalCallback: n_episodes must be an integer >= 1"):
         MetaEvalCallback(small_env(), [[0.0, 0.0]], n_episodes=0)
 
 

@@ -55,7 +55,7 @@ def test_shape_mismatch_and_bad_n():
     with pytest.raises(ValueError, match=r"Choice task \[2.0\] lies outside the env's task space"):
         sampler.bind(make_task_space(-1, 1, (1,)))
     sampler.bind(make_task_space(-2, 2, (1,)))
-    with pytest.raises(ValueError, match="at least 1"):
+    with pytest.raises(ValueError, match="Choice.sample_tasks: n must be an integer >= 1, got 0"):
         sampler.sample_tasks(0)
 
 

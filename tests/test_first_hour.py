@@ -46,7 +46,7 @@ def test_report_of_a_folder_without_finished_runs_fails_naming_it(tmp_path, caps
 
 def test_a_one_element_bound_on_a_two_dimensional_task_space_names_both_shapes():
     env = Navigation2DEnv()
-    with pytest.raises(ValueError, match=r"shape \(1,\), but the tasks have shape \(2,\)"):
+    with pytest.raises(ValueError, match=r"task_low must be .* of shape \(2,\), got shape \(1,\)"):
         MAML("MlpPolicy", env, sampler=Uniform([-1.0], [1.0]))
     with pytest.raises(ValueError, match=r"shape \(3,\)"):
         Navigation2DEnv(task_low=[-1.0, -1.0, -1.0], task_high=1.0)

@@ -74,5 +74,5 @@ def test_bad_learning_curves_are_named(curves, key):
 
 
 def test_the_callback_names_a_bad_count():
-    with pytest.raises(ValueError, match="integer every >= 1"):
+    with pytest.raises(ValueError, match="TaskLearningCurves: every must be an integer >= 1"):
         TaskLearningCurves("sb3_meta/Navigation2D-v0", [[0.0, 0.0]], "curves.csv", every=0)

@@ -1,9 +1,10 @@
-from types import SimpleNamespace
+import time
 
 import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.evaluation import evaluate_policy
 
 import sb3_meta
@@ -30,26 +31,50 @@ def test_learn_logs_the_documented_keys(model):
     assert logged["time/iterations"] == 1
 
 
-def test_phase_timings_put_each_baseline_fit_in_its_phase(model, monkeypatch):
-    # A fake clock that moves only while advantages are computed: each phase's seconds then say which phase
-    # timed which fit, with no real timing in the test.
-    clock = {"now": 0.0}
-    monkeypatch.setattr(sb3_meta.maml.maml, "time", SimpleNamespace(perf_counter=lambda: clock["now"]))
-    compute_advantages = model.compute_advantages
+#: seconds that each baseline fit and curriculum update waits: far above what a small iteration spends outside its phases
+PAUSE = 0.1
 
-    def slow_advantages(batch):
-        clock["now"] += 10.0
-        return compute_advantages(batch)
 
-    monkeypatch.setattr(model, "compute_advantages", slow_advantages)
-    capture = CaptureLogger()
+class SlowFits(MAML):
+    def compute_advantages(self, batch):
+        time.sleep(PAUSE)
+        return super().compute_advantages(batch)
+
+
+class SlowUniform(Uniform):
+    def update(self, tasks, pre_episodes, post_episodes):
+        time.sleep(PAUSE)
+        return super().update(tasks, pre_episodes, post_episodes)
+
+
+class IterationWindow(BaseCallback):
+    """The clock at the iteration's start and at the end of training (after the iteration's logs)."""
+
+    def _on_rollout_start(self):
+        self.start = time.perf_counter()
+
+    def _on_training_end(self):
+        self.end = time.perf_counter()
+
+    def _on_step(self):
+        return True
+
+
+def test_phase_timings_are_disjoint_and_put_each_baseline_fit_in_its_phase():
+    # One iteration fits the baseline twice (the inner step's batch, then the post-adaptation one) and updates the
+    # curriculum once: each of those phases holds its pause, and the phases, disjoint, fit in the iteration.
+    model = SlowFits("MlpPolicy", small_env(), sampler=SlowUniform(), seed=0, device="cpu", **SMALL)
+    capture, window = CaptureLogger(), IterationWindow()
     model.set_logger(capture)
-    model.learn(1)
-    assert model.last_timings["adaptation"] == 10.0  # the pre-adaptation batch's fit, for the inner step
-    assert model.last_timings["post_advantages"] == 10.0
-    assert model.last_timings["sampling"] == 0.0
-    assert model.last_timings["curriculum"] == 0.0
-    assert capture.dumped[-1]["time/post_advantages_s"] == 10.0
+    model.learn(1, callback=window)
+    phases = ("sampling", "adaptation", "post_advantages", "curriculum", "trpo_step")
+    assert model.last_timings == {phase: capture.dumped[-1][f"time/{phase}_s"] for phase in phases}
+    assert all(seconds >= 0.0 for seconds in model.last_timings.values())
+    assert model.last_timings["adaptation"] >= PAUSE
+    assert model.last_timings["post_advantages"] >= PAUSE
+    assert model.last_timings["curriculum"] >= PAUSE
+    # A fit or update counted in two phases would count a pause twice: more than the window leaves over.
+    assert sum(model.last_timings.values()) <= window.end - window.start
 
 
 def test_a_small_run_improves():
@@ -63,14 +88,78 @@ def test_a_small_run_improves():
     assert after.pre_mean.mean() > before.pre_mean.mean()
 
 
-@pytest.mark.parametrize(
-    "kwargs", [{"first_order": True}, {"n_inner_steps": 2}, {"gae_lambda": 0.95, "normalize_advantage": False}]
-)
-def test_variants_train(kwargs):
+def _one_iteration(**kwargs) -> tuple[MAML, dict]:
+    """:return: a model after one meta-iteration from seed 0, and what it logged"""
     model = MAML("MlpPolicy", small_env(), seed=0, device="cpu", **SMALL, **kwargs)
-    before = {k: v.clone() for k, v in model.policy.state_dict().items()}
+    capture = CaptureLogger()
+    model.set_logger(capture)
     model.learn(1)
-    assert any(not th.equal(before[k], v) for k, v in model.policy.state_dict().items())
+    return model, capture.dumped[-1]
+
+
+def test_first_order_takes_another_outer_step_from_the_same_episodes():
+    first_order, first_logged = _one_iteration(first_order=True)
+    second_order, second_logged = _one_iteration(first_order=False)
+    # The inner step is the same; only the meta-gradient drops the inner step's Jacobian.
+    for key in ("rollout/pre_adaptation_return", "rollout/post_adaptation_return"):
+        assert first_logged[key] == second_logged[key], key
+    vector = th.nn.utils.parameters_to_vector
+    assert not th.allclose(vector(first_order.policy.parameters()), vector(second_order.policy.parameters()))
+
+
+class PhaseRecorder(BaseCallback):
+    """The collection phases of an iteration, in order: ``(phase, inner_step)`` of each run of steps."""
+
+    def __init__(self):
+        super().__init__()
+        self.phases = []
+
+    def _on_step(self):
+        phase = (self.locals["phase"], self.locals["inner_step"])
+        if not self.phases or self.phases[-1] != phase:
+            self.phases.append(phase)
+        return True
+
+
+@pytest.mark.parametrize("n_inner_steps", [0, 1, 2])
+def test_an_iteration_collects_once_per_inner_step_then_after_adaptation(n_inner_steps):
+    model = MAML("MlpPolicy", small_env(), seed=0, device="cpu", n_inner_steps=n_inner_steps, **SMALL)
+    capture, recorder = CaptureLogger(), PhaseRecorder()
+    model.set_logger(capture)
+    model.learn(1, callback=recorder)
+    assert recorder.phases == [*(("pre_adaptation", step) for step in range(n_inner_steps)), ("post_adaptation", None)]
+    logged = capture.dumped[-1]
+    if n_inner_steps == 0:  # joint training: the policy before adaptation is the one that collected
+        assert logged["rollout/pre_adaptation_return"] == logged["rollout/post_adaptation_return"]
+    else:
+        assert logged["rollout/pre_adaptation_return"] != logged["rollout/post_adaptation_return"]
+
+
+class SeenAdvantages(BaseCallback):
+    """The episodes and advantages of the iteration's inner step and of its outer step."""
+
+    def _on_rollout_end(self):
+        (inner_step,) = self.locals["inner_steps"]
+        self.inner = inner_step.batch, inner_step.advantages
+        self.outer = self.locals["post_episodes"], self.locals["post_advantages"]
+
+    def _on_step(self):
+        return True
+
+
+def test_gae_lambda_and_unnormalised_advantages_reach_both_loops():
+    model = MAML("MlpPolicy", small_env(), seed=0, device="cpu", gae_lambda=0.95, normalize_advantage=False, **SMALL)
+    seen = SeenAdvantages()
+    model.learn(1, callback=seen)
+
+    def advantages(batch, **settings):
+        return MAML("MlpPolicy", small_env(), _init_setup_model=False, **settings).compute_advantages(batch)
+
+    for batch, used in (seen.inner, seen.outer):
+        th.testing.assert_close(used, advantages(batch, gae_lambda=0.95, normalize_advantage=False), rtol=0, atol=0)
+        # Neither setting is a no-op on these episodes.
+        assert not th.allclose(used, advantages(batch, gae_lambda=1.0, normalize_advantage=False))
+        assert not th.allclose(used, advantages(batch, gae_lambda=0.95, normalize_advantage=True))
 
 
 def test_two_inner_steps_are_two_steps_each_from_the_last_ones_parameters(model):

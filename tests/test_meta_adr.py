@@ -3,7 +3,6 @@
 import io
 import math
 
-import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
@@ -367,8 +366,12 @@ def test_meta_adr_needs_a_box_task_space():
         MetaADR().bind(spaces.Discrete(3))
     with pytest.raises(ValueError, match="flat"):
         MetaADR().bind(spaces.Box(0, 1, (2, 2)))
-    assert gym.spaces.Box(0, 1, (2,))  # a flat box binds
-    MetaADR().bind(spaces.Box(0, 1, (2,)))
+    sampler = MetaADR(n_particles=2)
+    sampler.bind(spaces.Box(-1.0, 3.0, (2,)))  # a flat box binds: its bounds become the sampler's
+    assert sampler.is_bound and sampler.task_space.shape == (2,)
+    assert sampler.task_space.low.tolist() == [-1.0, -1.0] and sampler.task_space.high.tolist() == [3.0, 3.0]
+    tasks = sampler.sample_tasks(4)
+    assert tasks.shape == (4, 2) and np.all((tasks >= -1.0) & (tasks <= 3.0))
 
 
 def test_curriculum_plots_and_csv(tmp_path):

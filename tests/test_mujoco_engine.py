@@ -4,7 +4,6 @@ process is started (a script on stdin trains), Ctrl-C stops sampling at once, ba
 import os
 import signal
 import subprocess
-import time
 from pathlib import Path
 
 import gymnasium as gym
@@ -57,7 +56,7 @@ def test_maml_collects_mujoco_families_with_the_engine_on_n_workers_threads():
     wrapped = gym.wrappers.TransformReward(env, lambda reward: 2 * reward)  # changes steps: not for the engine
     with pytest.raises(ValueError, match="cannot be stepped in a mujoco.batch"):
         MujocoBatchTaskVecEnv(wrapped, 5)
-    with pytest.raises(ValueError, match="n_threads=0"):
+    with pytest.raises(ValueError, match="n_threads must be an integer >= 1"):
         MujocoBatchTaskVecEnv(env, 5, n_threads=0)
     engine = MujocoBatchTaskVecEnv(env, 5)
     with pytest.raises(RuntimeError, match="reset"):
@@ -99,9 +98,9 @@ def test_a_script_read_from_stdin_trains_and_starts_no_process():
 
 
 _CTRL_C_SCRIPT = """
+import os
 import signal
-import sys
-import time
+import threading
 from stable_baselines3.common.callbacks import BaseCallback
 from sb3_meta import MAML
 
@@ -113,22 +112,31 @@ class Ready(BaseCallback):
 
 # A shell's background job (`cmd &`) inherits SIGINT ignored, and Python then installs no handler: set it.
 signal.signal(signal.SIGINT, signal.default_int_handler)
-model = MAML("MlpPolicy", "sb3_meta/HumanoidDirection-v0", n_workers=2, meta_batch_size=40, fast_batch_size=20)
+# The signal's C handler writes to this pipe as the signal arrives, wherever the main thread is (in the engine's C
+# step included): a thread waiting on it notes how many batch steps were done by then.
+read_end, write_end = os.pipe()
+os.set_blocking(write_end, False)
+signal.set_wakeup_fd(write_end)
+ready, steps_at_signal = Ready(), []
+watcher = threading.Thread(target=lambda: (os.read(read_end, 1), steps_at_signal.append(ready.n_calls)), daemon=True)
+watcher.start()
+model = MAML("MlpPolicy", "sb3_meta/HumanoidDirection-v0", n_workers=2, meta_batch_size=10, fast_batch_size=4)
 try:
-    model.learn(10**9, callback=Ready())
+    model.learn(10**9, callback=ready)
 except KeyboardInterrupt:
-    print("STOPPED", time.time(), flush=True)
+    watcher.join(timeout=30)
+    print("STOPPED", ready.n_calls - steps_at_signal[0], flush=True)
 """
 
 
-def test_ctrl_c_stops_engine_sampling_within_a_second(tmp_path):
+def test_ctrl_c_stops_engine_sampling_in_the_batch_step_it_arrives_in(tmp_path):
     script = tmp_path / "sample_forever.py"
     script.write_text(_CTRL_C_SCRIPT)
     with python_process(str(script)) as process:
         assert process.stdout.readline().strip() == "READY", process.stderr.read()
-        sent = time.time()
         process.send_signal(signal.SIGINT)
-        stdout, stderr = process.communicate(timeout=30)
+        stdout, stderr = process.communicate(timeout=60)
     words = stdout.split()
     assert words[0] == "STOPPED", stderr
-    assert float(words[1]) - sent < 1.0
+    # Batch steps done after the signal arrived: none once the step it came in has returned (a phase has 100).
+    assert int(words[1]) <= 1, stdout

@@ -346,7 +346,7 @@ def test_bad_tasks_raise(env_id):
         ("sb3_meta/AntVelocity-v0", {"action_scale": -1.0}, "action_scale"),
         ("sb3_meta/HalfCheetahVelocity-v0", {"task_low": 2.0, "task_high": 1.0}, "strictly below"),
         ("sb3_meta/AntVelocity-v0", {"legacy_observation": True, "include_cfrc_ext_in_observation": False}, "legacy"),
-        ("sb3_meta/PointMaze-v0", {"maze_map": "Spiral"}, "Unknown maze"),
+        ("sb3_meta/PointMaze-v0", {"maze_map": "Spiral"}, "maze_map must be one of 'UMaze'"),
         ("sb3_meta/PointMaze-v0", {"start_cell": (0, 0)}, "start_cell"),
         ("sb3_meta/PointMaze-v0", {"reward_type": "sparse"}, "reward_type"),
     ],
@@ -391,8 +391,25 @@ def test_small_maml_run_and_evaluation(env_id):
     assert tasks.shape == (3**dim, dim)
     results = evaluate_adaptation(model, gym.make(env_id, max_episode_steps=5), tasks, n_episodes=2, seed=0)
     assert np.all(np.isfinite(results.post_mean)) and len(results) == len(tasks)
-    figure = plot_task_curve(results) if dim == 1 else plot_task_heatmap(results)
-    assert figure is not None
+    # The figure shows these results and the model's training box.
+    low, high = model.sampler.task_space.low, model.sampler.task_space.high
+    if dim == 1:
+        axes = plot_task_curve(results).axes[0]
+        pre, post = axes.lines
+        order = np.argsort(tasks[:, 0])
+        np.testing.assert_allclose(post.get_xdata(), tasks[order, 0])
+        np.testing.assert_allclose(pre.get_ydata(), results.pre_mean[order])
+        np.testing.assert_allclose(post.get_ydata(), results.post_mean[order])
+        (training_range,) = axes.patches
+        np.testing.assert_allclose(training_range.get_x() + np.array([0.0, training_range.get_width()]), [low[0], high[0]])
+    else:
+        axes = plot_task_heatmap(results).axes[0]
+        # Rows are task[1] and columns task[0], from the lowest.
+        cells = np.searchsorted(np.unique(tasks[:, 1]), tasks[:, 1]), np.searchsorted(np.unique(tasks[:, 0]), tasks[:, 0])
+        np.testing.assert_allclose(axes.images[0].get_array()[cells], results.post_mean)
+        (training_box,) = axes.patches
+        np.testing.assert_allclose(training_box.get_xy(), low)
+        np.testing.assert_allclose([training_box.get_width(), training_box.get_height()], high - low)
 
 
 def test_import_sb3_meta_without_mujoco():

@@ -63,6 +63,28 @@ def test_heatmap_panels_box_and_files(tmp_path):
         plot_task_heatmap(result, path=tmp_path / "figure.txt")
 
 
+@pytest.mark.parametrize(
+    "names",
+    [
+        ["Navigation2D-v0-meta-adr-seed0-20261224-044500", "Navigation2D-v0-uniform-seed0-20261224-044512"],
+        ["HALFCHEETAHVELOCITY_META_ADR_SEED0_20261224_044500"] * 3,  # no break, the widest letters
+        ["uniform\nNavigation2D-v0-meta-adr-seed0-20261224-044500, 5 seeds"] * 2,  # a report's title of two lines
+    ],
+)
+def test_heatmap_titles_of_run_folders_do_not_overlap(names):
+    tasks = task_grid(-1.0, 1.0, 0.5)
+    result = _results(tasks, -np.linalg.norm(tasks, axis=1))
+    figure = plot_task_heatmap([result] * len(names), titles=names)
+    figure.draw_without_rendering()
+    boxes = [panel.title.get_window_extent() for panel in figure.axes[: len(names)]]
+    assert not any(left.overlaps(right) for left, right in zip(boxes, boxes[1:]))
+    assert all(box.x0 >= 0 and box.x1 <= figure.bbox.x1 for box in boxes)  # and stay inside the figure
+    # Every character stays, in the same order: only line breaks are added.
+    assert [panel.get_title().replace("\n", "") for panel in figure.axes[: len(names)]] == [
+        name.replace("\n", "") for name in names
+    ]
+
+
 def test_curve_negative_adaptation_and_learning_curves(tmp_path):
     tasks = np.linspace(0.0, 3.0, 13)[:, None]
     result = _results(tasks, -np.abs(tasks[:, 0] - 1.0), pre=-1.0 + 0.5 * np.sin(3 * tasks[:, 0]), box=((0.0,), (2.0,)))

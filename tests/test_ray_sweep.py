@@ -16,8 +16,9 @@ pytest.importorskip("ray.tune")
 
 
 @pytest.fixture(scope="module")
-def local_ray():
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+def local_ray(tmp_path_factory):
+    # Ray's session folder (logs, sockets) in the test's temporary folder, not a /tmp/ray that outlives the tests.
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, _temp_dir=str(tmp_path_factory.mktemp("ray")))
     try:
         yield
     finally:

@@ -33,7 +33,7 @@ def test_update_is_a_no_op_for_uniform():
 def test_unbound_sampler_and_bad_counts():
     with pytest.raises(RuntimeError, match="not bound"):
         Uniform().sample_tasks(3)
-    with pytest.raises(ValueError, match="at least 1"):
+    with pytest.raises(ValueError, match="Uniform.sample_tasks: n must be an integer >= 1, got 0"):
         UniformTaskWrapper(Navigation2DEnv()).sampler.sample_tasks(0)
 
 

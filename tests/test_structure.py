@@ -1,9 +1,13 @@
-"""Layering: every module imports only from its own layer or lower ones, and the package's import graph has no circle."""
+"""Layering: every module imports only from its own layer or lower ones, and the package's import graph has no circle;
+every callback the package defines is importable from ``sb3_meta``."""
 
 import ast
 import pathlib
 
 import pytest
+from stable_baselines3.common.callbacks import BaseCallback
+
+import sb3_meta
 
 PACKAGE = pathlib.Path(__file__).resolve().parents[1] / "sb3_meta"
 ABOVE = ("sb3_meta.maml", "sb3_meta.evaluation", "sb3_meta.experiments", "sb3_meta.cli")
@@ -97,3 +101,25 @@ def test_the_package_import_graph_has_no_circle():
     for module in sorted(set(paths) - packages):
         visit(module, ())
     assert len(done) > 60  # the graph really is the package's
+
+
+def _callback_classes() -> set[str]:
+    """:return: the public classes of the package's source that derive from a callback class (found by their bases'
+    names, so that no optional dependency needs importing)"""
+    return {
+        node.name
+        for path in PACKAGE.rglob("*.py")
+        for node in ast.walk(ast.parse(path.read_text()))
+        if isinstance(node, ast.ClassDef)
+        and not node.name.startswith("_")
+        and any(ast.unparse(base).endswith("Callback") for base in node.bases)
+    }
+
+
+def test_every_callback_is_exported_from_the_top_level_package():
+    names = _callback_classes()
+    assert {"MetaCheckpointCallback", "TaskLearningCurves", "AdaptiveThreads"} <= names  # the search finds them
+    for name in sorted(names):
+        assert name in sb3_meta.__all__, name
+        exported = getattr(sb3_meta, name)
+        assert issubclass(exported, BaseCallback) and exported.__name__ == name, name

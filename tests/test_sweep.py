@@ -131,7 +131,10 @@ def test_killed_sweep_restarts_to_identical_results(tiny_sweep, tmp_path):
     reference, _, _ = tiny_sweep
     output = tmp_path / "killed"
     command = [sys.executable, "-m", "sb3_meta.cli", "sweep", "tiny", "--output", str(output), "--no-report"]
-    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    # A killed sweep cannot remove its multiprocessing socket folder (pymp-*): let it leave it in tmp_path.
+    process = subprocess.Popen(
+        command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env={**os.environ, "TMPDIR": str(tmp_path)}
+    )
     # Kill the sweep (SIGKILL to the parent) once some run is between checkpoints.
     _wait_for_a_checkpoint(process, output)
     assert process.poll() is None, "the sweep ended before it could be killed"
@@ -150,13 +153,23 @@ def test_killed_sweep_restarts_to_identical_results(tiny_sweep, tmp_path):
     assert _evaluations(output) == _evaluations(reference)
 
 
+def _default_sigint() -> None:
+    """
+    ``preexec_fn`` of a sweep the test interrupts: a shell's background job (pytest run with ``&``) starts with SIGINT
+    ignored, which its children inherit, so without it the sweep would never see the test's SIGINT.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @pytest.mark.parametrize(
     ("signal_number", "exit_code", "word"), [(signal.SIGINT, 130, "interrupted"), (signal.SIGTERM, 143, "terminated")]
 )
 def test_ctrl_c_or_sigterm_stops_the_runs_at_once(tmp_path, signal_number, exit_code, word):
     output = tmp_path / "interrupted"
     command = [sys.executable, "-m", "sb3_meta.cli", "sweep", "tiny", "--output", str(output), "--no-report"]
-    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    process = subprocess.Popen(
+        command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, preexec_fn=_default_sigint
+    )
     _wait_for_a_checkpoint(process, output)
     assert process.poll() is None, "the sweep ended before it could be interrupted"
     os.kill(process.pid, signal_number)  # to the parent only: it must stop its runs itself
@@ -166,6 +179,30 @@ def test_ctrl_c_or_sigterm_stops_the_runs_at_once(tmp_path, signal_number, exit_
         with open(lock) as handle:
             fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
     assert len(list(output.glob(f"*/*/seed*/{FINISHED_FILE}"))) < 8
+
+
+@pytest.mark.parametrize("delay", [0.0, 1.0])
+def test_ctrl_c_while_the_runs_start_prints_no_traceback(tmp_path, delay):
+    # A terminal's Ctrl-C goes to its whole process group: the sweep, and the fork server and run processes it starts,
+    # which import the package for seconds after the sweep's first line. Only the sweep may answer it.
+    output = tmp_path / "early"
+    command = [sys.executable, "-m", "sb3_meta.cli", "sweep", "tiny", "--output", str(output), "--no-report"]
+    process = subprocess.Popen(
+        command,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,  # a process group of its own, as a terminal's command has
+        preexec_fn=_default_sigint,
+    )
+    assert process.stdout.readline().startswith("[sweep] tiny:")
+    time.sleep(delay)
+    assert process.poll() is None, "the sweep ended before it could be interrupted"
+    os.killpg(process.pid, signal.SIGINT)
+    _, stderr = process.communicate(timeout=60)
+    assert process.returncode == 130, stderr
+    # Nor a run's KeyboardInterrupt, nor the resource tracker's warning about the semaphores of killed runs.
+    assert "sb3-meta sweep: interrupted" in stderr and "Traceback" not in stderr and "leaked" not in stderr, stderr
 
 
 def test_a_failing_run_is_logged_and_the_others_go_on(tmp_path, capsys):

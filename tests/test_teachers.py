@@ -58,15 +58,32 @@ def test_alp_gmm_concentrates_where_the_return_improves():
     assert 0.1 < np.mean(early < 0.3) < 0.5
 
 
-def test_boundary_adr_moves_one_boundary_by_its_buffer_mean():
-    sampler = BoundaryADR(threshold_low=0.0, threshold_high=1.0, step=0.1, buffer_size=2, initial_task=[0.5, 0.5])
+def test_boundary_adr_moves_a_boundary_by_the_mean_of_its_buffer():
+    # Every task is pinned (boundary_probability=1) and its boundary is in the sampler's resumable state: the high
+    # side of dimension 0 gets the scores under test, every other boundary 0.5 (between the thresholds: they stay).
+    sampler = BoundaryADR(
+        threshold_low=0.0, threshold_high=1.0, step=0.1, boundary_probability=1.0, buffer_size=2, initial_task=[0.5, 0.5]
+    )
     sampler.bind(spaces.Box(0.0, 1.0, (2,)))
     sampler.seed(0)
-    assert sampler._move(0, 1, 1.0) == 1 and sampler.box_high[0] == pytest.approx(0.6)  # mean >= high: outwards
-    assert sampler._move(1, 0, 1.0) == 1 and sampler.box_low[1] == pytest.approx(0.4)
-    assert sampler._move(0, 1, 0.5) == 0  # between the thresholds: stays
-    assert sampler._move(0, 1, -1.0) == 1 and sampler.box_high[0] == pytest.approx(0.5)  # inwards, never past the start
-    assert sampler._move(0, 1, -1.0) == 1 and sampler.box_high[0] == pytest.approx(0.5)
+
+    def box_after(scores):
+        """:return: the box once the high side of dimension 0 has had ``scores``, one task per update"""
+        left = list(scores)
+        while left:
+            tasks = sampler.sample_tasks(1)
+            score = left.pop(0) if tuple(sampler.sampling_state()["pinned"][0]) == (0, 1) else 0.5
+            sampler.update(tasks, fake_episodes(tasks), fake_episodes(tasks, np.array([score])))
+        low, high = sampler.box()
+        np.testing.assert_allclose(low, [0.5, 0.5])  # the other boundaries never moved
+        return high.tolist()
+
+    # Means of 1.1, 0.3 (its largest score would grow it, its last would shrink it), -0.15 (its largest is above
+    # the low threshold) and -1 (inwards, but never past the start).
+    assert box_after([1.5, 0.7]) == pytest.approx([0.6, 0.5])
+    assert box_after([1.5, -0.9]) == pytest.approx([0.6, 0.5])
+    assert box_after([-0.5, 0.2]) == pytest.approx([0.5, 0.5])
+    assert box_after([-1.0, -1.0]) == pytest.approx([0.5, 0.5])
 
 
 def test_boundary_adr_grows_where_performance_is_above_threshold():
@@ -169,7 +186,7 @@ def test_stop_save_load_continue_equals_an_uninterrupted_run(name, tmp_path):
     "factory, message",
     [
         (lambda: ALPGMM(fit_every=0), "fit_every must be an integer >= 1"),
-        (lambda: ALPGMM(min_components=4, max_components=3), "max_components must be an integer >= min_components"),
+        (lambda: ALPGMM(min_components=4, max_components=3), r"max_components must be an integer >= 4 \(min_components\)"),
         (lambda: ALPGMM(fit_window=5), "fit_window \\(5\\) must be at least max_components"),
         (lambda: ALPGMM(random_task_ratio=1.5), "random_task_ratio must be a number in \\[0, 1\\]"),
         (lambda: ALPGMM(score="reward"), "score must be one of 'post', 'gain', 'regret'"),
@@ -201,7 +218,9 @@ def test_teachers_are_named_in_configs():
     assert isinstance(factories["alp-gmm"](), ALPGMM)
     assert isinstance(factories["prioritized"](), PrioritizedTasks)
     config = {"env": "sb3_meta/Navigation2D-v0", "sampler": "boundary-adr", "iterations": 1}
+    # Navigation2D's preset gives BoundaryADR thresholds; HalfCheetah-Direction's cannot (its box centre is no motion).
+    assert RunConfig.from_dict(config, "run.yaml").sampler_kwargs["threshold_high"] == -40.0
     with pytest.raises(ConfigError, match="threshold_high"):
-        RunConfig.from_dict(config, "run.yaml")
+        RunConfig.from_dict({**config, "env": "sb3_meta/HalfCheetahDirection-v0"}, "run.yaml")
     made = RunConfig.from_dict({**config, "sampler_kwargs": {"threshold_low": -50.0, "threshold_high": -20.0}}, "run.yaml")
     assert isinstance(made.make_sampler(), BoundaryADR)

@@ -96,7 +96,7 @@ def test_threads_are_saved_and_overridable_at_load(tmp_path):
 
 @pytest.mark.parametrize("threads", [0, -1, 1.5, True, "two", "AUTO"])
 def test_bad_threads_are_named(threads):
-    with pytest.raises(ValueError, match="threads must be 'auto'"):
+    with pytest.raises(ValueError, match="threads must be an integer >= 1 .*'auto'"):
         MAML("MlpPolicy", small_env(), threads=threads, **SMALL)
 
 

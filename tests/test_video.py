@@ -66,6 +66,41 @@ def test_mujoco_video_renders_headless(tmp_path):
     assert np.std(frames[-1]) > 5  # a rendered scene, not a blank frame
 
 
+def _stray_line_pixels(frame: np.ndarray, threshold: float = 40.0) -> int:
+    """
+    Pixels of the top right (a third of the height, the right 40% of the width: clear of the phase label) brighter
+    or darker by more than ``threshold`` than both the pixel above and the one below: a line one pixel high.
+    """
+    height, width = frame.shape[:2]
+    grey = frame[: height // 3, int(width * 0.6) :].astype(np.float64).mean(axis=2)
+    above, below = grey[1:-1] - grey[:-2], grey[1:-1] - grey[2:]
+    return int(np.sum((np.sign(above) == np.sign(below)) & (np.abs(above) > threshold) & (np.abs(below) > threshold)))
+
+
+def test_stray_line_pixels_finds_a_one_pixel_line():
+    frame = np.full((90, 100, 3), 200, np.uint8)
+    frame[40:, :] = 0  # an edge between two squares is no line
+    assert _stray_line_pixels(frame) == 0
+    frame[10, 70:90] = 60
+    assert _stray_line_pixels(frame) == 20
+
+
+def test_halfcheetah_frames_have_no_stray_lines(tmp_path):
+    # Headless without a GPU (Mesa's llvmpipe, by EGL or OSMesa) MuJoCo's shadowed light drew dark one-pixel lines
+    # across the far floor at the top right of this view: about 700 such pixels a frame, where the floor's edges
+    # give about 10.
+    pytest.importorskip("mujoco")
+    from sb3_meta.evaluation.video import configure_headless_rendering, record_adaptation
+
+    configure_headless_rendering()
+    env = gym.make("sb3_meta/HalfCheetahVelocity-v0", max_episode_steps=2)
+    model = MAML("MlpPolicy", env, meta_batch_size=2, fast_batch_size=2, seed=0)
+    recorded = record_adaptation(model, [1.0], tmp_path / "cheetah.mp4", size=(480, 480), fps=10)
+    _, frames = _read(recorded.path)
+    assert len(frames) == 6
+    assert max(_stray_line_pixels(frame) for frame in frames) < 50
+
+
 def test_no_headless_opengl_names_what_to_install(monkeypatch):
     from sb3_meta.evaluation import video
 

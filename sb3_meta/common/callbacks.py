@@ -9,7 +9,7 @@ from typing import Any
 
 from stable_baselines3.common.callbacks import BaseCallback, ProgressBarCallback
 
-from sb3_meta.utils.checks import is_integer
+from sb3_meta.utils.checks import check_count
 
 
 def _meta_iterations(model: Any) -> int:
@@ -55,9 +55,7 @@ class IterationPrinter(BaseCallback):
 
     def __init__(self, print_freq: int = 10, max_iterations: int | None = None) -> None:
         super().__init__(verbose=1)
-        if print_freq < 1:
-            raise ValueError(f"print_freq must be at least 1, got {print_freq}.")
-        self.print_freq = print_freq
+        self.print_freq = check_count("print_freq", print_freq, why="meta-iterations")
         self.max_iterations = max_iterations
         #: ``(iteration, pre_return, post_return)`` of the latest iteration whose episodes were collected
         self.last: tuple[int, float, float] | None = None
@@ -108,9 +106,7 @@ class StopTrainingOnMaxIterations(BaseCallback):
 
     def __init__(self, max_iterations: int, verbose: int = 0) -> None:
         super().__init__(verbose)
-        if not is_integer(max_iterations) or max_iterations < 1:
-            raise ValueError(f"max_iterations must be an integer >= 1, got {max_iterations!r}.")
-        self.max_iterations = max_iterations
+        self.max_iterations = check_count("max_iterations", max_iterations)
         self.n_iterations = 0
 
     def _on_training_start(self) -> None:
@@ -150,11 +146,9 @@ class MetaCheckpointCallback(BaseCallback):
         verbose: int = 0,
     ) -> None:
         super().__init__(verbose)
-        if not is_integer(save_freq) or save_freq < 1:
-            raise ValueError(f"save_freq must be an integer >= 1 (meta-iterations), got {save_freq!r}.")
-        if keep_last is not None and keep_last < 1:
-            raise ValueError(f"keep_last must be at least 1 or None (keep all), got {keep_last!r}.")
-        self.save_freq = save_freq
+        self.save_freq = check_count("save_freq", save_freq, why="meta-iterations")
+        if keep_last is not None:
+            check_count("keep_last", keep_last, why="or None to keep all")
         self.save_path = pathlib.Path(save_path)
         self.name_prefix = name_prefix
         self.keep_last = keep_last

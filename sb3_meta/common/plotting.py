@@ -4,16 +4,23 @@ from __future__ import annotations
 
 import csv
 import pathlib
+import textwrap
 from collections.abc import Sequence
 from typing import Any
 
+import matplotlib
 import numpy as np
 from gymnasium import spaces
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
+from matplotlib.font_manager import FontProperties
 from matplotlib.patches import Rectangle
+from matplotlib.textpath import text_to_path
 
 from sb3_meta.common.results import AdaptationResults
+
+#: (width, height) in inches of a heatmap panel of :func:`plot_task_heatmap`'s own figures
+_HEATMAP_PANEL_INCHES = (3.6, 3.3)
 
 
 def _history_of(source: Any) -> list[np.ndarray]:
@@ -137,6 +144,27 @@ def _panel_grid(results: Any) -> list[list[AdaptationResults]]:
     return grid
 
 
+def _wrap_title(title: str, width_inches: float, font: FontProperties) -> str:
+    """
+    ``title`` broken (at spaces and hyphens, else anywhere) into the longest lines that fit 90% of ``width_inches``
+    in ``font``: the titles of side-by-side panels (run folder names) otherwise run into each other. Lines of
+    ``title`` stay lines.
+    """
+    limit = 0.9 * width_inches * 72
+
+    def points(text: str) -> float:
+        return text_to_path.get_text_width_height_descent(text, font, ismath=False)[0]
+
+    lines = []
+    for line in title.splitlines():
+        characters, wrapped = len(line), [line]
+        while characters > 1 and max((points(part) for part in wrapped), default=0.0) > limit:
+            characters -= 1
+            wrapped = textwrap.wrap(line, characters)
+        lines += wrapped
+    return "\n".join(lines)
+
+
 def plot_task_heatmap(
     results: Any,
     value: str = "post_mean",
@@ -177,13 +205,16 @@ def plot_task_heatmap(
     below, above = lowest < vmin, highest > vmax
     extend = "both" if below and above else "min" if below else "max" if above else "neither"
     # Constrained layout leaves room for titles of several lines between the rows of panels.
-    figure = ax.figure if ax is not None else Figure(figsize=(3.6 * n_cols + 0.8, 3.3 * n_rows), layout="constrained")
+    width, height = _HEATMAP_PANEL_INCHES
+    figure = ax.figure if ax is not None else Figure(figsize=(width * n_cols + 0.8, height * n_rows), layout="constrained")
     axes = (
         [[ax]]
         if ax is not None
         else [[figure.add_subplot(n_rows, n_cols, i * n_cols + j + 1) for j in range(n_cols)] for i in range(n_rows)]
     )
     image = None
+    title_font = FontProperties(size=matplotlib.rcParams["axes.titlesize"])
+    title_inches = figure.bbox.width / figure.dpi if ax is not None else width
     for i, row in enumerate(grid):
         for j, result in enumerate(row):
             if result.tasks.shape[1] != 2:
@@ -211,7 +242,8 @@ def plot_task_heatmap(
             if j == 0:
                 panel.set_ylabel("task[1]")
             if titles is not None:
-                panel.set_title(titles[j] if n_rows == 1 and isinstance(titles[0], str) else titles[i][j])  # type: ignore[index, arg-type]
+                title = titles[j] if n_rows == 1 and isinstance(titles[0], str) else titles[i][j]
+                panel.set_title(_wrap_title(str(title), title_inches, title_font))
     assert image is not None
     figure.colorbar(image, ax=[a for row in axes for a in row], label=value.replace("_", " "), extend=extend)
     return _finish(figure, path)

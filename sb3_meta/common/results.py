@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_meta.utils.checks import is_integer
+from sb3_meta.utils.checks import check_count
 
 #: the most tasks :func:`task_grid` builds: each is a batch of episodes to evaluate, and 10**6 already take hours
 MAX_GRID_TASKS = 1_000_000
@@ -31,8 +31,7 @@ def task_grid(low: float | np.ndarray, high: float | np.ndarray, step: float | n
     """
     arrays = [np.atleast_1d(np.asarray(v, dtype=np.float64)) for v in (low, high, step)]
     n_dims = max(a.size for a in arrays) if any(a.size > 1 for a in arrays) else dim
-    if not is_integer(n_dims) or n_dims < 1:
-        raise ValueError(f"dim must be an integer >= 1, got {dim!r}.")
+    n_dims = check_count("dim", n_dims)
     try:
         low_arr, high_arr, step_arr = (np.broadcast_to(a, (n_dims,)) for a in arrays)
     except ValueError:

@@ -20,7 +20,7 @@ from typing import Any
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
-from sb3_meta.utils.checks import is_integer
+from sb3_meta.utils.checks import check_count
 from sb3_meta.utils.system import available_cores
 
 
@@ -102,8 +102,8 @@ class AdaptiveThreads(BaseCallback):
     def __init__(self, max_threads: int | None = None, probe_seconds: float = 0.3, verbose: int = 0) -> None:
         super().__init__(verbose)
         self.cores = available_cores()
-        if max_threads is not None and (not is_integer(max_threads) or max_threads < 1):
-            raise ValueError(f"max_threads must be an integer >= 1 (or None for every core), got {max_threads!r}.")
+        if max_threads is not None:
+            check_count("max_threads", max_threads, owner=type(self).__name__, why="or None for every core")
         self.max_threads = max_threads or self.cores
         self.probe_seconds = probe_seconds
         #: the thread count of each meta-iteration so far
@@ -127,12 +127,11 @@ class AdaptiveThreads(BaseCallback):
 
 
 def check_threads(threads: Any) -> None:
-    """:raises ValueError: unless ``threads`` is ``"auto"``, ``None`` or an integer >= 1 (an algorithm's ``threads``)"""
-    if threads is None or threads == "auto" or (is_integer(threads) and threads >= 1):
+    """:raises ValueError: unless ``threads`` is ``"auto"``, ``None`` or a count ``>= 1`` (an algorithm's ``threads``)"""
+    if threads is None or threads == "auto":
         return
-    raise ValueError(
-        f"threads must be 'auto' (follow the free cores), an integer >= 1 (fixed torch threads) or None "
-        f"(leave torch's setting), got {threads!r}."
+    check_count(
+        "threads", threads, why="fixed torch threads; or 'auto' to follow the free cores, None to leave torch's setting"
     )
 
 

@@ -14,6 +14,7 @@ from gymnasium import spaces
 
 from sb3_meta.envs.task_space import TaskEnv, check_tasks
 from sb3_meta.envs.vec_task_env import TaskVecEnv
+from sb3_meta.utils.checks import check_count
 
 MAX_ACTION = 0.1
 GOAL_TOLERANCE = 0.01
@@ -55,9 +56,7 @@ class Navigation2DEnv(TaskEnv):
         max_episode_steps: int = 100,
     ) -> None:
         super().__init__(task_low, task_high, (2,))
-        if max_episode_steps < 1:
-            raise ValueError(f"max_episode_steps must be at least 1, got {max_episode_steps}.")
-        self.max_episode_steps = int(max_episode_steps)
+        self.max_episode_steps = check_count("max_episode_steps", max_episode_steps, owner=type(self).__name__)
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(2,), dtype=np.float32)
         self.action_space = spaces.Box(-MAX_ACTION, MAX_ACTION, shape=(2,), dtype=np.float32)
         self._position = np.zeros(2)

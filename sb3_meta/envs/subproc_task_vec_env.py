@@ -33,7 +33,7 @@ import numpy as np
 
 from sb3_meta.envs.task_space import check_tasks, get_task_env
 from sb3_meta.envs.vec_task_env import TaskVecEnv, make_in_process_vec_env, sub_env_seeds
-from sb3_meta.utils.checks import is_integer
+from sb3_meta.utils.checks import check_count, check_finite_number
 from sb3_meta.utils.system import available_cores
 
 # How often a waiting main process re-checks that its workers are alive (a dead worker's sentinel usually
@@ -123,16 +123,17 @@ class SubprocTaskVecEnv(TaskVecEnv):
         start_method: str | None = None,
         timeout: float | None = None,
     ) -> None:
-        n_workers = available_cores() if n_workers is None else n_workers
-        if not is_integer(n_workers) or n_workers < 1:
-            raise ValueError(f"n_workers={n_workers!r} must be an integer >= 1 (or None for one per core).")
+        if n_workers is None:
+            n_workers = available_cores()
+        else:
+            n_workers = check_count("n_workers", n_workers, owner=type(self).__name__, why="or None for one per core")
         methods = mp.get_all_start_methods()
         if start_method is None:
             start_method = "forkserver" if "forkserver" in methods else "spawn"
         if start_method not in methods:
             raise ValueError(f"start_method={start_method!r} is not available here; use one of {methods}.")
-        if timeout is not None and not timeout > 0:
-            raise ValueError(f"timeout={timeout!r} must be a positive number of seconds or None.")
+        if timeout is not None:
+            check_finite_number("timeout", timeout, above=0, owner=type(self).__name__, why="seconds, or None to wait")
         try:
             self._env_bytes = cloudpickle.dumps(env)
         except Exception as error:

@@ -12,41 +12,38 @@ evaluation needs it. The helpers here validate tasks and find the task env under
 
 from __future__ import annotations
 
+import difflib
+import re
 from typing import Any, TypeVar, overload
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from sb3_meta.utils.checks import check_finite_array
+
 EnvT = TypeVar("EnvT")
 
 
-def make_task_space(low: float | np.ndarray, high: float | np.ndarray, shape: tuple[int, ...]) -> spaces.Box:
+def make_task_space(
+    low: float | np.ndarray, high: float | np.ndarray, shape: tuple[int, ...], owner: str | None = None
+) -> spaces.Box:
     """
     Build the task box ``[low, high]`` of the given shape, broadcasting scalars.
 
     :param low: lower bound (a scalar, broadcast to ``shape``, or an array of shape ``shape``)
     :param high: upper bound, likewise
     :param shape: shape of one task
+    :param owner: the env the box is for, named in the messages (``None``: none)
     :return: the task space as a float64 ``Box``
+    :raises ValueError: naming ``task_low`` or ``task_high``, for a bound that is not finite, of the wrong shape or
+        not below the other
     """
-    try:
-        bounds = [np.asarray(low, dtype=np.float64), np.asarray(high, dtype=np.float64)]
-    except (ValueError, TypeError) as error:
-        raise ValueError(f"task_low={low!r} and task_high={high!r} must be numbers or arrays of numbers: {error}") from None
-    for bound in bounds:
-        # As gymnasium's Box: a scalar broadcasts, an array must have the task's shape (a one-element list on a 2-D
-        # task space is a mistake, not a request to repeat it).
-        if bound.ndim != 0 and bound.shape != tuple(shape):
-            raise ValueError(
-                f"The task bounds task_low={low!r}, task_high={high!r} have shape {bound.shape}, but the tasks have shape "
-                f"{tuple(shape)}: give a scalar (the same bound in every dimension) or an array of shape {tuple(shape)}."
-            )
-    low_arr, high_arr = (np.broadcast_to(bound, shape).copy() for bound in bounds)
-    if not (np.all(np.isfinite(low_arr)) and np.all(np.isfinite(high_arr))):
-        raise ValueError(f"task_low={low!r} and task_high={high!r} must be finite.")
+    low_arr = check_finite_array("task_low", low, tuple(shape), owner)
+    high_arr = check_finite_array("task_high", high, tuple(shape), owner)
     if np.any(low_arr >= high_arr):
-        raise ValueError(f"task_low={low!r} must be strictly below task_high={high!r} in every dimension.")
+        prefix = f"{owner}: " if owner else ""
+        raise ValueError(f"{prefix}task_low={low!r} must be strictly below task_high={high!r} in every dimension.")
     return spaces.Box(low=low_arr, high=high_arr, dtype=np.float64)
 
 
@@ -105,8 +102,33 @@ def make_env(env: Any) -> Any:
         return env
     try:
         return gym.make(env)
+    except gym.error.UnregisteredEnv:
+        raise ValueError(unknown_env_message(env)) from None
     except gym.error.Error as error:
-        raise ValueError(f"Cannot make env {env!r}: {error}. Did you `import sb3_meta` first?") from None
+        raise ValueError(f"Cannot make env {env!r}: {error}") from None
+
+
+def _bare_name(env_id: str) -> str:
+    """:return: ``env_id`` without its namespace and version, lowercased (``sb3_meta/Navigation2D-v0`` -> ``navigation2d``)"""
+    return re.sub(r"-v\d+$", "", env_id.rsplit("/", 1)[-1]).lower()
+
+
+def unknown_env_message(env_id: str) -> str:
+    """
+    :param env_id: an id that is not in gymnasium's registry
+    :return: one line naming it, with the nearest registered id in full (gymnasium's own message suggests the name
+        without its namespace and version), and the hint to import sb3_meta only when its envs are not registered
+    """
+    # Compared on the bare names: a shared namespace and version would make any two ids look alike.
+    ids = {_bare_name(name): name for name in gym.registry}
+    # 0.75: a typo, a case slip or a missing namespace or version, not any id that shares a few letters.
+    close = difflib.get_close_matches(_bare_name(env_id), list(ids), n=1, cutoff=0.75)
+    message = f"Cannot make env {env_id!r}: it is not registered"
+    if not any(name.startswith("sb3_meta/") for name in gym.registry):
+        return f"{message}; sb3-meta's task envs are not registered either: `import sb3_meta` first."
+    if close:
+        return f"{message}; did you mean {ids[close[0]]!r}?"
+    return f"{message}; `sb3-meta envs` lists sb3-meta's task envs."
 
 
 def is_task_env(env: gym.Env) -> bool:
@@ -155,7 +177,7 @@ class TaskEnv(gym.Env):
     """
 
     def __init__(self, task_low: float | np.ndarray, task_high: float | np.ndarray, task_shape: tuple[int, ...]) -> None:
-        self.task_space = make_task_space(task_low, task_high, task_shape)
+        self.task_space = make_task_space(task_low, task_high, task_shape, owner=type(self).__name__)
         self._task: np.ndarray | None = None
 
     def set_task(self, task: Any) -> None:

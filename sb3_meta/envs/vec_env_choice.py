@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import copy
 import time
+import warnings
 from typing import Any
 
 import gymnasium as gym
@@ -18,7 +19,7 @@ from sb3_meta.envs.vec_task_env import (
     steps_in_batches,
     wrappers_are_transparent,
 )
-from sb3_meta.utils.checks import is_integer
+from sb3_meta.utils.checks import check_count
 from sb3_meta.utils.system import available_cores
 
 # An env step at least this long is worth worker processes for any env: their start-up (about a second) and one
@@ -96,9 +97,12 @@ def make_task_vec_env(
     :param vec_env_cls: a :class:`TaskVecEnv` class built as ``vec_env_cls(env, horizon, **vec_env_kwargs)``
     :param vec_env_kwargs: its extra arguments (also passed to the automatically chosen ``SubprocTaskVecEnv``)
     :return: the vectorised env
+    :raises ValueError: for ``vec_env_kwargs`` that the chosen vectorised env would ignore (a batched
+        implementation, the MuJoCo batch engine or ``n_workers=1``); where the automatic choice is in-process on this
+        machine only, a warning says so instead
     """
-    if n_workers is not None and (not is_integer(n_workers) or n_workers < 1):
-        raise ValueError(f"n_workers={n_workers!r} must be an integer >= 1 (or None to choose automatically).")
+    if n_workers is not None:
+        check_count("n_workers", n_workers, why="or None to choose automatically")
     task_env = get_task_env(env)
     horizon = find_horizon(env)
     kwargs = dict(vec_env_kwargs or {})
@@ -108,9 +112,11 @@ def make_task_vec_env(
         return vec_env_cls(env, horizon, **kwargs)  # type: ignore[call-arg]  # the documented constructor signature
     make_batched = getattr(task_env, "make_vec_env", None)
     if callable(make_batched) and wrappers_are_transparent(env):
+        _refuse_ignored(kwargs, f"{type(task_env).__name__} steps its own batched implementation")
         vec_env: TaskVecEnv = make_batched(horizon=horizon)
         return vec_env
     if getattr(type(env.unwrapped), "steps_in_mujoco_batch", False) and steps_in_batches(env):
+        _refuse_ignored(kwargs, f"{type(task_env).__name__} steps in the mujoco.batch engine")
         # Imported here: mujoco is an optional extra.
         from sb3_meta.envs.mujoco.batch_vec_env import MujocoBatchTaskVecEnv
 
@@ -119,6 +125,26 @@ def make_task_vec_env(
         cores = available_cores()
         expensive = simulates_mujoco(env) or measure_step_seconds(env) >= PARALLEL_MIN_STEP_S
         n_workers = cores if cores > 1 and expensive else 1
+        if n_workers == 1 and kwargs:
+            # A warning, not an error: the choice depends on the machine, and on one with more cores (or for a
+            # slower env) the same call takes worker processes, which use these kwargs as documented.
+            warnings.warn(
+                f"vec_env_kwargs {sorted(kwargs)} are ignored: sampling steps the sub-envs in this process on this "
+                "machine (no worker processes); pass n_workers >= 2 to use them.",
+                UserWarning,
+                stacklevel=2,
+            )
+    elif n_workers == 1:
+        _refuse_ignored(kwargs, "n_workers=1 steps the sub-envs in this process")
     if n_workers == 1:
         return make_in_process_vec_env(env, horizon)
     return SubprocTaskVecEnv(env, horizon, n_workers=n_workers, **kwargs)
+
+
+def _refuse_ignored(vec_env_kwargs: dict[str, Any], reason: str) -> None:
+    """:raises ValueError: naming ``vec_env_kwargs`` when there are any, since the vec env chosen takes none"""
+    if vec_env_kwargs:
+        raise ValueError(
+            f"vec_env_kwargs {sorted(vec_env_kwargs)} would be ignored: {reason}, which takes none; drop them, "
+            "or pass vec_env_cls=SubprocTaskVecEnv to collect with worker processes."
+        )

@@ -15,7 +15,7 @@ from sb3_meta.common.results import AdaptationResults
 from sb3_meta.envs.task_space import check_tasks, get_task_env, make_env
 from sb3_meta.envs.vec_task_env import TaskVecEnv
 from sb3_meta.maml.maml import MAML
-from sb3_meta.utils.checks import is_integer
+from sb3_meta.utils.checks import check_count
 from sb3_meta.utils.deprecation import renamed_kwargs
 
 
@@ -49,8 +49,7 @@ def evaluate_adaptation(
         raise ValueError(f"evaluate_adaptation needs a sb3_meta MAML model, got {type(model).__name__}.")
     counts = {"n_episodes": (n_episodes, 1), "n_steps": (n_steps, 0), "max_tasks_per_batch": (max_tasks_per_batch, 1)}
     for name, (value, least) in counts.items():
-        if not is_integer(value) or value < least:
-            raise ValueError(f"evaluate_adaptation needs an integer {name} >= {least}, got {value!r}.")
+        check_count(name, value, least, owner="evaluate_adaptation")
     if env is not None:
         env = _check_env_of(model, env)
     own_vec_env = env is not None

@@ -11,7 +11,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from sb3_meta.common.results import AdaptationResults
 from sb3_meta.envs.task_space import check_tasks, get_task_env, make_env
 from sb3_meta.evaluation.adaptation import evaluate_adaptation
-from sb3_meta.utils.checks import is_integer
+from sb3_meta.utils.checks import check_count
 from sb3_meta.utils.deprecation import RenamedAttribute, renamed_kwargs
 
 
@@ -56,8 +56,7 @@ class MetaEvalCallback(BaseCallback):
         super().__init__(verbose)
         counts = {"eval_freq": (eval_freq, 1), "n_episodes": (n_episodes, 1), "n_steps": (n_steps, 0)}
         for name, (value, least) in counts.items():
-            if not is_integer(value) or value < least:
-                raise ValueError(f"MetaEvalCallback needs an integer {name} >= {least}, got {value!r}.")
+            check_count(name, value, least, owner="MetaEvalCallback")
         self.eval_env = make_env(eval_env)
         self.eval_tasks = check_tasks(eval_tasks, get_task_env(self.eval_env).task_space)
         self.eval_freq = eval_freq

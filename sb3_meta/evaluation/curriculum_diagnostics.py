@@ -11,7 +11,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_meta.evaluation.adaptation import evaluate_adaptation
 from sb3_meta.samplers.meta_adr import MetaADR
-from sb3_meta.utils.checks import is_integer
+from sb3_meta.utils.checks import check_count
 
 
 def rank_correlation(x: np.ndarray, y: np.ndarray) -> float:
@@ -78,15 +78,9 @@ class CurriculumDiagnosticsCallback(BaseCallback):
 
     def __init__(self, n_episodes: int = 10, every: int = 1, seed: int = 0, verbose: int = 0) -> None:
         super().__init__(verbose)
-        if not is_integer(n_episodes) or n_episodes < 1:
-            raise ValueError(f"n_episodes must be an integer >= 1, got {n_episodes!r}.")
-        if not is_integer(every) or every < 1:
-            raise ValueError(f"every must be an integer >= 1 (meta-iterations), got {every!r}.")
-        if not is_integer(seed) or seed < 0:
-            raise ValueError(f"seed must be an integer >= 0, got {seed!r}.")
-        self.n_episodes = n_episodes
-        self.every = every
-        self.seed = seed
+        self.n_episodes = check_count("n_episodes", n_episodes)
+        self.every = check_count("every", every, why="meta-iterations")
+        self.seed = check_count("seed", seed, least=0)
         #: one :func:`diagnostics_record` per diagnosed meta-iteration
         self.records: list[dict[str, Any]] = []
 

@@ -12,8 +12,10 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_meta.envs.task_space import check_tasks, get_task_env, make_env
 from sb3_meta.evaluation.adaptation import evaluate_adaptation
-from sb3_meta.utils.checks import is_integer
+from sb3_meta.utils.checks import check_count
 
+#: the file name of a run's learning curves (:class:`TaskLearningCurves`, in the run folder)
+LEARNING_CURVES_FILE = "learning_curves.csv"
 #: the columns of a learning-curves file after the task's own (``task_0``, ``task_1``, ...)
 CURVE_COLUMNS = ("pre_mean", "pre_std", "post_mean", "post_std")
 
@@ -52,8 +54,7 @@ class TaskLearningCurves(BaseCallback):
         super().__init__(verbose=0)
         counts = {"every": (every, 1), "n_episodes": (n_episodes, 1), "n_steps": (n_steps, 0), "resume_from": (resume_from, 0)}
         for name, (value, least) in counts.items():
-            if not is_integer(value) or value < least:
-                raise ValueError(f"TaskLearningCurves needs an integer {name} >= {least}, got {value!r}.")
+            check_count(name, value, least, owner="TaskLearningCurves")
         self.eval_env = make_env(eval_env)
         self.eval_tasks = check_tasks(eval_tasks, get_task_env(self.eval_env).task_space)
         self.path = pathlib.Path(path)
@@ -126,6 +127,8 @@ def read_learning_curves(path: str | pathlib.Path) -> dict[tuple[float, ...], tu
         rows = list(csv.DictReader(handle))
     curves: dict[tuple[float, ...], list[tuple[int, float, float]]] = {}
     for row in rows:
+        if row.get(CURVE_COLUMNS[-1]) in (None, ""):
+            continue  # a run still training may be appending this row as it is read
         task = tuple(float(value) for key, value in row.items() if key.startswith("task_"))
         curves.setdefault(task, []).append((int(row["iteration"]), float(row["pre_mean"]), float(row["post_mean"])))
     out = {}

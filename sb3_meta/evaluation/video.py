@@ -2,7 +2,9 @@
 
 MuJoCo families are drawn by MuJoCo's offscreen renderer (gymnasium's ``render_mode="rgb_array"``); without a
 display the package picks a headless OpenGL (EGL, else OSMesa, each tried in a subprocess) before the first
-render, and names what to install when neither works. Navigation2D is drawn with matplotlib. Writing needs
+render, and names what to install when neither works. Without a GPU both are Mesa's llvmpipe, whose shadows
+draw stray dark lines across the far floor (HalfCheetah's top right) at MuJoCo's default near clipping plane:
+videos move it out to 0.05 x the model's extent. Navigation2D is drawn with matplotlib. Writing needs
 ``imageio-ffmpeg`` (the ``[video]`` extra), which bundles an ffmpeg binary.
 """
 
@@ -27,6 +29,8 @@ from sb3_meta.maml.maml import MAML
 from sb3_meta.utils.deprecation import renamed_kwargs
 
 _HEADLESS_BACKENDS = ("egl", "osmesa")
+#: the near clipping plane of videos, a fraction of the model's extent (:func:`_sharpen_far_depth`)
+_VIDEO_ZNEAR = 0.05
 _PROBE = "from mujoco.{0} import GLContext\ncontext = GLContext(16, 16)\ncontext.make_current()\ncontext.free()\n"
 NO_HEADLESS_GL = (
     "No headless OpenGL works for MuJoCo's renderer here (tried MUJOCO_GL=egl and MUJOCO_GL=osmesa). Install one: "
@@ -60,6 +64,22 @@ def configure_headless_rendering() -> str | None:
             os.environ.setdefault("PYOPENGL_PLATFORM", backend)
             return backend
     raise HeadlessRenderingError(NO_HEADLESS_GL)
+
+
+def _sharpen_far_depth(env: gym.Env) -> None:
+    """
+    Move the near clipping plane of ``env``'s MuJoCo model out to :data:`_VIDEO_ZNEAR` x its extent (MuJoCo's default
+    is 0.01), for the depth precision of the far floor: Mesa's llvmpipe (EGL's and OSMesa's OpenGL without a GPU)
+    loses pixels of the far floor from MuJoCo's shadowed-light pass at the default, which draws stray dark
+    horizontal lines across HalfCheetah's top right. With it, llvmpipe's frames match those of Mesa's reference
+    rasterizer (softpipe, five times slower) there. The envs' cameras stand metres away from anything they show.
+
+    :param env: a MuJoCo env of the package (a maze: the MuJoCo env of its agent)
+    """
+    unwrapped = env.unwrapped
+    agent: Any = getattr(unwrapped, "_agent", unwrapped)
+    model = agent.model
+    model.vis.map.znear = max(float(model.vis.map.znear), _VIDEO_ZNEAR)
 
 
 @dataclass
@@ -170,6 +190,7 @@ def record_adaptation(
     if mujoco:
         configure_headless_rendering()
         env = gym.make(env_id, render_mode="rgb_array", width=size[0], height=size[1], **kwargs)
+        _sharpen_far_depth(env)
     else:
         env = gym.make(env_id, **kwargs)
     task_env = get_task_env(env)

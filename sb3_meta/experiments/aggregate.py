@@ -118,3 +118,19 @@ def pool_seeds(results: list[AdaptationResults]) -> AdaptationResults:
         post_std=np.concatenate([r.post_std for r in results]),
         in_distribution=np.concatenate([r.in_distribution for r in results]),
     )
+
+
+def negative_adaptation_points(cells: list[Cell]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """
+    :param cells: cells of any distributions; those without results are skipped
+    :return: sampler -> (post-adaptation return, post - pre) of every evaluated task of every seed and distribution,
+        the points of :func:`~sb3_meta.experiments.paper_figures.plot_negative_adaptation`
+    """
+    points: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    for cell in cells:
+        if not cell.results:
+            continue
+        pooled = pool_seeds(cell.results)
+        post, gain = points.get(cell.sampler, (np.empty(0), np.empty(0)))
+        points[cell.sampler] = (np.concatenate([post, pooled.post_mean]), np.concatenate([gain, pooled.adaptation_gain]))
+    return points

@@ -18,10 +18,11 @@ import gymnasium as gym
 import numpy as np
 
 from sb3_meta.common.results import task_grid
-from sb3_meta.envs.task_space import get_task_env
+from sb3_meta.envs.task_space import get_task_env, unknown_env_message
 from sb3_meta.maml.maml import MAML
-from sb3_meta.presets import find_preset, resolve_maml_kwargs, sampler_factories
+from sb3_meta.presets import find_preset, resolve_maml_kwargs, sampler_factories, sampler_kwargs_for
 from sb3_meta.samplers.base import TaskSampler
+from sb3_meta.utils.checks import is_integer
 from sb3_meta.utils.deprecation import RenamedAttribute, rename_keys, renamed_kwargs
 
 #: MAML arguments a run config may set (the others are the run's own keys or execution settings)
@@ -55,6 +56,12 @@ def _apply_preset(values: dict[str, Any], given: dict[str, Any]) -> None:
     if "sampler" not in given and preset.sampler is not None:
         values["sampler"] = preset.sampler
         values["sampler_kwargs"] = {**copy.deepcopy(preset.sampler_kwargs), **values["sampler_kwargs"]}
+    elif "sampler" in given and isinstance(values["sampler"], str):
+        merged = sampler_kwargs_for(values["env"], values["sampler"], values["sampler_kwargs"])
+        # The family's defaults fill what a config leaves out (BoundaryADR's thresholds); a config that gives them
+        # keeps its own settings, and the config.json of its runs, unchanged.
+        if set(merged) - set(values["sampler_kwargs"]) - {"score"}:
+            values["sampler_kwargs"] = merged
 
 
 class ConfigError(ValueError):
@@ -77,6 +84,22 @@ def _expect(source: str, key: str, value: Any, kind: type | tuple[type, ...], wh
     if not isinstance(value, kind):
         raise ConfigError(source, key, f"expected {what}, got {value!r} ({type(value).__name__})")
     return value
+
+
+def expect_count(source: str, key: str, value: Any, least: int = 1) -> int:
+    """
+    The config-file form of :func:`~sb3_meta.utils.checks.check_count`, for every count a config file gives.
+
+    :param source: the file (or other origin) of the config
+    :param key: the key the value was given as
+    :param value: the value to check
+    :param least: the smallest allowed value
+    :return: ``value`` as an ``int``
+    :raises ConfigError: unless ``value`` is an integer ``>= least`` (``bool`` and ``2.0`` are not)
+    """
+    if not is_integer(value) or value < least:
+        raise ConfigError(source, key, f"expected an integer >= {least}, got {value!r}")
+    return int(value)
 
 
 @dataclass
@@ -120,15 +143,10 @@ class EvaluationConfig:
         if unknown:
             raise ConfigError(source, f"{key}.{unknown[0]}", f"unknown key (known: {', '.join(sorted(known))})")
         config = cls(**data)
-        for name in ("n_episodes", "seed", *(("every",) if "every" in known else ())):
-            _expect(source, f"{key}.{name}", getattr(config, name), int, "an integer")
-        if getattr(config, "every", 1) < 1:
-            raise ConfigError(source, f"{key}.every", f"must be at least 1, got {config.every}")  # type: ignore[attr-defined]
-        _expect(source, f"{key}.n_steps", config.n_steps, int, "an integer")
-        if config.n_episodes < 1 or config.n_steps < 0:
-            raise ConfigError(
-                source, key, f"needs n_episodes >= 1 and n_steps >= 0, got {config.n_episodes}, {config.n_steps}"
-            )
+        _expect(source, f"{key}.seed", config.seed, int, "an integer")
+        counts = {"n_episodes": 1, "n_steps": 0, **({"every": 1} if "every" in known else {})}
+        for name, least in counts.items():
+            expect_count(source, f"{key}.{name}", getattr(config, name), least)
         grid = [v is not None for v in (config.low, config.high, config.step)]
         if config.tasks is not None and any(grid):
             raise ConfigError(source, key, "give either a grid (low, high and step) or tasks, not both")
@@ -281,14 +299,11 @@ class RunConfig:
             if values[key] is None:
                 values[key] = {}
             _expect(source, key, values[key], dict, "a mapping")
-        for key in ("seed", "iterations", "checkpoint_freq"):
-            _expect(source, key, values[key], int, "an integer")
+        _expect(source, "seed", values["seed"], int, "an integer")
         if not 0 <= values["seed"] < 2**32:
             raise ConfigError(source, "seed", f"must lie in [0, 2**32 - 1], got {values['seed']}")
-        if values["iterations"] < 1:
-            raise ConfigError(source, "iterations", f"must be at least 1, got {values['iterations']}")
-        if values["checkpoint_freq"] < 1:
-            raise ConfigError(source, "checkpoint_freq", f"must be at least 1, got {values['checkpoint_freq']}")
+        for key in ("iterations", "checkpoint_freq"):
+            expect_count(source, key, values[key])
         if values["name"] is not None:
             _expect(source, "name", values["name"], str, "a string")
         _apply_preset(values, data)
@@ -308,8 +323,7 @@ class RunConfig:
 def make_checked_env(source: str, env_id: str, env_kwargs: dict[str, Any]) -> gym.Env:
     """:return: the task env ``gym.make(env_id, **env_kwargs)``; :raises ConfigError: naming ``source`` and the key at fault"""
     if ":" not in env_id and env_id not in gym.registry:
-        suggestions = [name for name in gym.registry if name.startswith("sb3_meta/")]
-        raise ConfigError(source, "env", f"unknown env id {env_id!r} (registered task envs: {', '.join(sorted(suggestions))})")
+        raise ConfigError(source, "env", unknown_env_message(env_id))
     try:
         env = gym.make(env_id, **env_kwargs)
     except TypeError as error:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -68,11 +69,26 @@ def estimate_hours(env: str, iterations: int, cpus_per_run: int = 1, cores: int 
     return iterations * seconds / max(cores // cpus_per_run, 1) / 3600, f"{seconds} s/iteration: {where}"
 
 
+def cluster_hours(row: dict[str, Any], machines: int, cores: int) -> float | None:
+    """
+    Wall-clock hours of a sweep (a :func:`describe_sweeps` row) on ``machines`` machines of ``cores`` cores each
+    (Ray, one trial per ``cpus_per_run`` cores): its core-hours spread over every core, but never less than its
+    longest run, which no number of machines shortens.
+
+    :return: the hours, ``None`` where a family has no measured cost
+    """
+    if row["core_hours"] is None:
+        return None
+    slots = machines * max(cores // row["cpus_per_run"], 1)
+    return max(row["core_hours"] / (slots * row["cpus_per_run"]), row["longest_run_hours"])
+
+
 def describe_sweeps(names: Sequence[str] | None = None, cores: int | None = None) -> list[dict[str, Any]]:
     """
     Size of package experiment configs, read without checking their runs (which would build every env).
 
-    :return: per config: name, runs, iterations, env, estimated hours and their basis, description
+    :return: per config: name, runs, iterations, env, estimated hours here and their basis, core-hours, the longest
+        run's hours, cores per run, description
     """
     rows = []
     for name in names or list_sweep_configs():
@@ -81,13 +97,15 @@ def describe_sweeps(names: Sequence[str] | None = None, cores: int | None = None
         base = data.get("base", {})
         cpus = int((data.get("resources") or {}).get("cpus_per_run", 1))
         per_env: dict[str, int] = {}  # the grid's iterations by env (a distribution may name its own env, seeds, iterations)
-        runs = 0
+        runs, longest = 0, 0.0
         for distribution in data.get("distributions", []):
             env = str(distribution.get("env", base.get("env", RunConfig.env)))
             n_runs = len(data.get("samplers", [])) * len(distribution.get("seeds", data.get("seeds", [])))
             runs += n_runs
             n_iterations = int(distribution.get("iterations", base.get("iterations", RunConfig.iterations)))
             per_env[env] = per_env.get(env, 0) + n_runs * n_iterations
+            seconds = SECONDS_PER_ITERATION.get(env, (math.nan, ""))[0]
+            longest = max(longest, n_iterations * seconds / cpus / 3600)
         iterations = sum(per_env.values())
         estimates = [estimate_hours(env, n, cpus, cores) for env, n in per_env.items()]
         known = [hours for hours, _ in estimates if hours is not None]
@@ -99,6 +117,12 @@ def describe_sweeps(names: Sequence[str] | None = None, cores: int | None = None
                 "iterations": iterations,
                 "env": ", ".join(per_env) or str(base.get("env", RunConfig.env)),
                 "hours": hours,
+                # one run per core, as the per-iteration seconds were measured: the CPU cost anywhere
+                "core_hours": None
+                if hours is None
+                else sum(n * SECONDS_PER_ITERATION[e][0] for e, n in per_env.items()) / 3600,
+                "longest_run_hours": None if hours is None else longest,
+                "cpus_per_run": cpus,
                 "basis": "; ".join(dict.fromkeys(basis for _, basis in estimates)),
                 "description": str(data.get("description", "")).strip(),
             }

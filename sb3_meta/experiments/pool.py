@@ -9,12 +9,18 @@ from __future__ import annotations
 
 import json
 import multiprocessing
+import multiprocessing.forkserver
+import multiprocessing.resource_tracker
 import os
 import pathlib
 import shutil
+import signal
+import threading
 import time
 import uuid
 from typing import Any
+
+from tqdm import tqdm
 
 from sb3_meta.experiments.progress import Progress
 from sb3_meta.experiments.run_execution import execute_run
@@ -49,9 +55,35 @@ def _pool_worker(
     config: dict[str, Any], run_dir: str, threads: int, result_path: str, parent_alive: Any, cores: list[int] | None
 ) -> None:
     """The target of a run's process: train the run on ``cores`` and write how it ended to ``result_path``."""
+    # Ctrl-C reaches every process of the terminal's group, but the sweep stops its runs itself (SIGTERM): a run's
+    # own KeyboardInterrupt traceback would only clutter the sweep's message. Ignored, then unblocked: a fork server's
+    # child starts with it blocked (:func:`_start_fork_server`), which the run's own subprocesses should not inherit.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+    # tqdm's default lock is a multiprocessing semaphore (made by the evaluation's bar even when disabled), which a
+    # run stopped by SIGTERM leaves to the resource tracker to warn about; a run shows no bar to share with others.
+    tqdm.set_lock(threading.RLock())
     _pin_to_cores(cores)
     result = execute_run(config, run_dir, threads, parent_alive=parent_alive)
     write_text_atomic(result_path, json.dumps(result))
+
+
+def _start_fork_server() -> None:
+    """
+    Start the fork server (if not running) with SIGINT blocked, which it keeps through ``exec`` and hands on to the run
+    processes it forks: Ctrl-C during its seconds of imports would otherwise print a KeyboardInterrupt traceback
+    into the sweep's "interrupted" message. Blocked, not ignored, in this process: a Ctrl-C during the spawn is
+    delivered when it ends (as :mod:`multiprocessing.resource_tracker` starts its process).
+    """
+    # The fork server starts the resource tracker first, which unblocks SIGINT when its own start ends: start it
+    # before, so that nothing unblocks SIGINT before the fork server's spawn.
+    multiprocessing.resource_tracker.ensure_running()
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        multiprocessing.forkserver.ensure_running()
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
 def run_local(
@@ -75,6 +107,7 @@ def run_local(
         # Import the package once in the fork server, not once per run (torch._dynamo: torch's optimisers load
         # it on first use, seconds per process).
         context.set_forkserver_preload(["sb3_meta.experiments.runner", "torch._dynamo"])
+        _start_fork_server()
     # Result files of this sweep alone: another sweep on the same folder starts the same runs and must neither
     # delete nor overwrite them.
     results_dir = output / ".sweep" / f"{os.getpid()}-{uuid.uuid4().hex[:8]}"

@@ -38,6 +38,7 @@ from sb3_meta.experiments.convergence import (
     seed_converged,
 )
 from sb3_meta.experiments.figures import write_figures
+from sb3_meta.experiments.paper_figures import write_configured_figures
 from sb3_meta.experiments.sweep_config import SweepConfig, default_output
 from sb3_meta.experiments.tables import (
     DEFAULT_BASELINE,
@@ -71,6 +72,20 @@ def _judge(claims: list[dict[str, Any]], rows: list[dict[str, Any]], cells: list
     on_rows = iter(judge_claims([c for c in claims if c["kind"] not in TASK_CLAIM_KINDS], rows))
     on_tasks = iter(judge_task_claims([c for c in claims if c["kind"] in TASK_CLAIM_KINDS], cells))
     return [next(on_tasks) if claim["kind"] in TASK_CLAIM_KINDS else next(on_rows) for claim in claims]
+
+
+def _write_figures(sweep: SweepConfig, cells: list[Cell], folder: pathlib.Path) -> list[pathlib.Path]:
+    """The standard figures (one subfolder per env family where the grid spans several) and the configured ones."""
+    env_of = {run.distribution: run.config.env for run in sweep.runs}
+    families: dict[str, list[Cell]] = {}
+    for cell in cells:
+        families.setdefault(env_of.get(cell.distribution, ""), []).append(cell)
+    paths = []
+    for env, family in families.items():
+        target = folder if len(families) == 1 else folder / env.split("/")[-1].split(":")[-1]
+        target.mkdir(parents=True, exist_ok=True)
+        paths += write_figures(family, target)
+    return paths + write_configured_figures(sweep.report.get("figures") or [], cells, folder)
 
 
 def write_report(
@@ -128,8 +143,12 @@ def write_report(
     if claims:
         files["claims.md"] = folder / "claims.md"
         files["claims.md"].write_text(claims_md)
-    for path in write_figures(cells, folder):
-        files[path.name] = path
+    for path in _write_figures(sweep, cells, folder):
+        files[str(path.relative_to(folder))] = path
+    for spec in sweep.report.get("figures") or []:
+        if spec["kind"] == "humanoid_table" and f"{spec['name']}.md" in files:
+            text_md = files[f"{spec['name']}.md"].read_text()
+            table_md.append(f"### {spec['name']}: post-adaptation return, mean [95% interval] over seeds\n\n{text_md}")
     definition = describe_convergence(sweep.report, [label for label, *_ in sweep.distributions])
     missing = [label for cell in cells for label in cell.missing]
     text = [f"# {sweep.name}\n", sweep.description.strip() + "\n" if sweep.description else ""]

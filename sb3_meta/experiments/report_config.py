@@ -4,11 +4,13 @@ from __future__ import annotations
 
 from typing import Any
 
-from sb3_meta.experiments.config import ConfigError, EvaluationConfig
+from sb3_meta.experiments.config import ConfigError, EvaluationConfig, expect_count
 from sb3_meta.experiments.convergence import DEFAULT_WINDOW
-from sb3_meta.utils.checks import is_integer, is_number
+from sb3_meta.utils.checks import is_number
 
-_REPORT_KEYS = {"converged_threshold", "converged_window", "tables", "include", "claims"}
+_REPORT_KEYS = {"converged_threshold", "converged_window", "tables", "include", "claims", "figures"}
+#: the figure kinds a report may list under ``figures`` (:mod:`sb3_meta.experiments.paper_figures`)
+FIGURE_KINDS = ("return_by_task", "learning_curves", "goal_heatmaps", "negative_adaptation", "humanoid_table")
 #: the summary columns a ``better`` claim may compare
 _METRICS = {"in_post_mean", "out_post_mean", "all_post_mean"}
 #: what each kind of claim must name
@@ -57,14 +59,28 @@ def check_report_config(
             source, "report.converged_threshold", f"expected a number or one per distribution, got {threshold!r}"
         )
     window = report.get("converged_window", DEFAULT_WINDOW)
-    if not is_integer(window) or window < 1:
-        raise ConfigError(source, "report.converged_window", f"expected an integer >= 1, got {window!r}")
+    expect_count(source, "report.converged_window", window)
     task_dim = evaluation.task_array(1).shape[1] if evaluation else None
     _check_tables(source, report.get("tables") or [], task_dim)
     include = report.get("include") or []
     if not isinstance(include, list) or not all(isinstance(name, str) for name in include):
         raise ConfigError(source, "report.include", f"expected a list of experiment names, got {include!r}")
     _check_claims(source, report.get("claims") or [], threshold is not None)
+    _check_figures(source, report.get("figures") or [], distributions)
+
+
+def _check_figures(source: str, figures: Any, distributions: list[str]) -> None:
+    if not isinstance(figures, list):
+        raise ConfigError(source, "report.figures", f"expected a list of {{kind, name, distributions}}, got {figures!r}")
+    for index, figure in enumerate(figures):
+        key = f"report.figures[{index}]"
+        if not isinstance(figure, dict) or set(figure) - {"kind", "name", "distributions", "title"} or "name" not in figure:
+            raise ConfigError(source, key, f"expected {{kind, name, distributions, title}}, got {figure!r}")
+        if figure.get("kind") not in FIGURE_KINDS:
+            raise ConfigError(source, f"{key}.kind", f"expected one of {', '.join(FIGURE_KINDS)}, got {figure.get('kind')!r}")
+        unknown = sorted(set(figure.get("distributions") or []) - set(distributions))
+        if unknown:
+            raise ConfigError(source, f"{key}.distributions", f"unknown distribution {unknown[0]!r} (known: {distributions})")
 
 
 def _check_tables(source: str, tables: list[Any], task_dim: int | None) -> None:

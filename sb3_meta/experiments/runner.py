@@ -22,7 +22,7 @@ from sb3_meta.common.callbacks import IterationPrinter, MetaCheckpointCallback, 
 from sb3_meta.common.plotting import plot_curriculum, plot_task_curve, plot_task_heatmap, save_curriculum_csv
 from sb3_meta.envs.task_space import get_task_env
 from sb3_meta.evaluation.adaptation import evaluate_adaptation
-from sb3_meta.evaluation.learning_curves import TaskLearningCurves
+from sb3_meta.evaluation.learning_curves import LEARNING_CURVES_FILE, TaskLearningCurves
 from sb3_meta.experiments.config import RunConfig, rename_old_keys
 from sb3_meta.experiments.run_folder import FINISHED_FILE, is_finished
 from sb3_meta.maml.maml import MAML
@@ -179,7 +179,7 @@ def train_run(
                 TaskLearningCurves(
                     curve_env,
                     curves.task_array(int(get_task_env(curve_env).task_space.shape[0])),
-                    run_dir / "learning_curves.csv",
+                    run_dir / LEARNING_CURVES_FILE,
                     every=curves.every,
                     n_episodes=curves.n_episodes,
                     n_steps=curves.n_steps,
@@ -193,7 +193,7 @@ def train_run(
         model.learn(budget, callback=callbacks, reset_num_timesteps=resumed_from == 0, progress_bar=progress_bar)
     model.logger.close()
     if config.learning_curves is not None:
-        files.append("learning_curves.csv")
+        files.append(LEARNING_CURVES_FILE)
     model.save(run_dir / "model.zip")
     files.append("model.zip")
     if model.sampler_history:

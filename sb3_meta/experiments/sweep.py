@@ -34,6 +34,7 @@ from sb3_meta.experiments.sweep_config import (
     resolve_config,
     sweep_config_from_dict,
 )
+from sb3_meta.utils.checks import check_count
 from sb3_meta.utils.system import available_cores
 
 __all__ = [
@@ -119,11 +120,11 @@ def run_sweep(
     """
     stream = stream or sys.stdout
     output = pathlib.Path(output) if output is not None else default_output(sweep)
+    if workers is not None:
+        check_count("workers", workers, owner="run_sweep")
     output = output.resolve()
     output.mkdir(parents=True, exist_ok=True)
     cores = available_cores()
-    if workers is not None and workers < 1:
-        raise ValueError(f"--workers must be at least 1, got {workers}.")
     workers = workers or max(cores // sweep.cpus_per_run, 1)
     todo = [run for run in sweep.runs if run_state(output / run.relative_dir) != "finished"]
     start = time.perf_counter()

@@ -9,11 +9,12 @@ import sys
 import threading
 from typing import Any
 
-from sb3_meta.experiments.costs import describe_sweeps
+from sb3_meta.experiments.costs import cluster_hours, describe_sweeps
 from sb3_meta.experiments.report import write_report
 from sb3_meta.experiments.run_folder import is_finished
 from sb3_meta.experiments.sweep import run_sweep
 from sb3_meta.experiments.sweep_config import default_output, load_sweep_config
+from sb3_meta.utils.checks import check_count
 from sb3_meta.utils.system import available_cores
 
 EPILOG = """examples:
@@ -37,6 +38,8 @@ def add_sweep_command(subparsers: Any) -> argparse.ArgumentParser:
     )
     sweep.add_argument("config", nargs="?", default=None, help="a package experiment name (see --list) or a YAML/JSON file")
     sweep.add_argument("--list", action="store_true", help="list the package's experiments with their size and exit")
+    sweep.add_argument("--machines", type=int, default=None, help="with --list: also the wall time on this many machines")
+    sweep.add_argument("--cores", type=int, default=None, help="with --list and --machines: the cores of each machine")
     sweep.add_argument("--output", type=pathlib.Path, default=None, help="sweep folder (default runs/sweeps/<name>)")
     sweep.add_argument(
         "--workers", type=int, default=None, help="runs side by side (default cores / cpus_per_run); threads = cores / workers"
@@ -54,17 +57,30 @@ def add_sweep_command(subparsers: Any) -> argparse.ArgumentParser:
     return sweep
 
 
-def _print_list() -> None:
+def _hours(value: float | None) -> str:
+    return "?" if value is None else f"{value:.1f}" if value >= 0.1 else "<0.1"
+
+
+def _print_list(machines: int | None = None, cores_per_machine: int | None = None) -> None:
     rows = describe_sweeps()
     cores = available_cores()
-    print(f"{'experiment':24s} {'runs':>5s} {'iterations':>10s} {'est. hours':>10s}  env")
+    cluster = f"{machines}x{cores_per_machine} h" if machines else ""
+    print(f"{'experiment':24s} {'runs':>5s} {'iterations':>10s} {'core-h':>8s} {'hours here':>10s} {cluster:>10s}  env")
     bases = []
     for row in rows:
-        hours = "?" if row["hours"] is None else f"{row['hours']:.1f}" if row["hours"] >= 0.1 else "<0.1"
-        print(f"{row['name']:24s} {row['runs']:5d} {row['iterations']:10d} {hours:>10s}  {row['env']}")
+        wall = _hours(cluster_hours(row, machines, cores_per_machine or 1)) if machines else ""
+        print(
+            f"{row['name']:24s} {row['runs']:5d} {row['iterations']:10d} {_hours(row['core_hours']):>8s} "
+            f"{_hours(row['hours']):>10s} {wall:>10s}  {row['env']}"
+        )
         if row["basis"] not in bases:
             bases.append(row["basis"])
-    print(f"\nEstimated hours: iterations x seconds per iteration / {cores} cores (one run per core), without evaluation;")
+    print(
+        "\ncore-h: iterations x seconds per iteration (one run per core), the CPU cost on any machine; hours here: on "
+        f"this machine's {cores} cores, one run per core; "
+        + (f"{cluster}: on {machines} machines of {cores_per_machine} cores (Ray), " if machines else "")
+        + "never less than the longest run; evaluation not counted. Seconds per iteration:"
+    )
     for basis in bases:
         print(f"  {basis}")
 
@@ -88,10 +104,17 @@ def run_sweep_command(args: argparse.Namespace) -> int:
     previous_handler = signal.signal(signal.SIGTERM, _raise_terminated) if in_main_thread else None
     try:
         if args.list:
-            _print_list()
+            if (args.machines is None) != (args.cores is None):
+                raise ValueError("--machines and --cores go together (the cluster's machines and the cores of each)")
+            for flag, value in (("--machines", args.machines), ("--cores", args.cores)):
+                if value is not None:
+                    check_count(flag, value)
+            _print_list(args.machines, args.cores)
             return 0
         if args.config is None:
             raise ValueError("name an experiment (sb3-meta sweep --list shows them) or a config file")
+        if args.workers is not None:
+            check_count("--workers", args.workers)
         sweep = load_sweep_config(args.config)
         if args.report:
             output = args.output or default_output(sweep)

@@ -37,7 +37,7 @@ import re
 from dataclasses import dataclass, field
 from typing import Any
 
-from sb3_meta.experiments.config import ConfigError, RunConfig, read_config_file, rename_old_keys
+from sb3_meta.experiments.config import ConfigError, RunConfig, expect_count, read_config_file, rename_old_keys
 from sb3_meta.experiments.report_config import check_report_config
 from sb3_meta.utils.checks import is_integer, is_number
 
@@ -232,11 +232,10 @@ def _read_resources(source: str, resources: Any) -> tuple[int, float]:
         raise ConfigError(source, "resources", f"expected {{cpus_per_run: int, gpus_per_run: number}}, got {resources!r}")
     cpus = resources.get("cpus_per_run", 1)
     gpus = resources.get("gpus_per_run", 0)
-    if not is_integer(cpus) or cpus < 1:
-        raise ConfigError(source, "resources.cpus_per_run", f"expected an integer >= 1, got {cpus!r}")
+    cpus = expect_count(source, "resources.cpus_per_run", cpus)
     if not is_number(gpus) or gpus < 0:
         raise ConfigError(source, "resources.gpus_per_run", f"expected a number >= 0, got {gpus!r}")
-    return int(cpus), float(gpus)
+    return cpus, float(gpus)
 
 
 def _unique(source: str, key: str, labels: list[str]) -> None:

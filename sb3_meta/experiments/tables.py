@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from sb3_meta.common.statistics import (
+    MIN_VALUES_FOR_INTERVAL,
     MIN_VALUES_FOR_IQM,
     difference_interval,
     interquartile_mean,
@@ -28,6 +29,16 @@ def format_mean_std(mean: float, std: float | None = None) -> str:
     if math.isnan(mean):
         return "-"
     return f"{mean:.2f}" if std is None or math.isnan(std) else f"{mean:.2f} ± {std:.2f}"
+
+
+def no_interval_note(n_values: int) -> str:
+    """
+    :param n_values: seeds behind an interval (for a difference, the fewer of its two sides)
+    :return: why there is no interval, for the ``.md`` cell and the ``.csv`` note column alike; ``""`` when there is one
+    """
+    if n_values >= MIN_VALUES_FOR_INTERVAL:
+        return ""
+    return f"no interval: {n_values} seed{'s' if n_values != 1 else ''}, needs {MIN_VALUES_FOR_INTERVAL}"
 
 
 def write_csv(path: pathlib.Path, rows: list[dict[str, Any]]) -> None:
@@ -67,7 +78,8 @@ def comparison_rows(rows: list[dict[str, Any]], baseline: str = DEFAULT_BASELINE
     the evaluation tasks (in / out of the training distribution, all): the mean with its 95% bootstrap interval, the
     interquartile mean (with at least :data:`~sb3_meta.common.statistics.MIN_VALUES_FOR_IQM` seeds), and against
     ``baseline``'s cell of the same distribution the probability of improvement, the 95% interval of the difference
-    and its verdict ("better" / "worse" only when the interval excludes zero).
+    and its verdict ("better" / "worse" only when the interval excludes zero). ``ci_note`` and ``difference_note``
+    say why an interval is missing (:func:`no_interval_note`; empty when there is one).
 
     :param rows: the summary rows, with their per-seed values (``<part>_post_seeds``)
     :param baseline: the sampler label compared with
@@ -88,6 +100,7 @@ def comparison_rows(rows: list[dict[str, Any]], baseline: str = DEFAULT_BASELINE
                 "mean": interval.estimate,
                 "ci_low": interval.low,
                 "ci_high": interval.high,
+                "ci_note": no_interval_note(len(values)),
                 "iqm": interquartile_mean(values) if len(values) >= MIN_VALUES_FOR_IQM else math.nan,
             }
             other = by_cell.get((row["distribution"], baseline))
@@ -99,6 +112,7 @@ def comparison_rows(rows: list[dict[str, Any]], baseline: str = DEFAULT_BASELINE
                     difference=difference.estimate,
                     difference_low=difference.low,
                     difference_high=difference.high,
+                    difference_note=no_interval_note(min(len(values), len(theirs))),
                     verdict=verdict(difference),
                 )
             out.append(entry)
@@ -111,8 +125,8 @@ def comparison_markdown(rows: list[dict[str, Any]], baseline: str = DEFAULT_BASE
     def number(value: Any) -> str:
         return "-" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value:.2f}"
 
-    def interval(low: Any, high: Any) -> str:
-        return "-" if low is None or math.isnan(low) else f"[{low:.2f}, {high:.2f}]"
+    def interval(low: Any, high: Any, note: str) -> str:
+        return f"({note})" if note else f"[{low:.2f}, {high:.2f}]"
 
     header = ["p(τ)", "sampler", "tasks", "seeds", "mean", "95% CI", "IQM", f"P(> {baseline})"]
     header += [f"difference to {baseline} [95% CI]", "verdict"]
@@ -120,10 +134,12 @@ def comparison_markdown(rows: list[dict[str, Any]], baseline: str = DEFAULT_BASE
     for row in rows:
         difference = "-"
         if "difference" in row:
-            difference = f"{row['difference']:.2f} {interval(row['difference_low'], row['difference_high'])}"
+            difference_ci = interval(row["difference_low"], row["difference_high"], row["difference_note"])
+            difference = f"{row['difference']:.2f} {difference_ci}"
         body.append(
             [row["distribution"], row["sampler"], row["tasks"], str(row["seeds"]), number(row["mean"])]
-            + [interval(row["ci_low"], row["ci_high"]), number(row["iqm"]), number(row.get("probability_of_improvement"))]
+            + [interval(row["ci_low"], row["ci_high"], row["ci_note"]), number(row["iqm"])]
+            + [number(row.get("probability_of_improvement"))]
             + [difference, row.get("verdict", "-")]
         )
     return markdown_table(header, body)

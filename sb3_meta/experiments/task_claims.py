@@ -49,8 +49,8 @@ from sb3_meta.common.statistics import (
     mean_interval,
     variance_ratio_interval,
 )
-from sb3_meta.evaluation.learning_curves import read_learning_curves
-from sb3_meta.experiments.aggregate import Cell
+from sb3_meta.evaluation.learning_curves import LEARNING_CURVES_FILE, read_learning_curves
+from sb3_meta.experiments.aggregate import Cell, negative_adaptation_points
 
 #: the claim kinds of this module
 TASK_CLAIM_KINDS = (
@@ -63,7 +63,6 @@ TASK_CLAIM_KINDS = (
     "worst_task_better",
     "correlation",
 )
-LEARNING_CURVES_FILE = "learning_curves.csv"
 
 
 def judge_task_claims(claims: list[dict[str, Any]], cells: list[Cell]) -> list[dict[str, str]]:
@@ -301,13 +300,6 @@ def _worst_task_better(claim: dict[str, Any], by_key: dict[tuple[str, str], Cell
     return measured, "reproduced" if outcome == "better" else "not reproduced"
 
 
-def negative_adaptation_points(cells: list[Cell]) -> tuple[np.ndarray, np.ndarray]:
-    """:return: post-adaptation return and post minus pre of every evaluated task of every seed of ``cells``"""
-    post = [result.post_mean for cell in cells for result in cell.results]
-    gain = [result.adaptation_gain for cell in cells for result in cell.results]
-    return (np.concatenate(post), np.concatenate(gain)) if post else (np.zeros(0), np.zeros(0))
-
-
 def correlation_interval(x: np.ndarray, y: np.ndarray, n_resamples: int = 2_000, seed: int = 0) -> Interval:
     """:return: Pearson's r of ``x`` and ``y`` with a 95% bootstrap interval (points resampled in pairs)"""
     r = float(stats.pearsonr(x, y).statistic)
@@ -327,7 +319,8 @@ def _correlation(claim: dict[str, Any], by_key: dict[tuple[str, str], Cell]) -> 
     distributions = _distributions(claim, by_key)
     parts, positive, points = [], [], {}
     for sampler in _samplers(claim, by_key):
-        x, y = negative_adaptation_points([by_key[(d, sampler)] for d in distributions if (d, sampler) in by_key])
+        pooled = negative_adaptation_points([by_key[(d, sampler)] for d in distributions if (d, sampler) in by_key])
+        x, y = pooled.get(sampler, (np.zeros(0), np.zeros(0)))
         if len(x) < MIN_VALUES_FOR_INTERVAL:
             continue
         points[sampler] = (x, y)

@@ -4,22 +4,15 @@ from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
 import torch as th
 
 from sb3_meta.envs.vec_task_env import TaskVecEnv
-from sb3_meta.utils.checks import is_integer, is_number
+from sb3_meta.utils.checks import check_bool, check_count, check_finite_number, is_integer
 
 #: the least value of each count
 COUNTS = {"meta_batch_size": 1, "fast_batch_size": 1, "n_inner_steps": 0, "cg_max_steps": 1, "line_search_max_iter": 1}
 #: switches, which must be real booleans: a string such as "false" would be truthy
 SWITCHES = ("first_order", "normalize_advantage")
-
-
-def _number(name: str, value: Any) -> float:
-    if not is_number(value) or not np.isfinite(value):
-        raise ValueError(f"{name} must be a finite number, got {value!r}.")
-    return float(value)
 
 
 def check_hyperparameters(values: dict[str, Any]) -> None:
@@ -28,21 +21,21 @@ def check_hyperparameters(values: dict[str, Any]) -> None:
     :raises ValueError: naming the first one out of its range or of the wrong type
     """
     for name, least in COUNTS.items():
-        if name in values and (not is_integer(values[name]) or values[name] < least):
-            raise ValueError(f"{name} must be an integer >= {least}, got {values[name]!r}.")
+        if name in values:
+            check_count(name, values[name], least)
     for name in SWITCHES:
-        if name in values and not isinstance(values[name], (bool, np.bool_)):
-            raise ValueError(f"{name} must be True or False, got {values[name]!r} ({type(values[name]).__name__}).")
+        if name in values:
+            check_bool(name, values[name])
     for name in ("fast_lr", "target_kl"):
-        if name in values and not _number(name, values[name]) > 0:
-            raise ValueError(f"{name} must be a finite number > 0, got {values[name]!r}.")
+        if name in values:
+            check_finite_number(name, values[name], above=0)
     for name in ("gamma", "gae_lambda"):
-        if name in values and not 0.0 <= _number(name, values[name]) <= 1.0:
+        if name in values and not 0.0 <= check_finite_number(name, values[name]) <= 1.0:
             raise ValueError(f"{name} must lie in [0, 1], got {values[name]!r}.")
-    if "cg_damping" in values and not _number("cg_damping", values["cg_damping"]) >= 0:
+    if "cg_damping" in values and not check_finite_number("cg_damping", values["cg_damping"]) >= 0:
         raise ValueError(f"cg_damping must be >= 0, got {values['cg_damping']!r}.")
     factor = values.get("line_search_shrinking_factor")
-    if factor is not None and not 0.0 < _number("line_search_shrinking_factor", factor) < 1.0:
+    if factor is not None and not 0.0 < check_finite_number("line_search_shrinking_factor", factor) < 1.0:
         raise ValueError(f"line_search_shrinking_factor must lie in (0, 1), got {factor!r}.")
 
 

@@ -383,6 +383,28 @@ class MetaAlgorithm(BaseAlgorithm):
 
     # ------------------------------------------------------------------------------------------- training
 
+    def _setup_learn(
+        self,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        reset_num_timesteps: bool = True,
+        tb_log_name: str = "run",
+        progress_bar: bool = False,
+    ) -> tuple[int, BaseCallback]:
+        """
+        SB3's, with a default logger that makes no folder when it writes no file (no ``tensorboard_log``): SB3's
+        ``configure`` makes an empty ``<tempdir>/SB3-<date>`` folder for every ``learn`` that logs to stdout or nowhere.
+        """
+        if self._custom_logger or self.tensorboard_log is not None:
+            return super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
+        # The logger of SB3's configure_logger for these settings, less the folder; still replaced at the next learn.
+        self._logger = sb3_logger.Logger(None, [sb3_logger.HumanOutputFormat(sys.stdout)] if self.verbose >= 1 else [])
+        self._custom_logger = True
+        try:
+            return super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
+        finally:
+            self._custom_logger = False
+
     def learn(
         self: SelfMetaAlgorithm,
         total_timesteps: int,

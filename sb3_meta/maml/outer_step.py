@@ -195,7 +195,7 @@ def trpo_outer_step(
     # Started at zero as in the reference (sb3-contrib's solver starts from noise): the step depends on the data only.
     direction = conjugate_gradient(product, -gradient, max_iter=cg_max_steps)
     # CG's iterate satisfies d^T H d = d^T b (Galerkin condition), saving one Hessian-vector product.
-    curvature = float(th.dot(direction, -gradient))
+    curvature = float(th.dot(direction, -gradient).detach())
     timings["conjugate_gradient"] = time.perf_counter() - start
     old_loss = surrogate.loss
     theta_now = {name: p.detach().clone() for name, p in theta.items()}

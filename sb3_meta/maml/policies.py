@@ -16,7 +16,7 @@ from torch.func import functional_call
 
 from sb3_meta.common.type_aliases import Params
 from sb3_meta.maml.mlp_curvature import ACTIVATION_VALUES, MLPPlan, mlp_plan
-from sb3_meta.utils.checks import is_integer, is_number
+from sb3_meta.utils.checks import check_finite_number, is_integer
 
 
 def _layer_function(module: nn.Module) -> Callable[[th.Tensor], th.Tensor]:
@@ -48,8 +48,7 @@ def check_policy_kwargs(policy_kwargs: Any, strict: bool) -> None:
             f"or a name; run configs take the names), got {activation!r}."
         )
     log_std_init = policy_kwargs.get("log_std_init", 0.0)
-    if not is_number(log_std_init) or not np.isfinite(log_std_init):
-        raise ValueError(f"policy_kwargs['log_std_init'] must be a finite number, got {log_std_init!r}.")
+    check_finite_number("policy_kwargs['log_std_init']", log_std_init)
 
 
 class MetaPolicy(BasePolicy):

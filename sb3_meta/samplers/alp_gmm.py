@@ -12,7 +12,7 @@ from threadpoolctl import threadpool_limits
 
 from sb3_meta.samplers.base import TaskSampler
 from sb3_meta.samplers.task_scores import check_score, task_scores
-from sb3_meta.utils.checks import is_integer, is_number
+from sb3_meta.utils.checks import check_count, is_number
 
 if TYPE_CHECKING:
     from sb3_meta.common.episodes import EpisodeBatch
@@ -72,12 +72,8 @@ class ALPGMM(TaskSampler):
     ) -> None:
         super().__init__(low, high)
         for name, value in (("fit_every", fit_every), ("fit_window", fit_window), ("min_components", min_components)):
-            if not is_integer(value) or value < 1:
-                raise ValueError(f"ALPGMM {name} must be an integer >= 1, got {value!r}.")
-        if not is_integer(max_components) or max_components < min_components:
-            raise ValueError(
-                f"ALPGMM max_components must be an integer >= min_components ({min_components}), got {max_components!r}."
-            )
+            check_count(name, value, owner="ALPGMM")
+        check_count("max_components", max_components, least=min_components, owner="ALPGMM", why="min_components")
         if fit_window < max_components:
             raise ValueError(f"ALPGMM fit_window ({fit_window}) must be at least max_components ({max_components}).")
         if not is_number(random_task_ratio) or not 0.0 <= random_task_ratio <= 1.0:
@@ -102,8 +98,7 @@ class ALPGMM(TaskSampler):
 
     def sample_tasks(self, n: int) -> np.ndarray:
         task_space = self._check_ready()
-        if n < 1:
-            raise ValueError(f"Cannot sample {n} tasks; n must be at least 1.")
+        check_count("n", n, owner=f"{type(self).__name__}.sample_tasks")
         assert self.rng is not None
         dim = task_space.shape[0]
         unit = self.rng.uniform(0.0, 1.0, size=(n, dim))

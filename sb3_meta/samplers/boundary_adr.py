@@ -3,19 +3,22 @@
 from __future__ import annotations
 
 import copy
+import json
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from sb3_meta.samplers.base import TaskSampler
 from sb3_meta.samplers.task_scores import check_score, task_scores
-from sb3_meta.utils.checks import is_integer, is_number
+from sb3_meta.utils.checks import check_count, is_number
 
 if TYPE_CHECKING:
     from sb3_meta.common.episodes import EpisodeBatch
 
 #: the boundary a task was pinned to: (dimension, 0 for the low side or 1 for the high side); (-1, -1) for none
 NOT_PINNED = (-1, -1)
+#: the thresholds an error message shows as an example: Navigation2D's (see :data:`sb3_meta.presets.BOUNDARY_ADR_THRESHOLDS`)
+EXAMPLE_THRESHOLDS = {"threshold_low": -80.0, "threshold_high": -40.0}
 
 
 class BoundaryADR(TaskSampler):
@@ -30,8 +33,9 @@ class BoundaryADR(TaskSampler):
     Paper: https://arxiv.org/abs/1910.07113 (OpenAI, "Solving Rubik's Cube with a Robot Hand", 2019).
 
     :param threshold_low: mean boundary score at or below which the boundary shrinks (in the score's units, e.g. the
-        env's post-adaptation return)
-    :param threshold_high: mean boundary score at or above which the boundary grows (> ``threshold_low``)
+        env's post-adaptation return); required: the presets of :mod:`sb3_meta.presets` give the command line and run
+        configs a value per family (:data:`~sb3_meta.presets.BOUNDARY_ADR_THRESHOLDS`)
+    :param threshold_high: mean boundary score at or above which the boundary grows (> ``threshold_low``); required
     :param initial_task: the task the box starts from, in task units (``None``: the centre of the task space)
     :param step: how far a boundary moves, as a fraction of the task space's width in that dimension
     :param boundary_probability: probability that a task is pinned to a boundary (the paper: 0.5)
@@ -44,8 +48,8 @@ class BoundaryADR(TaskSampler):
 
     def __init__(
         self,
-        threshold_low: float,
-        threshold_high: float,
+        threshold_low: float | None = None,
+        threshold_high: float | None = None,
         initial_task: float | np.ndarray | None = None,
         step: float = 0.05,
         boundary_probability: float = 0.5,
@@ -55,6 +59,13 @@ class BoundaryADR(TaskSampler):
         high: float | np.ndarray | None = None,
     ) -> None:
         super().__init__(low, high)
+        if threshold_low is None or threshold_high is None:
+            # Keyword defaults only so that this one line replaces Python's "missing 2 required positional arguments".
+            raise ValueError(
+                "BoundaryADR needs threshold_low and threshold_high, the mean boundary scores (in the env's returns for "
+                'score="post") at which a boundary shrinks and grows; give both, e.g. '
+                f"{json.dumps(EXAMPLE_THRESHOLDS)} (Navigation2D's)."
+            )
         if not (is_number(threshold_low) and is_number(threshold_high) and threshold_low < threshold_high):
             raise ValueError(
                 f"BoundaryADR needs numbers threshold_low < threshold_high, got {threshold_low!r} and {threshold_high!r}."
@@ -63,8 +74,7 @@ class BoundaryADR(TaskSampler):
             raise ValueError(f"BoundaryADR step must be a fraction of the box width in (0, 1], got {step!r}.")
         if not is_number(boundary_probability) or not 0.0 < boundary_probability <= 1.0:
             raise ValueError(f"BoundaryADR boundary_probability must be in (0, 1], got {boundary_probability!r}.")
-        if not is_integer(buffer_size) or buffer_size < 1:
-            raise ValueError(f"BoundaryADR buffer_size must be an integer >= 1, got {buffer_size!r}.")
+        check_count("buffer_size", buffer_size, owner="BoundaryADR")
         self.threshold_low = float(threshold_low)
         self.threshold_high = float(threshold_high)
         self.initial_task = initial_task
@@ -107,8 +117,7 @@ class BoundaryADR(TaskSampler):
 
     def sample_tasks(self, n: int) -> np.ndarray:
         self._check_ready()
-        if n < 1:
-            raise ValueError(f"Cannot sample {n} tasks; n must be at least 1.")
+        check_count("n", n, owner=f"{type(self).__name__}.sample_tasks")
         assert self.rng is not None
         dim = len(self.box_low)
         unit = self.rng.uniform(self.box_low, self.box_high, size=(n, dim))

@@ -8,6 +8,7 @@ import numpy as np
 from gymnasium import spaces
 
 from sb3_meta.samplers.base import TaskSampler
+from sb3_meta.utils.checks import check_count
 
 
 class Choice(TaskSampler):
@@ -63,8 +64,7 @@ class Choice(TaskSampler):
 
     def sample_tasks(self, n: int) -> np.ndarray:
         self._check_ready()
-        if n < 1:
-            raise ValueError(f"Cannot sample {n} tasks; n must be at least 1.")
+        check_count("n", n, owner=f"{type(self).__name__}.sample_tasks")
         assert self.rng is not None
         indices = self.rng.choice(len(self.tasks), size=n, p=self.probabilities)
         return self.tasks[indices].copy()

@@ -10,7 +10,7 @@ import numpy as np
 import torch as th
 from torch import nn
 
-from sb3_meta.utils.checks import is_number
+from sb3_meta.utils.checks import check_count, check_finite_number, is_number
 
 Transitions = tuple[th.Tensor, th.Tensor, th.Tensor]
 
@@ -86,10 +86,8 @@ class TransitionDiscriminator:
         label_smoothing: float = 0.0,
     ) -> None:
         check_discriminator_options(reward_form, label_smoothing)
-        if batch_size < 1:
-            raise ValueError(f"discriminator_batch_size must be at least 1, got {batch_size}.")
-        if not (np.isfinite(lr) and lr > 0):
-            raise ValueError(f"discriminator_lr must be a finite number > 0, got {lr!r}.")
+        check_count("discriminator_batch_size", batch_size)
+        check_finite_number("discriminator_lr", lr, above=0)
         self.input_dim = input_dim
         self.hidden_sizes = tuple(hidden_sizes)
         self.lr = lr

@@ -12,7 +12,7 @@ import numpy as np
 from sb3_meta.samplers.base import TaskSampler
 from sb3_meta.samplers.discriminator import TransitionDiscriminator, check_discriminator_options
 from sb3_meta.samplers.svpg import SVPG, check_svpg_arguments, check_svpg_options
-from sb3_meta.utils.checks import is_integer, is_number
+from sb3_meta.utils.checks import check_bool, check_count, check_finite_number, is_integer
 
 if TYPE_CHECKING:
     from sb3_meta.common.episodes import EpisodeBatch
@@ -124,25 +124,18 @@ class MetaADR(TaskSampler):
         super().__init__(low, high)
         check_svpg_arguments(n_particles, rollout_length, horizon, max_step_length, temperature, svpg_lr, svpg_gamma)
         check_svpg_options(action_type, svpg_critic_lr, svpg_baseline, svpg_epochs)
-        if not (is_number(discriminator_lr) and np.isfinite(discriminator_lr) and discriminator_lr > 0):
-            raise ValueError(f"discriminator_lr must be a finite number > 0, got {discriminator_lr!r}.")
+        check_finite_number("discriminator_lr", discriminator_lr, above=0)
         counts = {"discriminator_batch_size": discriminator_batch_size, "discriminator_updates": discriminator_updates}
         for name, value in counts.items():
-            if not is_integer(value) or value < 1:
-                raise ValueError(f"{name} must be an integer >= 1, got {value!r}.")
+            check_count(name, value)
         for name, sizes in (("hidden_sizes", hidden_sizes), ("discriminator_hidden_sizes", discriminator_hidden_sizes)):
             if not isinstance(sizes, (list, tuple)) or not all(is_integer(size) and size >= 1 for size in sizes):
                 raise ValueError(f"{name} must be a sequence of layer sizes >= 1 such as (32, 32), got {sizes!r}.")
-        if not isinstance(normalize_advantage, (bool, np.bool_)):
-            raise ValueError(f"normalize_advantage must be True or False, got {normalize_advantage!r}.")
+        check_bool("normalize_advantage", normalize_advantage)
         check_discriminator_options(reward_form, label_smoothing)
-        reset_every = discriminator_reset_every
-        if reset_every is not None and (not is_integer(reset_every) or reset_every < 1):
-            raise ValueError(
-                f"discriminator_reset_every must be an integer >= 1 (meta-iterations) or None, got {reset_every!r}."
-            )
-        if not is_integer(warmup_iterations) or warmup_iterations < 0:
-            raise ValueError(f"warmup_iterations must be an integer >= 0, got {warmup_iterations!r}.")
+        if discriminator_reset_every is not None:
+            check_count("discriminator_reset_every", discriminator_reset_every, why="meta-iterations, or None never to reset")
+        check_count("warmup_iterations", warmup_iterations, least=0)
         self.n_particles = n_particles
         self.rollout_length = rollout_length
         self.horizon = horizon
@@ -214,8 +207,7 @@ class MetaADR(TaskSampler):
 
     def sample_tasks(self, n: int) -> np.ndarray:
         task_space = self._check_ready()
-        if n < 1:
-            raise ValueError(f"Cannot sample {n} tasks; n must be at least 1.")
+        check_count("n", n, owner=f"{type(self).__name__}.sample_tasks")
         assert self.rng is not None and self.svpg is not None
         if self.iteration < self.warmup_iterations:
             self._assignment = None

@@ -9,7 +9,7 @@ import numpy as np
 
 from sb3_meta.samplers.base import TaskSampler
 from sb3_meta.samplers.task_scores import check_score, task_scores
-from sb3_meta.utils.checks import is_integer, is_number
+from sb3_meta.utils.checks import check_count, check_finite_number, is_number
 
 if TYPE_CHECKING:
     from sb3_meta.common.episodes import EpisodeBatch
@@ -79,10 +79,8 @@ class PrioritizedTasks(TaskSampler):
         for name, value in (("replay_probability", replay_probability), ("staleness_coef", staleness_coef)):
             if not is_number(value) or not 0.0 <= value <= 1.0:
                 raise ValueError(f"PrioritizedTasks {name} must be a number in [0, 1], got {value!r}.")
-        if not is_integer(buffer_size) or buffer_size < 1:
-            raise ValueError(f"PrioritizedTasks buffer_size must be an integer >= 1, got {buffer_size!r}.")
-        if not is_number(temperature) or not temperature > 0 or not np.isfinite(temperature):
-            raise ValueError(f"PrioritizedTasks temperature must be a finite number > 0, got {temperature!r}.")
+        check_count("buffer_size", buffer_size, owner="PrioritizedTasks")
+        check_finite_number("temperature", temperature, above=0, owner="PrioritizedTasks")
         self.replay_probability = float(replay_probability)
         self.buffer_size = int(buffer_size)
         self.score = check_score(score)
@@ -108,8 +106,7 @@ class PrioritizedTasks(TaskSampler):
 
     def sample_tasks(self, n: int) -> np.ndarray:
         task_space = self._check_ready()
-        if n < 1:
-            raise ValueError(f"Cannot sample {n} tasks; n must be at least 1.")
+        check_count("n", n, owner=f"{type(self).__name__}.sample_tasks")
         assert self.rng is not None
         unit = self.rng.uniform(0.0, 1.0, size=(n, task_space.shape[0]))
         drawn = np.full(n, NEW_TASK, dtype=np.int64)

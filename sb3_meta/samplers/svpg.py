@@ -21,7 +21,7 @@ import torch as th
 from torch import nn
 from torch.nn.utils import parameters_to_vector, vector_to_parameters
 
-from sb3_meta.utils.checks import is_integer, is_number
+from sb3_meta.utils.checks import check_count, check_finite_number, is_number
 
 
 def pairwise_squared_distances(points: th.Tensor) -> th.Tensor:
@@ -202,8 +202,7 @@ class SVPG:
     ) -> None:
         check_svpg_arguments(n_particles, rollout_length, horizon, max_step_length, temperature, lr, gamma)
         check_svpg_options(action_type, critic_lr, baseline, n_epochs)
-        if task_dim < 1:
-            raise ValueError(f"task_dim must be at least 1, got {task_dim}.")
+        check_count("task_dim", task_dim, owner="SVPG")
         self.n_particles = n_particles
         self.task_dim = task_dim
         self.rollout_length = rollout_length
@@ -429,32 +428,28 @@ def discounted_returns_with_bootstrap(rewards: th.Tensor, dones: th.Tensor, boot
 
 def check_svpg_options(action_type: str, critic_lr: float | None, baseline: str, n_epochs: int) -> None:
     """Raise ``ValueError`` naming a bad ``action_type``, ``critic_lr``, ``baseline`` or ``n_epochs``."""
-    if not is_integer(n_epochs) or n_epochs < 1:
-        raise ValueError(f"n_epochs must be an integer >= 1, got {n_epochs!r}.")
+    check_count("n_epochs", n_epochs)
     if baseline not in ("critic", "previous_reward"):
         raise ValueError(f"baseline must be 'critic' or 'previous_reward', got {baseline!r}.")
     if action_type not in ("discrete", "continuous"):
         raise ValueError(f"action_type must be 'discrete' or 'continuous', got {action_type!r}.")
-    if critic_lr is not None and not (isinstance(critic_lr, (int, float)) and np.isfinite(critic_lr) and critic_lr > 0):
-        raise ValueError(f"critic_lr must be a finite number > 0 or None (the actors' lr), got {critic_lr!r}.")
+    if critic_lr is not None:
+        check_finite_number("critic_lr", critic_lr, above=0, why="or None for the actors' lr")
 
 
 def check_svpg_arguments(
     n_particles: int, rollout_length: int, horizon: int, max_step_length: float, temperature: float, lr: float, gamma: float
 ) -> None:
     """Raise ``ValueError`` naming the first bad SVPG argument."""
-    if not is_integer(n_particles) or n_particles < 2:
-        raise ValueError(f"n_particles must be an integer >= 2 (the Stein kernel needs pairs), got {n_particles!r}.")
+    check_count("n_particles", n_particles, least=2, why="the Stein kernel needs pairs")
     for name, count in (("rollout_length", rollout_length), ("horizon", horizon)):
-        if not is_integer(count) or count < 1:
-            raise ValueError(f"{name} must be an integer >= 1, got {count!r}.")
+        check_count(name, count)
     positive: tuple[tuple[str, float], ...] = (
         ("max_step_length", max_step_length),
         ("temperature", temperature),
         ("svpg_lr / lr", lr),
     )
     for name, value in positive:
-        if not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0):
-            raise ValueError(f"{name} must be a finite number > 0, got {value!r}.")
+        check_finite_number(name, value, above=0)
     if not (is_number(gamma) and 0.0 <= gamma <= 1.0):
         raise ValueError(f"svpg_gamma / gamma must be a number in [0, 1], got {gamma!r}.")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from sb3_meta.samplers.base import TaskSampler
+from sb3_meta.utils.checks import check_count
 
 
 class Uniform(TaskSampler):
@@ -17,7 +18,6 @@ class Uniform(TaskSampler):
 
     def sample_tasks(self, n: int) -> np.ndarray:
         task_space = self._check_ready()
-        if n < 1:
-            raise ValueError(f"Cannot sample {n} tasks; n must be at least 1.")
+        check_count("n", n, owner=f"{type(self).__name__}.sample_tasks")
         assert self.rng is not None
         return self.rng.uniform(task_space.low, task_space.high, size=(n, *task_space.shape))

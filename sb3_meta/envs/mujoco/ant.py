@@ -40,6 +40,7 @@ from sb3_meta.envs.mujoco.rewards import (
     heading,
     velocity_tracking_reward,
 )
+from sb3_meta.utils.checks import check_bool
 
 #: pytorch-maml-rl's ``0.5 * 1e-2``, ``0.5 * 1e-3`` and survive reward
 ANT_CTRL_COST_WEIGHT = 0.005
@@ -66,7 +67,8 @@ class _AntTaskEnv(BatchSteppedTaskEnv, AntEnv):  # type: ignore[misc]  # step: a
         contact_forces_at: str = "in_step",
         **kwargs: Any,
     ) -> None:
-        if legacy_observation and (
+        self.legacy_observation = check_bool("legacy_observation", legacy_observation, type(self).__name__)
+        if self.legacy_observation and (
             not kwargs.get("exclude_current_positions_from_observation", True)
             or not kwargs.get("include_cfrc_ext_in_observation", True)
         ):
@@ -88,7 +90,6 @@ class _AntTaskEnv(BatchSteppedTaskEnv, AntEnv):  # type: ignore[misc]  # step: a
             **kwargs,
         )
         self._init_contact_forces(contact_forces_at)
-        self.legacy_observation = bool(legacy_observation)
         if self.legacy_observation:
             self._world_forces = np.zeros(6)
             self.observation_space = Box(
@@ -227,7 +228,7 @@ class AntDirectionEnv(_AntTaskEnv):
         contact_forces_at: str = "in_step",
         **kwargs: Any,
     ) -> None:
-        self.planar = bool(planar)
+        self.planar = check_bool("planar", planar, type(self).__name__)
         low = (0.0 if self.planar else -1.0) if task_low is None else task_low
         high = (2 * np.pi if self.planar else 1.0) if task_high is None else task_high
         super().__init__(low, high, (1,), max_episode_steps, action_scale, legacy_observation, contact_forces_at, **kwargs)

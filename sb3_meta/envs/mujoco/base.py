@@ -12,7 +12,7 @@ import numpy as np
 from gymnasium import spaces
 
 from sb3_meta.envs.task_space import TaskEnv
-from sb3_meta.utils.checks import is_integer
+from sb3_meta.utils.checks import check_choice, check_count, check_finite_number
 
 
 class ActionScaling:
@@ -24,12 +24,11 @@ class ActionScaling:
 
     :param env_space: the env's own action space (finite bounds)
     :param scale: ``s`` (``None``: no scaling)
+    :param owner: the env taking ``action_scale``, named in the message of a bad one (``None``: none)
     """
 
-    def __init__(self, env_space: spaces.Box, scale: float | None) -> None:
-        if scale is not None and not (isinstance(scale, (int, float)) and np.isfinite(scale) and scale > 0):
-            raise ValueError(f"action_scale must be a finite number > 0 or None, got {scale!r}.")
-        self.scale = None if scale is None else float(scale)
+    def __init__(self, env_space: spaces.Box, scale: float | None, owner: str | None = None) -> None:
+        self.scale = None if scale is None else check_finite_number("action_scale", scale, above=0, owner=owner)
         self._low = env_space.low.astype(np.float64)
         self._high = env_space.high.astype(np.float64)
         if self.scale is None:
@@ -47,11 +46,38 @@ class ActionScaling:
         return self._center + np.clip(action, -self.scale, self.scale) * self._half_range
 
 
-def check_horizon(max_episode_steps: Any) -> int:
-    """:return: ``max_episode_steps`` as an int, validated"""
-    if not is_integer(max_episode_steps) or max_episode_steps < 1:
-        raise ValueError(f"max_episode_steps must be an integer >= 1, got {max_episode_steps!r}.")
-    return int(max_episode_steps)
+def _sequential_sum(values: np.ndarray) -> float:
+    """:return: the sum of ``values`` added left to right, as a C loop adds them (numpy sums pairwise)"""
+    total = 0.0
+    for value in values:
+        total += float(value)
+    return total
+
+
+def compile_spec(spec: mujoco.MjSpec) -> mujoco.MjModel:
+    """
+    Compile ``spec`` into the model MuJoCo's compiler makes of it, without the compiler attribute ``settotalmass``,
+    which MuJoCo 4.2 deprecates with a warning printed at every compile (gymnasium's ``half_cheetah.xml`` sets it):
+    the masses are scaled after compiling, by ``mj_setTotalmass`` and ``mj_setConst`` as the warning advises, and the
+    mean mass and inertia statistics, which those two leave as compiled (the solver's tolerance scales with the mean
+    inertia), are set as the compiler sets them. The model equals the compiler's, bit for bit.
+
+    :param spec: the model specification (changed: its ``settotalmass`` is cleared)
+    :return: the compiled model
+    """
+    total_mass = spec.compiler.settotalmass
+    if total_mass <= 0:
+        return spec.compile()
+    spec.compiler.settotalmass = -1.0
+    model = spec.compile()
+    mujoco.mj_setTotalmass(model, total_mass)
+    mujoco.mj_setConst(model, mujoco.MjData(model))
+    # As MuJoCo's set0 (engine_setconst.c) computes them, in its order of summation.
+    if model.nbody > 1:
+        model.stat.meanmass = _sequential_sum(model.body_mass[1:]) / (model.nbody - 1)
+    if model.nv:
+        model.stat.meaninertia = _sequential_sum(model.dof_M0) / model.nv
+    return model
 
 
 class MujocoTaskEnv(TaskEnv):
@@ -74,13 +100,25 @@ class MujocoTaskEnv(TaskEnv):
         action_scale: float | None,
     ) -> None:
         TaskEnv.__init__(self, task_low, task_high, task_shape)
-        self.max_episode_steps = check_horizon(max_episode_steps)
-        self._scale_action = ActionScaling(self.action_space, action_scale)  # type: ignore[attr-defined, arg-type]
+        self.max_episode_steps = check_count("max_episode_steps", max_episode_steps, owner=type(self).__name__)
+        self._scale_action = ActionScaling(self.action_space, action_scale, owner=type(self).__name__)  # type: ignore[attr-defined, arg-type]
         self.action_scale = self._scale_action.scale
         self.action_space = self._scale_action.space
         self._steps = 0
         # gymnasium's dt is a property that multiplies on every read; the reward reads it every step.
         self._dt: float = self.dt  # type: ignore[attr-defined]
+
+    def _initialize_simulation(self) -> tuple[mujoco.MjModel, mujoco.MjData]:
+        """:return: gymnasium's model and data of ``self.fullpath``, compiled by :func:`compile_spec` where the file sets
+        the deprecated ``settotalmass``"""
+        spec = mujoco.MjSpec.from_file(self.fullpath)  # type: ignore[attr-defined]
+        if spec.compiler.settotalmass <= 0:
+            return super()._initialize_simulation()  # type: ignore[misc]
+        model = compile_spec(spec)
+        # What gymnasium's MujocoEnv does to the model it loads: grow the offscreen buffer to the render size.
+        model.vis.global_.offwidth = max(model.vis.global_.offwidth, self.width)  # type: ignore[attr-defined]
+        model.vis.global_.offheight = max(model.vis.global_.offheight, self.height)  # type: ignore[attr-defined]
+        return model, mujoco.MjData(model)
 
     def _start_task(self, task: np.ndarray) -> None:
         """Cache what the reward needs from ``task`` at the start of an episode."""
@@ -236,9 +274,7 @@ class BatchSteppedTaskEnv(MujocoTaskEnv):
         return self._get_obs()  # type: ignore[attr-defined]
 
     def _init_contact_forces(self, contact_forces_at: str) -> None:
-        if contact_forces_at not in CONTACT_FORCES_AT:
-            raise ValueError(f"contact_forces_at must be one of {CONTACT_FORCES_AT}, got {contact_forces_at!r}.")
-        self.contact_forces_at = contact_forces_at
+        self.contact_forces_at = check_choice("contact_forces_at", contact_forces_at, CONTACT_FORCES_AT, type(self).__name__)
 
     def _step_mujoco_simulation(self, ctrl: np.ndarray, n_frames: int) -> None:
         if not self.uses_contact_forces or self.contact_forces_at == "post_step":

@@ -24,10 +24,10 @@ import mujoco
 import numpy as np
 from mujoco import batch as mujoco_batch
 
-from sb3_meta.envs.mujoco.base import BatchSteppedTaskEnv, Fields
+from sb3_meta.envs.mujoco.base import BatchSteppedTaskEnv, Fields, compile_spec
 from sb3_meta.envs.task_space import check_tasks
 from sb3_meta.envs.vec_task_env import TaskVecEnv, steps_in_batches, sub_env_seeds
-from sb3_meta.utils.checks import is_integer
+from sb3_meta.utils.checks import check_count
 from sb3_meta.utils.system import available_cores
 
 _STATE = mujoco.mjtState.mjSTATE_INTEGRATION
@@ -49,7 +49,7 @@ def model_with_contact_forces(xml_path: str) -> mujoco.MjModel:
     spec.add_sensor(
         name=_TRIGGER, type=mujoco.mjtSensor.mjSENS_ACCELEROMETER, objtype=mujoco.mjtObj.mjOBJ_SITE, objname=_TRIGGER
     )
-    return spec.compile()
+    return compile_spec(spec)
 
 
 def _generator(seed: int) -> np.random.Generator:
@@ -79,8 +79,8 @@ class MujocoBatchTaskVecEnv(TaskVecEnv):
                 f"{env!r} cannot be stepped in a mujoco.batch: it needs an sb3-meta MuJoCo task env whose wrappers "
                 "leave steps unchanged; use SequentialTaskVecEnv or SubprocTaskVecEnv."
             )
-        if n_threads is not None and (not is_integer(n_threads) or n_threads < 1):
-            raise ValueError(f"n_threads={n_threads!r} must be an integer >= 1 (or None for one per available core).")
+        if n_threads is not None:
+            check_count("n_threads", n_threads, owner=type(self).__name__, why="or None for one per available core")
         self.n_threads = n_threads or available_cores()
         # A BatchSteppedTaskEnv mixed into a gymnasium MujocoEnv (model, data, frame_skip, fullpath).
         self._template: Any = cast(Any, template)

@@ -16,6 +16,7 @@ from gymnasium.utils import EzPickle
 
 from sb3_meta.envs.mujoco.base import BatchStep, BatchSteppedTaskEnv, BatchTransition, Fields
 from sb3_meta.envs.mujoco.rewards import control_cost, direction_reward, velocity_tracking_reward
+from sb3_meta.utils.checks import check_bool
 
 #: pytorch-maml-rl's ``0.5 * 1e-1``
 HALF_CHEETAH_CTRL_COST_WEIGHT = 0.05
@@ -33,6 +34,7 @@ class _HalfCheetahTaskEnv(BatchSteppedTaskEnv, HalfCheetahEnv):  # type: ignore[
         legacy_observation: bool = False,
         **kwargs: Any,
     ) -> None:
+        self.legacy_observation = check_bool("legacy_observation", legacy_observation, type(self).__name__)
         HalfCheetahEnv.__init__(self, **{"ctrl_cost_weight": HALF_CHEETAH_CTRL_COST_WEIGHT, **kwargs})
         EzPickle.__init__(
             self,
@@ -43,7 +45,6 @@ class _HalfCheetahTaskEnv(BatchSteppedTaskEnv, HalfCheetahEnv):  # type: ignore[
             legacy_observation=legacy_observation,
             **kwargs,
         )
-        self.legacy_observation = bool(legacy_observation)
         self._init_task(task_low, task_high, (1,), max_episode_steps, action_scale)
 
     @classmethod

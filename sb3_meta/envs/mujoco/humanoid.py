@@ -34,6 +34,7 @@ from sb3_meta.envs.mujoco.base import (
     walker_info,
 )
 from sb3_meta.envs.mujoco.rewards import control_cost, direction_reward, heading, impact_cost, mass_center_xy
+from sb3_meta.utils.checks import check_bool
 
 HUMANOID_LEGACY_SIZE = 376
 _LEGACY_OPTIONS = (
@@ -72,7 +73,8 @@ class HumanoidDirectionEnv(BatchSteppedTaskEnv, HumanoidEnv):  # type: ignore[mi
         contact_forces_at: str = "in_step",
         **kwargs: Any,
     ) -> None:
-        if legacy_observation and not all(kwargs.get(name, True) for name in _LEGACY_OPTIONS):
+        self.legacy_observation = check_bool("legacy_observation", legacy_observation, type(self).__name__)
+        if self.legacy_observation and not all(kwargs.get(name, True) for name in _LEGACY_OPTIONS):
             raise ValueError("legacy_observation=True needs Humanoid-v5's default observation options; drop them or the flag.")
         HumanoidEnv.__init__(self, **kwargs)
         EzPickle.__init__(
@@ -86,7 +88,6 @@ class HumanoidDirectionEnv(BatchSteppedTaskEnv, HumanoidEnv):  # type: ignore[mi
             **kwargs,
         )
         self._init_contact_forces(contact_forces_at)
-        self.legacy_observation = bool(legacy_observation)
         if self.legacy_observation:
             self.observation_space = Box(-np.inf, np.inf, shape=(HUMANOID_LEGACY_SIZE,), dtype=np.float64)
         self._init_task(task_low, task_high, (1,), max_episode_steps, action_scale)

@@ -18,6 +18,7 @@ meta-learner must infer from rewards.
 
 from __future__ import annotations
 
+import pathlib
 from typing import Any
 
 import numpy as np
@@ -26,9 +27,10 @@ from gymnasium.error import DependencyNotInstalled
 from gymnasium.utils import EzPickle
 
 from sb3_meta.envs.mujoco import MISSING_MUJOCO
-from sb3_meta.envs.mujoco.base import ActionScaling, check_horizon
+from sb3_meta.envs.mujoco.base import ActionScaling
 from sb3_meta.envs.mujoco.rewards import maze_goal_reward
 from sb3_meta.envs.task_space import TaskEnv
+from sb3_meta.utils.checks import check_choice, check_count, is_integer
 
 
 def _silence_adroit_notice() -> None:
@@ -61,14 +63,20 @@ MAZE_MAPS: dict[str, list[list[Any]]] = {
 SUCCESS_DISTANCE = 0.45
 
 
-def _resolve_map(maze_map: str | list[list[Any]]) -> list[list[Any]]:
+def _resolve_map(maze_map: str | list[list[Any]], owner: str) -> list[list[Any]]:
     if isinstance(maze_map, str):
-        if maze_map not in MAZE_MAPS:
-            raise ValueError(f"Unknown maze {maze_map!r}; use one of {sorted(MAZE_MAPS)} or a list of rows of 0/1.")
-        return MAZE_MAPS[maze_map]
-    rows = [list(row) for row in maze_map]
-    if not rows or len({len(row) for row in rows}) != 1 or not any(cell != 1 for row in rows for cell in row):
-        raise ValueError("maze_map must be a non-empty rectangular list of rows with at least one free (non-1) cell.")
+        return MAZE_MAPS[check_choice("maze_map", maze_map, tuple(MAZE_MAPS), owner)]
+    rows = [list(row) for row in maze_map] if isinstance(maze_map, (list, tuple)) else []
+    if (
+        not rows
+        or any(not isinstance(row, (list, tuple)) for row in maze_map)
+        or len({len(row) for row in rows}) != 1
+        or not any(cell != 1 for row in rows for cell in row)
+    ):
+        raise ValueError(
+            f"{owner}: maze_map must be one of {', '.join(map(repr, MAZE_MAPS))} or a non-empty rectangular list of "
+            f"rows of cells (1 a wall) with at least one free cell, got {maze_map!r}."
+        )
     return rows
 
 
@@ -101,10 +109,15 @@ class _MazeTaskEnv(TaskEnv, EzPickle):
             render_mode=render_mode,
             **kwargs,
         )
-        if reward_type not in ("dense", "distance"):
-            raise ValueError(f"reward_type must be 'dense' or 'distance', got {reward_type!r}.")
-        layout = _resolve_map(maze_map)
+        owner = type(self).__name__
+        check_choice("reward_type", reward_type, ("dense", "distance"), owner)
+        check_choice("render_mode", render_mode, (None, *self.metadata["render_modes"]), owner)
+        max_episode_steps = check_count("max_episode_steps", max_episode_steps, owner=owner)
+        layout = _resolve_map(maze_map, owner)
         self._maze = self._make_maze(layout, render_mode, **kwargs)
+        # gymnasium-robotics writes the maze's model to <tempdir>/ant_maze<time>.xml for every env and never deletes it;
+        # MuJoCo has read it by now.
+        pathlib.Path(self._maze.tmp_xml_file_path).unlink(missing_ok=True)
         # A fixed start: the maze otherwise adds uniform noise to the start and goal cells' centres.
         self._maze.position_noise_range = 0.0
         maze = self._maze.maze
@@ -115,17 +128,17 @@ class _MazeTaskEnv(TaskEnv, EzPickle):
         if start_cell is None:
             marked = [cell for cell in free if layout[cell[0]][cell[1]] in ("r", "c")]
             start_cell = (marked or free)[0]
-        start = tuple(int(v) for v in start_cell)
-        if start not in free:
-            raise ValueError(f"start_cell={start_cell!r} is not a free cell of the maze; free cells are {free}.")
-        self.start_cell = start
+        start = tuple(start_cell) if isinstance(start_cell, (list, tuple)) else ()
+        if len(start) != 2 or not all(is_integer(v) for v in start) or start not in free:
+            raise ValueError(f"{owner}: start_cell must be the (row, col) of a free cell, one of {free}; got {start_cell!r}.")
+        self.start_cell = (int(start[0]), int(start[1]))
         self.start_position = maze.cell_rowcol_to_xy(np.array(start))
         low = self._free_low.min(axis=0) if task_low is None else task_low
         high = self._free_high.max(axis=0) if task_high is None else task_high
         super().__init__(low, high, (2,))
         self.reward_type = reward_type
-        self.max_episode_steps = check_horizon(max_episode_steps)
-        self._scale_action = ActionScaling(self._maze.action_space, action_scale)
+        self.max_episode_steps = max_episode_steps
+        self._scale_action = ActionScaling(self._maze.action_space, action_scale, owner)
         self.action_scale = self._scale_action.scale
         self.action_space = self._scale_action.space
         size = self._flat_observation(self._maze.observation_space.sample()).shape[0]

@@ -108,3 +108,11 @@ report:
       baseline: uniform
       margin: 10.0
       distributions: [antnav-pm3]
+  figures:
+    - {kind: return_by_task, name: antvel_return_by_speed, distributions: [antvel-v0-3, antvel-v0-5],
+       title: "Ant-Velocity: post-adaptation return by target speed"}
+    - {kind: learning_curves, name: antvel_convergence, distributions: [antvel-v0-3, antvel-v0-5]}
+    - {kind: goal_heatmaps, name: antnav_heatmaps, distributions: [antnav-pm3]}
+    - {kind: negative_adaptation, name: humanoid_negative_adaptation,
+       distributions: [humanoid-deg0-360, humanoid-deg0-180, humanoid-deg180-360]}
+    - {kind: humanoid_table, name: humanoid_tables, distributions: [humanoid-deg0-360, humanoid-deg0-180, humanoid-deg180-360]}
