@@ -76,7 +76,8 @@ def main() -> None:
             )
             print(f"{env}: done", flush=True)
     print()
-    print(machine_line().replace("torch threads 1", "torch threads 1 per run, 2 runs side by side"))
+    # The runs are the sweep's processes, one torch thread each; this process's own thread count says nothing.
+    print(machine_line().split(", torch threads")[0] + ", torch threads 1 per run (2 runs side by side)")
     print(command_line())
     print(f"seconds per meta-iteration, median (min-max) over both runs' first {args.iterations} iterations")
     print_table(["env", "s / iteration", "env steps / iteration", "sweep wall s", "iterations"], rows)

@@ -19,36 +19,32 @@ SECONDS_PER_ITERATION: dict[str, tuple[float, str]] = {
         "(one run alone on two threads: about 1.1 s per iteration, the same throughput)",
     ),
     "sb3_meta/HalfCheetahDirection-v0": (
-        11.5,
-        "HalfCheetahDirection: measured with the mujoco.batch engine, the mujoco-standard sweep's first two MAML runs "
-        "side by side on this 2-core machine, one torch thread and one physics thread each: median 11.4-11.7 s per "
-        "iteration over iterations 1-60 (reference batch sizes, no early ends); joint-training (pretrained) runs collect "
-        "one phase and cost less",
+        5.0,
+        "HalfCheetahDirection: as HalfCheetahVelocity measured (the same physics, batch sizes and episode lengths)",
     ),
     "sb3_meta/HalfCheetahVelocity-v0": (
-        11.5,
-        "HalfCheetahVelocity: as HalfCheetahDirection measured (the same physics, batch sizes and episode lengths)",
+        5.0,
+        "HalfCheetahVelocity: measured by benchmarks/mujoco_costs.py on mujoco 4.2 (uniform and Meta-ADR side by side on "
+        "this 2-core machine, one torch thread and one physics thread each, nothing else running, 2026-12-24): median "
+        "5.0 s over their first 3 iterations (160,000 steps each; the table of 2026-12-17 on mujoco 4.0.1 said 11.5); "
+        "joint-training (pretrained) runs collect one phase and cost less",
     ),
     "sb3_meta/AntVelocity-v0": (
-        40.5,
-        "AntVelocity: measured with the mujoco.batch engine, 4 iterations of benchmarks/configs/ant-velocity-short.yaml "
-        "(uniform and Meta-ADR side by side on this 2-core machine, one torch thread and one physics thread each, "
-        "nothing else running): 39-45 s per iteration, median 40.5 (sampling 33-38 s for 160,000 steps, TRPO step "
-        "5 s); evaluation not counted",
+        23.0,
+        "AntVelocity: measured by benchmarks/mujoco_costs.py as HalfCheetahVelocity: median 23.0 s (21-24) over the "
+        "first 3 iterations, 160,000 steps each (mujoco 4.0.1: 40.5); evaluation not counted",
     ),
-    "sb3_meta/AntDirection-v0": (40.5, "AntDirection: as AntVelocity measured (the same Ant physics and batch sizes)"),
+    "sb3_meta/AntDirection-v0": (23.0, "AntDirection: as AntVelocity measured (the same Ant physics and batch sizes)"),
     "sb3_meta/AntNavigation-v0": (
-        40.5,
-        "AntNavigation: as AntVelocity measured (the same Ant physics and batch sizes); the 841-goal evaluation not counted",
+        24.5,
+        "AntNavigation: measured by benchmarks/mujoco_costs.py as HalfCheetahVelocity: median 24.5 s (22-28); the "
+        "841-goal evaluation (3.4 million steps, about 8 minutes per run) not counted",
     ),
     "sb3_meta/HumanoidDirection-v0": (
-        40.0,
-        "HumanoidDirection: measured with the mujoco.batch engine, the 3 iterations of "
-        "benchmarks/configs/humanoid-direction-short.yaml (uniform and Meta-ADR side by side on this 2-core machine, "
-        "one torch thread and one physics thread each, nothing else running): 38-42 s per iteration (sampling 24 s, "
-        "TRPO step 9 s) with about 56,000 steps per iteration, as an untrained humanoid falls early; a policy that "
-        "keeps it up longer collects up to 160,000 steps and costs up to about 54 s (160,000 steps at the engine's "
-        "1-thread rate of 3,740 steps/s in benchmarks/throughput.py plus 11 s)",
+        16.0,
+        "HumanoidDirection: measured by benchmarks/mujoco_costs.py as HalfCheetahVelocity: median 16.0 s (14-23) over "
+        "the first 3 iterations, about 53,000 steps each as an untrained humanoid falls early (mujoco 4.0.1: 40); a "
+        "policy that keeps it up collects up to 160,000 steps, which would cost up to about twice as much",
     ),
 }
 

@@ -2,11 +2,15 @@
 # Ant-Navigation and Humanoid-Direction cut to 2 seeds and 100 iterations. MAML and env settings: each family's
 # preset (meta-batch 40, 20 episodes, horizon 100, action scale 10); uniform vs Meta-ADR (the preset's particles).
 #
-# Plan and cost (two runs side by side, one torch thread and one physics thread each, mujoco 4.2; the measured
-# per-iteration times are in sb3_meta/experiments/costs.py and `sb3-meta sweep --list`):
-#   Ant-Velocity      2 ranges x 2 samplers x 5 seeds x 200 iterations = 4000 iterations
-#   Ant-Navigation    1 box    x 2 samplers x 2 seeds x 100 iterations =  400 iterations, 841-goal evaluation
-#   Humanoid-Direction 3 ranges x 2 samplers x 2 seeds x 100 iterations = 1200 iterations
+# Plan and cost, measured on this 2-core machine with mujoco 4.2 (benchmarks/mujoco_costs.py, two runs side by side,
+# one torch thread and one physics thread each; benchmarks/results/mujoco_costs.txt), about 18 hours in all:
+#   Ant-Velocity       2 ranges x 2 samplers x 5 seeds x 200 iterations = 4000 x 23.0 s / 2 runs at a time = 12.8 h
+#   Ant-Navigation     1 box    x 2 samplers x 2 seeds x 100 iterations =  400 x 24.5 s / 2 = 1.4 h, and the
+#                      841-goal evaluation (0.5 spacing: 3.4 million steps, about 8 min a run) 0.3 h
+#   Humanoid-Direction 3 ranges x 2 samplers x 2 seeds x 100 iterations = 1200 x 16.0 s / 2 = 2.7 h while the
+#                      humanoids fall early (53,000 steps an iteration), up to about twice that if they stay up
+#   evaluations: Ant-Velocity's 21 speeds and its learning curves (21 x 6 speeds): about 4 iterations a run (2%)
+# The issue's cuts (Humanoid's iterations, then Ant-Velocity's seeds) were not needed.
 # Runs go in this order (distributions slowest), so Ant-Velocity finishes first.
 name: paper-mujoco
 description: >-
