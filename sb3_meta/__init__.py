@@ -16,6 +16,7 @@ from sb3_meta.common.threads import AdaptiveThreads
 from sb3_meta.envs.registration import register_envs
 from sb3_meta.evaluation import CurriculumDiagnosticsCallback, MetaEvalCallback, TaskLearningCurves, evaluate_adaptation
 from sb3_meta.maml import MAML, MetaPolicy
+from sb3_meta.reptile import Reptile
 from sb3_meta.samplers import (
     ALPGMM,
     BoundaryADR,
@@ -37,6 +38,7 @@ if "sb3_meta/Navigation2D-v0" not in gym.registry:
 register_envs()
 
 __all__ = [
+    "Reptile",
     "ALPGMM",
     "MAML",
     "AdaptationResults",

@@ -44,7 +44,9 @@ def test_callback_can_cancel_training():
     callback = Recorder(stop_after=5)
     model.learn(10_000, callback=callback)
     assert callback.n_calls == 5
-    assert model.num_timesteps == 5 * 4  # 2 tasks x 2 episodes stepped together
+    # The cancelled iteration's 5 x 4 steps (2 tasks x 2 episodes stepped together) are rolled back with it, as its
+    # random numbers are: a run resumed from here counts them again, once.
+    assert model.num_timesteps == 0
     assert all((before[k] == v).all() for k, v in model.policy.state_dict().items())  # no update happened
 
 

@@ -35,7 +35,7 @@ def test_lower_layers_do_not_import_the_algorithm(layer):
 
 
 #: the package's layers, bottom to top: a module imports only from its own layer or lower ones
-LAYERS = ("utils", "envs", "common", "samplers", "maml", "evaluation", "experiments", "cli")
+LAYERS = ("utils", "envs", "common", "samplers", "maml", "reptile", "evaluation", "experiments", "cli")
 #: modules at a layer other than their folder's name
 LAYER_OF = {"presets": "maml"}
 

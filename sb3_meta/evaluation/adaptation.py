@@ -1,4 +1,4 @@
-"""Evaluation of a trained MAML model on task grids: returns before and after the inner loop, per task."""
+"""Evaluation of a trained meta-RL model (MAML, Reptile) on task grids: returns before and after adaptation, per task."""
 
 from __future__ import annotations
 
@@ -14,14 +14,14 @@ from sb3_meta.common.random import TorchRNG
 from sb3_meta.common.results import AdaptationResults
 from sb3_meta.envs.task_space import check_tasks, get_task_env, make_env
 from sb3_meta.envs.vec_task_env import TaskVecEnv
-from sb3_meta.maml.maml import MAML
+from sb3_meta.maml.meta_algorithm import MetaAlgorithm
 from sb3_meta.utils.checks import check_count
 from sb3_meta.utils.deprecation import renamed_kwargs
 
 
 @renamed_kwargs(num_steps="n_steps")
 def evaluate_adaptation(
-    model: MAML,
+    model: MetaAlgorithm,
     env: gym.Env | str | None,
     tasks: Any,
     n_episodes: int = 20,
@@ -35,18 +35,19 @@ def evaluate_adaptation(
     also the data of the first inner step; ``n_steps`` inner steps; post-adaptation returns on ``n_episodes``
     fresh episodes. All tasks of a batch are evaluated in one batched pass.
 
-    :param model: a trained :class:`~sb3_meta.MAML`
+    :param model: a trained :class:`~sb3_meta.MAML` or :class:`~sb3_meta.Reptile`
     :param env: the task env (id or instance; its wrappers' samplers are ignored), ``None`` for the model's
     :param tasks: ``[n, d]`` tasks, e.g. from :func:`task_grid`; tasks outside the training box are allowed
     :param n_episodes: episodes per task per inner step, and for the post-adaptation estimate
-    :param n_steps: inner steps (0 evaluates the meta-policy twice)
+    :param n_steps: adaptation steps: MAML's inner gradient steps, Reptile's inner-algorithm updates (0 evaluates
+        the meta-policy twice)
     :param seed: seed of the action noise and env resets (the model's own generator is left untouched)
     :param max_tasks_per_batch: tasks evaluated together (bounds memory)
     :param progress_bar: show a progress bar over tasks (tqdm)
     :return: the per-task results
     """
-    if not isinstance(model, MAML):
-        raise ValueError(f"evaluate_adaptation needs a sb3_meta MAML model, got {type(model).__name__}.")
+    if not isinstance(model, MetaAlgorithm):
+        raise ValueError(f"evaluate_adaptation needs a sb3_meta model (MAML, Reptile), got {type(model).__name__}.")
     counts = {"n_episodes": (n_episodes, 1), "n_steps": (n_steps, 0), "max_tasks_per_batch": (max_tasks_per_batch, 1)}
     for name, (value, least) in counts.items():
         check_count(name, value, least, owner="evaluate_adaptation")
@@ -80,7 +81,7 @@ def evaluate_adaptation(
     )
 
 
-def _check_env_of(model: MAML, env: gym.Env | str) -> gym.Env:
+def _check_env_of(model: MetaAlgorithm, env: gym.Env | str) -> gym.Env:
     """:return: ``env`` (made from its id), checked to have the model's observation, action and task spaces"""
     env = make_env(env)
     task_shape = get_task_env(env).task_space.shape
@@ -92,7 +93,7 @@ def _check_env_of(model: MAML, env: gym.Env | str) -> gym.Env:
 
 
 def _evaluate_chunks(
-    model: MAML,
+    model: MetaAlgorithm,
     vec_env: TaskVecEnv,
     tasks: np.ndarray,
     n_episodes: int,

@@ -179,12 +179,15 @@ class MetaAlgorithm(BaseAlgorithm):
             raise ValueError("This file holds no task sampler state: it was not saved by sb3_meta's MAML.")
         self._setup_lr_schedule()
         self.set_random_seed(self.seed)
-        self.policy = self.policy_class(self.observation_space, self.action_space, **self.policy_kwargs)  # type: ignore[assignment]
-        self.policy = self.policy.to(self.device)
+        self.policy = self._make_policy().to(self.device)
         self.rng = TorchRNG(self.seed)
         self._bind_env()  # binds the sampler to the env's task space, which a sampler needs before its seed
         if self.sampler.rng is None:
             self.sampler.seed(self.seed)
+
+    def _make_policy(self) -> Any:
+        """:return: a new meta-policy of the model's class and arguments (the parameters are the seeded initial ones)"""
+        return self.policy_class(self.observation_space, self.action_space, **self.policy_kwargs)  # type: ignore[call-arg]
 
     def _bind_env(self) -> None:
         """Bind the sampler to the env's task space and build the vectorised collection env."""
@@ -221,6 +224,30 @@ class MetaAlgorithm(BaseAlgorithm):
     @abstractmethod
     def max_timesteps_per_iteration(self) -> int:
         """Timesteps one meta-iteration collects at most."""
+
+    @abstractmethod
+    def adapt_to_tasks(
+        self,
+        tasks: np.ndarray,
+        n_episodes: int,
+        n_steps: int,
+        vec_env: TaskVecEnv | None = None,
+        rng: TorchRNG | None = None,
+        on_step: Any = None,
+    ) -> tuple[list[Any], Any] | None:
+        """
+        Collect each task's episodes with the meta-parameters and adapt to every task, in one batched pass where the
+        algorithm can (what evaluation and callbacks call).
+
+        :param tasks: ``[n_tasks, *task_shape]``
+        :param n_episodes: episodes per task collected with the meta-parameters (the first step's data)
+        :param n_steps: adaptation steps (MAML: inner gradient steps; Reptile: the inner algorithm's updates)
+        :param vec_env: env to collect with (default: the model's)
+        :param rng: random generator (default: the model's)
+        :param on_step: collection callback (see :func:`~sb3_meta.common.episodes.collect_episodes`)
+        :return: the adaptation's steps, the first of which has the meta-parameters' episodes as ``batch``, and the
+            adapted parameters (for :meth:`policy_fn`); ``None`` if ``on_step`` stopped the collection
+        """
 
     @property
     def collection_env(self) -> TaskVecEnv:
@@ -486,10 +513,14 @@ class MetaAlgorithm(BaseAlgorithm):
         rng_state, sampler_state = self.rng.state_dict(), self.sampler.sampling_state()
         # What a save from inside this iteration stores (see save): the state it started from.
         self._iteration_start = (rng_state, sampler_state, self.num_timesteps)
+        start_timesteps = self.num_timesteps
         try:
-            return self._run_meta_iteration(callback, rng_state, sampler_state)
+            completed = self._run_meta_iteration(callback, rng_state, sampler_state)
         finally:
             self._iteration_start = None
+        if not completed:
+            self.num_timesteps = start_timesteps  # nor in the step counter: a resumed run counts the steps again
+        return completed
 
     @abstractmethod
     def _run_meta_iteration(self, callback: BaseCallback, rng_state: dict[str, Any], sampler_state: Any) -> bool:

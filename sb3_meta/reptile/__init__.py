@@ -1,0 +1,7 @@
+"""Reptile with Stable-Baselines3's own on-policy algorithms as the inner learner."""
+
+from sb3_meta.reptile.inner_algorithms import inner_algorithms
+from sb3_meta.reptile.meta_update import reptile_direction
+from sb3_meta.reptile.reptile import Reptile
+
+__all__ = ["Reptile", "inner_algorithms", "reptile_direction"]
