@@ -27,11 +27,12 @@ from sb3_meta.common.plotting import (
     plot_task_heatmap,
 )
 from sb3_meta.common.results import AdaptationResults, task_grid
+from sb3_meta.envs.registration import METAWORLD_TASK_ENVS
 from sb3_meta.envs.task_space import get_task_env
 from sb3_meta.envs.vec_task_env import find_horizon
 from sb3_meta.evaluation import evaluate_adaptation
 from sb3_meta.evaluation.video import HeadlessRenderingError, record_adaptation
-from sb3_meta.experiments.config import ConfigError, RunConfig, load_run_config, make_checked_env
+from sb3_meta.experiments.config import ALGORITHMS, ConfigError, RunConfig, load_run_config, make_checked_env
 from sb3_meta.experiments.runner import train_run
 from sb3_meta.experiments.sweep_cli import add_sweep_command, run_sweep_command
 from sb3_meta.presets import find_preset, sampler_factories, sampler_kwargs_for
@@ -128,6 +129,13 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--sampler", choices=list(sampler_factories()), default=None, help="training-task sampler (uniform)")
     train.add_argument("--sampler-kwargs", type=_parse_json_dict, default=None, help="JSON object of sampler kwargs")
     train.add_argument("--iterations", type=int, default=None, help="meta-iterations (100; the reference trains 500)")
+    train.add_argument("--algorithm", choices=["maml", "reptile"], default=None, help="the meta-learner (maml)")
+    train.add_argument(
+        "--reptile-kwargs",
+        type=_parse_json_dict,
+        default=None,
+        help='JSON object of Reptile\'s arguments, e.g. {"inner_algorithm": "ppo", "n_inner_updates": 2}',
+    )
     train.add_argument("--seed", type=int, default=None, help="seed (0)")
     for flag, kind, text in (
         ("--meta-batch-size", int, "tasks per iteration"),
@@ -208,7 +216,19 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 #: run-config keys that are also ``train`` flags of the same name
-_RUN_FLAGS = ("env", "env_kwargs", "sampler", "sampler_kwargs", "iterations", "seed", "checkpoint_freq")
+_RUN_FLAGS = (
+    "env",
+    "env_kwargs",
+    "sampler",
+    "sampler_kwargs",
+    "iterations",
+    "seed",
+    "checkpoint_freq",
+    "algorithm",
+    "reptile_kwargs",
+)
+#: the MAML flags that Reptile takes too
+_SHARED_FLAGS = ("meta_batch_size", "workers")
 _MAML_FLAGS = {
     "meta_batch_size": "meta_batch_size",
     "fast_batch_size": "fast_batch_size",
@@ -267,7 +287,14 @@ def run_config_from_args(args: argparse.Namespace) -> RunConfig:
         data["sampler_kwargs"] = sampler_kwargs_for(
             data.get("env", DEFAULT_ENV), data["sampler"], data.get("sampler_kwargs", {})
         )
-    data["maml_kwargs"] = {key: getattr(args, flag) for flag, key in _MAML_FLAGS.items() if getattr(args, flag) is not None}
+    maml_kwargs = {key: getattr(args, flag) for flag, key in _MAML_FLAGS.items() if getattr(args, flag) is not None}
+    if data.get("algorithm") == "reptile":
+        own = sorted(flag for flag in _MAML_FLAGS if flag not in _SHARED_FLAGS and getattr(args, flag) is not None)
+        if own:
+            raise ValueError(f"--{own[0].replace('_', '-')} is a MAML setting: give Reptile's in --reptile-kwargs")
+        data["reptile_kwargs"] = {**data.get("reptile_kwargs", {}), **maml_kwargs}
+    else:
+        data["maml_kwargs"] = maml_kwargs
     try:
         return RunConfig.from_dict(data, source="flags")
     except ConfigError as error:
@@ -329,7 +356,10 @@ def evaluate(args: argparse.Namespace) -> pathlib.Path:
     env_id = args.env or config.get("env", DEFAULT_ENV)
     env_kwargs = args.env_kwargs if args.env_kwargs is not None else config.get("env_kwargs", {})
     env = make_checked_env("--env" if args.env else str(config_path), env_id, env_kwargs)
-    model = sb3_meta.MAML.load(model_path, env=env, device="cpu")
+    algorithm = config.get("algorithm", "maml")
+    if algorithm not in ALGORITHMS:
+        raise ValueError(f"{config_path} names an unknown algorithm {algorithm!r} (known: {', '.join(ALGORITHMS)})")
+    model = ALGORITHMS[algorithm].load(model_path, env=env, device="cpu")
     low, high, step = args.grid
     tasks = task_grid(low, high, step, dim=int(np.prod(get_task_env(env).task_space.shape)))
     results = evaluate_adaptation(model, env, tasks, n_episodes=args.episodes, n_steps=args.steps, seed=args.seed)
@@ -390,13 +420,17 @@ def describe_task_envs() -> list[dict[str, str]]:
     rows = []
     for env_id in sorted(name for name in gym.registry if name.startswith("sb3_meta/")):
         spec = gym.registry[env_id]
-        extra = "-" if env_id in BUILT_IN_ENVS else "mujoco"
+        if env_id in METAWORLD_TASK_ENVS:
+            extra, install = "metaworld", "pip install --no-deps metaworld==3.1.1"
+        else:
+            extra = "-" if env_id in BUILT_IN_ENVS else "mujoco"
+            install = f'pip install "sb3-meta[{extra}]"'
         preset = find_preset(env_id)
         row = {"id": env_id, "horizon": str(spec.max_episode_steps or "-"), "preset": preset.name if preset else "-"}
         try:
             env = gym.make(env_id)
         except gym.error.DependencyNotInstalled:
-            row.update(task="-", observation="-", action="-", extra=f'{extra} (missing: pip install "sb3-meta[{extra}]")')
+            row.update(task="-", observation="-", action="-", extra=f"{extra} (missing: {install})")
         else:
             space = get_task_env(env).task_space
             low, high = np.unique(space.low), np.unique(space.high)

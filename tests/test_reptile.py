@@ -144,3 +144,101 @@ def test_bad_arguments_are_one_line(kwargs, message):
 
 def test_ppo_by_class_or_name():
     assert _model(inner_algorithm=PPO).inner_algorithm is PPO and _model(inner_algorithm="PPO").inner_algorithm is PPO
+
+
+REPTILE_KWARGS = {"inner_algorithm": "ppo", "inner_kwargs": {"n_steps": 10, "batch_size": 10, "n_epochs": 1}, "n_episodes": 2}
+
+
+def test_a_run_config_names_reptile_and_its_inner_algorithm(tmp_path):
+    from sb3_meta.experiments.config import ConfigError, RunConfig
+    from sb3_meta.experiments.runner import train_run
+
+    data = {
+        "env": "sb3_meta/Navigation2D-v0",
+        "env_kwargs": {"max_episode_steps": 5},
+        "algorithm": "reptile",
+        "reptile_kwargs": {**REPTILE_KWARGS, "meta_batch_size": 2},
+        "iterations": 2,
+        "checkpoint_freq": 1,
+        "evaluation": {"tasks": [[0.1, 0.1]], "n_episodes": 2, "n_steps": 1},
+    }
+    config = RunConfig.from_dict(data)
+    assert isinstance(config.make_model(), Reptile) and config.to_dict()["algorithm"] == "reptile"
+    summary = train_run(config, tmp_path / "run")
+    assert summary["iterations"] == 2 and "post_mean" in str(summary["evaluation"])
+    assert "algorithm" not in RunConfig.from_dict({"env": "sb3_meta/Navigation2D-v0"}).to_dict()  # MAML's as before
+    with pytest.raises(ConfigError, match="reptile_kwargs: Reptile: n_inner_updates must be"):
+        RunConfig.from_dict({**data, "reptile_kwargs": {"n_inner_updates": 0}})
+    with pytest.raises(ConfigError, match="maml_kwargs: are MAML's arguments"):
+        RunConfig.from_dict({**data, "maml_kwargs": {"fast_lr": 0.2}})
+    with pytest.raises(ConfigError, match="unknown algorithm 'pearl'"):
+        RunConfig.from_dict({**data, "algorithm": "pearl"})
+
+
+def test_a_sweep_compares_maml_and_reptile_and_reports_them(tmp_path):
+    import io
+
+    import yaml
+
+    from sb3_meta.experiments.report import write_report
+    from sb3_meta.experiments.sweep import run_sweep
+    from sb3_meta.experiments.sweep_config import load_sweep_config, package_config_dir
+
+    data = yaml.safe_load((package_config_dir() / "tiny.yaml").read_text())
+    data.update(name="tiny-reptile", seeds=[0], distributions=data["distributions"][:1])
+    data["samplers"] = [
+        "uniform",
+        {
+            "label": "reptile",
+            "sampler": "uniform",
+            "algorithm": "reptile",
+            "reptile_kwargs": {**REPTILE_KWARGS, "meta_batch_size": 2},
+        },
+    ]
+    data["report"] = {
+        "claims": [
+            {
+                "claim": "Reptile is better",
+                "kind": "better",
+                "sampler": "reptile",
+                "baseline": "uniform",
+                "metric": "all_post_mean",
+            }
+        ]
+    }
+    path = tmp_path / "tiny-reptile.yaml"
+    path.write_text(yaml.safe_dump(data))
+    sweep = load_sweep_config(path)
+    assert [run.config.algorithm for run in sweep.runs] == ["maml", "reptile"]
+    run_sweep(sweep, tmp_path / "out", workers=1, stream=io.StringIO())
+    files = write_report(sweep, tmp_path / "out", stream=io.StringIO())
+    assert "claims.md" in files and "reptile" in (tmp_path / "out" / "report" / "summary.md").read_text()
+
+
+def test_the_command_line_trains_reptile(tmp_path, capsys):
+    import json
+
+    from sb3_meta.cli import main
+
+    args = ["train", "--algorithm", "reptile", "--reptile-kwargs", json.dumps(REPTILE_KWARGS), "--meta-batch-size", "2"]
+    args += [
+        "--env-kwargs",
+        '{"max_episode_steps": 5}',
+        "--iterations",
+        "1",
+        "--run-dir",
+        str(tmp_path / "r"),
+        "--no-progress-bar",
+    ]
+    assert main(args) == 0
+    assert json.loads((tmp_path / "r" / "config.json").read_text())["reptile_kwargs"]["meta_batch_size"] == 2
+    assert main([*args[:-3], "--fast-lr", "0.2", "--run-dir", str(tmp_path / "s"), "--no-progress-bar"]) == 2
+    assert "--fast-lr is a MAML setting" in capsys.readouterr().err
+
+
+def test_meta_eval_callback_evaluates_reptile():
+    from sb3_meta import MetaEvalCallback
+
+    callback = MetaEvalCallback(_env(), [[0.1, 0.1]], eval_freq=1, n_episodes=2, n_steps=1, verbose=0)
+    _learn(_model(), 2, callback)
+    assert len(callback.post_returns) >= 2

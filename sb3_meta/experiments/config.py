@@ -20,7 +20,9 @@ import numpy as np
 from sb3_meta.common.results import task_grid
 from sb3_meta.envs.task_space import get_task_env, unknown_env_message
 from sb3_meta.maml.maml import MAML
+from sb3_meta.maml.meta_algorithm import MetaAlgorithm
 from sb3_meta.presets import find_preset, resolve_maml_kwargs, sampler_factories, sampler_kwargs_for
+from sb3_meta.reptile.reptile import Reptile
 from sb3_meta.samplers.base import TaskSampler
 from sb3_meta.utils.checks import is_integer
 from sb3_meta.utils.deprecation import RenamedAttribute, rename_keys, renamed_kwargs
@@ -39,6 +41,8 @@ _NOT_MAML_KWARGS = {
     "_init_setup_model",
 }
 MAML_KWARGS = [name for name in inspect.signature(MAML.__init__).parameters if name not in _NOT_MAML_KWARGS]
+#: the meta-learners a run config can name (``algorithm``)
+ALGORITHMS: dict[str, type[MetaAlgorithm]] = {"maml": MAML, "reptile": Reptile}
 #: renamed keys of a run config, by section: old name -> new name (the old names work for one release)
 RENAMED_KEYS: dict[str, dict[str, str]] = {
     "maml_kwargs": {"num_inner_steps": "n_inner_steps"},
@@ -220,6 +224,9 @@ class RunConfig:
     :param sampler: sampler name (see :func:`sb3_meta.presets.sampler_factories`)
     :param sampler_kwargs: sampler constructor kwargs
     :param maml_kwargs: MAML constructor kwargs; the env family's preset fills what is not given
+    :param algorithm: the meta-learner, ``"maml"`` or ``"reptile"``
+    :param reptile_kwargs: Reptile's constructor kwargs (with ``algorithm: reptile``; the inner algorithm by name,
+        e.g. ``{inner_algorithm: ppo, inner_kwargs: {n_steps: 200}, n_inner_updates: 2}``)
     :param seed: seed of the run
     :param iterations: meta-iterations to train
     :param evaluation: evaluation of the final policy (``None``: none)
@@ -240,6 +247,13 @@ class RunConfig:
     checkpoint_freq: int = 10
     name: str | None = None
     learning_curves: LearningCurvesConfig | None = None
+    algorithm: str = "maml"
+    reptile_kwargs: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def algorithm_class(self) -> type[MetaAlgorithm]:
+        """:return: the run's meta-learner class (what ``load`` of its checkpoints needs)"""
+        return ALGORITHMS[self.algorithm]
 
     def make_env(self) -> gym.Env:
         """:return: a new instance of the run's task env."""
@@ -249,13 +263,18 @@ class RunConfig:
         """:return: a new, untrained instance of the run's sampler."""
         return sampler_factories()[self.sampler](**copy.deepcopy(self.sampler_kwargs))
 
-    def make_model(self, device: str = "cpu", tensorboard_log: str | None = None, n_workers: int | None = None) -> MAML:
+    def make_model(
+        self, device: str = "cpu", tensorboard_log: str | None = None, n_workers: int | None = None
+    ) -> MetaAlgorithm:
         """
         :param n_workers: collection worker processes when the config does not set them (results do not depend on it)
-        :return: a new MAML model of this run
+        :return: a new model of this run (MAML or Reptile)
         """
-        kwargs = {"n_workers": n_workers, **resolve_maml_kwargs(self.maml_kwargs)}
         common = {"sampler": self.make_sampler(), "seed": self.seed, "device": device, "tensorboard_log": tensorboard_log}
+        if self.algorithm == "reptile":
+            kwargs = {"n_workers": n_workers, **resolve_maml_kwargs(self.reptile_kwargs)}
+            return Reptile("MlpPolicy", self.make_env(), **common, **kwargs)
+        kwargs = {"n_workers": n_workers, **resolve_maml_kwargs(self.maml_kwargs)}
         if find_preset(self.env) is not None:
             # The preset's settings are in this config already (config.json records them); the same line as Python's.
             return MAML.from_preset(self.env, env_kwargs=self.env_kwargs, **common, **kwargs)
@@ -276,6 +295,8 @@ class RunConfig:
             "name": self.name,
             "learning_curves": None if self.learning_curves is None else dict(self.learning_curves.__dict__),
         }
+        if self.algorithm != "maml":  # a MAML run's config.json stays as it was before Reptile existed
+            data.update(algorithm=self.algorithm, reptile_kwargs=self.reptile_kwargs)
         return json.loads(json.dumps(data))
 
     @classmethod
@@ -295,7 +316,12 @@ class RunConfig:
         data = rename_old_keys(data, source)
         values = {**cls().__dict__, **copy.deepcopy(data)}
         _expect(source, "env", values["env"], str, "an env id string")
-        for key in ("env_kwargs", "sampler_kwargs", "maml_kwargs"):
+        _expect(source, "algorithm", values["algorithm"], str, f"an algorithm name ({', '.join(ALGORITHMS)})")
+        if values["algorithm"] not in ALGORITHMS:
+            raise ConfigError(
+                source, "algorithm", f"unknown algorithm {values['algorithm']!r} (known: {', '.join(ALGORITHMS)})"
+            )
+        for key in ("env_kwargs", "sampler_kwargs", "maml_kwargs", "reptile_kwargs"):
             if values[key] is None:
                 values[key] = {}
             _expect(source, key, values[key], dict, "a mapping")
@@ -310,7 +336,15 @@ class RunConfig:
         env = make_checked_env(source, values["env"], values["env_kwargs"])
         task_dim = int(np.prod(get_task_env(env).task_space.shape))
         _check_sampler(source, values["sampler"], values["sampler_kwargs"], env)
-        _check_maml_kwargs(source, values["maml_kwargs"], env)
+        if values["algorithm"] == "reptile":
+            if data.get("maml_kwargs"):
+                raise ConfigError(source, "maml_kwargs", "are MAML's arguments: a Reptile run takes reptile_kwargs")
+            values["maml_kwargs"] = {}  # the preset's MAML settings do not apply
+            _check_reptile_kwargs(source, values["reptile_kwargs"], env)
+        else:
+            if data.get("reptile_kwargs"):
+                raise ConfigError(source, "reptile_kwargs", "are Reptile's arguments: set algorithm: reptile, or drop them")
+            _check_maml_kwargs(source, values["maml_kwargs"], env)
         env.close()
         if values["evaluation"] is not None and not isinstance(values["evaluation"], EvaluationConfig):
             values["evaluation"] = EvaluationConfig.from_dict(values["evaluation"], source, task_dim)
@@ -377,6 +411,17 @@ def _check_maml_kwargs(source: str, kwargs: dict[str, Any], env: gym.Env) -> Non
         MAML("MlpPolicy", env, _init_setup_model=False, **resolve_maml_kwargs(kwargs)).env.close()  # type: ignore[union-attr]
     except (TypeError, ValueError) as error:
         raise ConfigError(source, "maml_kwargs", str(error)) from None
+
+
+def _check_reptile_kwargs(source: str, kwargs: dict[str, Any], env: gym.Env) -> None:
+    known = [name for name in inspect.signature(Reptile.__init__).parameters if name not in _NOT_MAML_KWARGS]
+    unknown = sorted(set(kwargs) - set(known))
+    if unknown:
+        raise ConfigError(source, "reptile_kwargs", f"unknown key {unknown[0]!r} (known: {', '.join(known)})")
+    try:
+        Reptile("MlpPolicy", env, _init_setup_model=False, **resolve_maml_kwargs(kwargs))
+    except (TypeError, ValueError) as error:
+        raise ConfigError(source, "reptile_kwargs", str(error)) from None
 
 
 def load_run_config(path: str | pathlib.Path) -> RunConfig:

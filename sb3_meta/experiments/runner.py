@@ -25,7 +25,7 @@ from sb3_meta.evaluation.adaptation import evaluate_adaptation
 from sb3_meta.evaluation.learning_curves import LEARNING_CURVES_FILE, TaskLearningCurves
 from sb3_meta.experiments.config import RunConfig, rename_old_keys
 from sb3_meta.experiments.run_folder import FINISHED_FILE, is_finished
-from sb3_meta.maml.maml import MAML
+from sb3_meta.maml.meta_algorithm import MetaAlgorithm
 from sb3_meta.utils.files import write_text_atomic
 
 CHECKPOINT_PREFIX = "maml"
@@ -148,7 +148,7 @@ def train_run(
     tensorboard_log = str(run_dir / "tensorboard") if tensorboard else None
     n_workers = config.maml_kwargs.get("n_workers", n_workers)
     if checkpoints:
-        model = MAML.load(checkpoints[-1], env=config.make_env(), device=device, n_workers=n_workers)
+        model = config.algorithm_class.load(checkpoints[-1], env=config.make_env(), device=device, n_workers=n_workers)
     else:
         model = config.make_model(device=device, tensorboard_log=tensorboard_log, n_workers=n_workers)
     resumed_from = model.n_iterations
@@ -215,7 +215,7 @@ def train_run(
     return summary
 
 
-def _evaluate(model: MAML, config: RunConfig, run_dir: pathlib.Path) -> dict[str, Any]:
+def _evaluate(model: MetaAlgorithm, config: RunConfig, run_dir: pathlib.Path) -> dict[str, Any]:
     assert config.evaluation is not None
     env = config.make_env()
     protocol = config.evaluation

@@ -11,7 +11,7 @@ An experiment config (YAML or JSON) is a base run config plus the axes of the gr
       evaluation: {low: -2.0, high: 2.0, step: 0.5, n_episodes: 20, n_steps: 1}
     distributions:              # env kwargs merged into base.env_kwargs, one entry per training box
       - {label: pm0.3, env_kwargs: {task_low: -0.3, task_high: 0.3}}
-    samplers:                   # a sampler name, or {label, sampler, sampler_kwargs, maml_kwargs}
+    samplers:                   # a sampler name, or {label, sampler, sampler_kwargs, maml_kwargs, algorithm, reptile_kwargs}
       - uniform
     seeds: [0, 1, 2, 3, 4]
     resources: {cpus_per_run: 1}
@@ -83,7 +83,8 @@ class SweepConfig:
     :param description: what the experiment reproduces
     :param distributions: ``(label, env_kwargs, overrides)`` per training distribution (``overrides``: its own
         ``env``, ``evaluation``, ``learning_curves``, ``iterations`` or ``seeds``, if it names them)
-    :param samplers: ``(label, sampler name, sampler_kwargs, maml_kwargs)`` per sampler
+    :param samplers: ``(label, sampler name, sampler_kwargs, run keys)`` per sampler (run keys: its ``maml_kwargs``
+        and, where it names them, ``algorithm`` and ``reptile_kwargs``)
     :param seeds: the seeds (of the distributions that do not name their own)
     :param runs: every run of the grid, distributions varying slowest, then samplers, then seeds
     :param cpus_per_run: CPU cores (torch threads) one run uses (Ray's per-trial resources)
@@ -190,6 +191,10 @@ def _read_distributions(source: str, entries: Any) -> list[tuple[str, dict[str, 
     return out
 
 
+#: what a sampler entry may set besides its sampler: a method variant (``maml_kwargs``) or another meta-learner
+_SAMPLER_ENTRY_KEYS = {"label", "sampler", "sampler_kwargs", "maml_kwargs", "algorithm", "reptile_kwargs"}
+
+
 def _read_samplers(source: str, entries: Any) -> list[tuple[str, str, dict[str, Any], dict[str, Any]]]:
     if not isinstance(entries, list) or not entries:
         raise ConfigError(
@@ -202,17 +207,17 @@ def _read_samplers(source: str, entries: Any) -> list[tuple[str, str, dict[str, 
         key = f"samplers[{index}]"
         if isinstance(entry, str):
             entry = {"sampler": entry}
-        allowed = {"label", "sampler", "sampler_kwargs", "maml_kwargs"}
-        if not isinstance(entry, dict) or set(entry) - allowed or "sampler" not in entry:
+        if not isinstance(entry, dict) or set(entry) - _SAMPLER_ENTRY_KEYS or "sampler" not in entry:
             raise ConfigError(
-                source, key, f"expected a sampler name or {{label, sampler, sampler_kwargs, maml_kwargs}}, got {entry!r}"
+                source, key, f"expected a sampler name or {{{', '.join(sorted(_SAMPLER_ENTRY_KEYS))}}}, got {entry!r}"
             )
         label = _check_label(source, f"{key}.label", entry.get("label", entry["sampler"]))
-        for name in ("sampler_kwargs", "maml_kwargs"):
+        for name in ("sampler_kwargs", "maml_kwargs", "reptile_kwargs"):
             if not isinstance(entry.get(name) or {}, dict):
                 raise ConfigError(source, f"{key}.{name}", f"expected a mapping, got {entry[name]!r}")
-        maml_kwargs = rename_old_keys({"maml_kwargs": entry.get("maml_kwargs") or {}}, source, f"{key}.")["maml_kwargs"]
-        out.append((label, entry["sampler"], entry.get("sampler_kwargs") or {}, maml_kwargs))
+        run_keys = rename_old_keys({"maml_kwargs": entry.get("maml_kwargs") or {}}, source, f"{key}.")
+        run_keys.update({name: entry[name] for name in ("algorithm", "reptile_kwargs") if name in entry})
+        out.append((label, entry["sampler"], entry.get("sampler_kwargs") or {}, run_keys))
     return out
 
 
@@ -242,6 +247,30 @@ def _unique(source: str, key: str, labels: list[str]) -> None:
     repeated = sorted({label for label in labels if labels.count(label) > 1})
     if repeated:
         raise ConfigError(source, key, f"labels must be unique, {repeated[0]!r} repeats")
+
+
+def _run_data(
+    base: dict[str, Any],
+    overrides: dict[str, Any],
+    env_kwargs: dict[str, Any],
+    sampler: str,
+    sampler_kwargs: dict[str, Any],
+    run_keys: dict[str, Any],
+) -> dict[str, Any]:
+    """:return: the run config of one (distribution, sampler) cell: the base, then the distribution's, then the sampler's"""
+    run_data = copy.deepcopy(base)
+    run_data.update({name: value for name, value in copy.deepcopy(overrides).items() if name != "seeds"})
+    run_data["env_kwargs"] = {**(run_data.get("env_kwargs") or {}), **copy.deepcopy(env_kwargs)}
+    for section in ("maml_kwargs", "reptile_kwargs"):
+        if section in run_keys:
+            run_data[section] = {**(run_data.get(section) or {}), **copy.deepcopy(run_keys[section])}
+    if "algorithm" in run_keys:
+        run_data["algorithm"] = run_keys["algorithm"]
+    if run_data.get("algorithm") == "reptile" and not run_keys.get("maml_kwargs"):
+        run_data.pop("maml_kwargs", None)  # the base's MAML settings are for its MAML runs
+    if sampler != PRESET_SAMPLER:  # else RunConfig takes the family's preset sampler, as for a run config
+        run_data.update(sampler=sampler, sampler_kwargs=copy.deepcopy(sampler_kwargs))
+    return run_data
 
 
 def sweep_config_from_dict(data: Any, source: str, name: str) -> SweepConfig:
@@ -285,14 +314,9 @@ def sweep_config_from_dict(data: Any, source: str, name: str) -> SweepConfig:
     runs = []
     for dist_label, env_kwargs, overrides in distributions:
         dist_seeds = overrides.get("seeds", seeds)
-        for sampler_label, sampler, sampler_kwargs, maml_kwargs in samplers:
-            run_data = copy.deepcopy(base)
-            run_data.update({name: value for name, value in copy.deepcopy(overrides).items() if name != "seeds"})
-            run_data["env_kwargs"] = {**(run_data.get("env_kwargs") or {}), **copy.deepcopy(env_kwargs)}
-            run_data["maml_kwargs"] = {**(run_data.get("maml_kwargs") or {}), **copy.deepcopy(maml_kwargs)}
+        for sampler_label, sampler, sampler_kwargs, run_keys in samplers:
+            run_data = _run_data(base, overrides, env_kwargs, sampler, sampler_kwargs, run_keys)
             run_data["seed"] = dist_seeds[0]
-            if sampler != PRESET_SAMPLER:  # else RunConfig takes the family's preset sampler, as for a run config
-                run_data.update(sampler=sampler, sampler_kwargs=copy.deepcopy(sampler_kwargs))
             # Seeds change nothing else, so one check per (distribution, sampler) covers them all.
             config = RunConfig.from_dict(run_data, source=f"{source} [{dist_label}/{sampler_label}]")
             for seed in dist_seeds:
