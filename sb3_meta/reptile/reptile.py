@@ -101,7 +101,7 @@ class Reptile(MetaAlgorithm):
         (``"ppo"``, ``"a2c"``, ``"trpo"``)
     :param inner_kwargs: the inner algorithm's own arguments (``n_steps``, ``batch_size``, ``n_epochs``,
         ``learning_rate``, ...), checked against its signature
-    :param n_inner_updates: the inner algorithm's updates per task (each one rollout of ``n_steps x n_envs`` steps
+    :param n_inner_updates: the inner algorithm's updates per task (each one rollout of ``n_steps x n_inner_envs`` steps
         and its training)
     :param meta_step_size: Reptile's epsilon, a number or an SB3 schedule of the remaining progress (e.g.
         ``lambda p: 0.5 * p`` anneals it linearly to 0 over a ``learn`` call); the default, 0.1, is held fixed,
@@ -110,7 +110,7 @@ class Reptile(MetaAlgorithm):
     :param meta_batch_size: tasks per meta-iteration
     :param n_episodes: episodes per task collected with the meta-parameters and with the adapted ones, for the
         sampler, the logger and callbacks
-    :param n_envs: copies of the task env each inner learner steps
+    :param n_inner_envs: copies of the task env each inner learner steps (SB3 batches their policy forwards)
     :param sampler: the training-task sampler (``None``: uniform over the env's task space)
     :param meta_optimizer_class: a torch optimizer for the meta-gradient (``None``: the plain update)
     :param meta_optimizer_kwargs: its arguments besides the learning rate (which is ``meta_step_size``)
@@ -137,7 +137,7 @@ class Reptile(MetaAlgorithm):
         meta_step_size: float | Schedule = 0.1,
         meta_batch_size: int = 20,
         n_episodes: int = 10,
-        n_envs: int = 1,
+        n_inner_envs: int = 1,
         sampler: TaskSampler | None = None,
         meta_optimizer_class: type[th.optim.Optimizer] | None = None,
         meta_optimizer_kwargs: dict[str, Any] | None = None,
@@ -155,7 +155,8 @@ class Reptile(MetaAlgorithm):
         self.n_inner_updates = check_count("n_inner_updates", n_inner_updates, owner="Reptile")
         self.meta_batch_size = check_count("meta_batch_size", meta_batch_size, owner="Reptile")
         self.n_episodes = check_count("n_episodes", n_episodes, owner="Reptile")
-        self.n_envs = check_count("n_envs", n_envs, owner="Reptile")
+        # Not n_envs: SB3's base class sets that to the collection env's count.
+        self.n_inner_envs = check_count("n_inner_envs", n_inner_envs, owner="Reptile")
         if not callable(meta_step_size):
             check_finite_number("meta_step_size", meta_step_size, owner="Reptile")
             if meta_step_size < 0:
@@ -201,8 +202,8 @@ class Reptile(MetaAlgorithm):
         return copy.deepcopy(self.env.envs[0])  # type: ignore[union-attr]
 
     def _make_inner(self, seed: int | None) -> OnPolicyAlgorithm:
-        """:return: a new inner learner on ``n_envs`` copies of the task env, logging nowhere"""
-        vec_env = DummyVecEnv([self._make_task_env for _ in range(self.n_envs)])
+        """:return: a new inner learner on ``n_inner_envs`` copies of the task env, logging nowhere"""
+        vec_env = DummyVecEnv([self._make_task_env for _ in range(self.n_inner_envs)])
         inner = self.inner_algorithm(
             self.policy_class,
             vec_env,
@@ -244,7 +245,7 @@ class Reptile(MetaAlgorithm):
         rollout = self.inner_kwargs.get(
             "n_steps", inspect.signature(self.inner_algorithm.__init__).parameters["n_steps"].default
         )
-        return self.meta_batch_size * (2 * self.n_episodes * horizon + self.n_inner_updates * int(rollout) * self.n_envs)
+        return self.meta_batch_size * (2 * self.n_episodes * horizon + self.n_inner_updates * int(rollout) * self.n_inner_envs)
 
     # ------------------------------------------------------------------------------------------ adaptation
 
