@@ -14,6 +14,7 @@ nav:
   - Curricula and samplers: curricula.md
   - Why the ADR-default particles learn slowly: curriculum_diagnosis.md
   - Callbacks, logging and checkpoints: callbacks.md
+  - Reptile: reptile.md
   - Experiments and the reproduction: experiments.md
   - Performance: performance.md
   - Development: development.md
