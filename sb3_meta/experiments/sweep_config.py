@@ -266,8 +266,11 @@ def _run_data(
             run_data[section] = {**(run_data.get(section) or {}), **copy.deepcopy(run_keys[section])}
     if "algorithm" in run_keys:
         run_data["algorithm"] = run_keys["algorithm"]
-    if run_data.get("algorithm") == "reptile" and not run_keys.get("maml_kwargs"):
-        run_data.pop("maml_kwargs", None)  # the base's MAML settings are for its MAML runs
+    # The base may hold both algorithms' settings: each run keeps its own algorithm's.
+    if run_data.get("algorithm", "maml") == "reptile" and not run_keys.get("maml_kwargs"):
+        run_data.pop("maml_kwargs", None)
+    if run_data.get("algorithm", "maml") == "maml" and not run_keys.get("reptile_kwargs"):
+        run_data.pop("reptile_kwargs", None)
     if sampler != PRESET_SAMPLER:  # else RunConfig takes the family's preset sampler, as for a run config
         run_data.update(sampler=sampler, sampler_kwargs=copy.deepcopy(sampler_kwargs))
     return run_data
