@@ -27,7 +27,7 @@ from sb3_meta.common.plotting import (
     plot_task_heatmap,
 )
 from sb3_meta.common.results import AdaptationResults, task_grid
-from sb3_meta.envs.registration import METAWORLD_TASK_ENVS
+from sb3_meta.envs.registration import METAWORLD_INSTALL, METAWORLD_TASK_ENVS
 from sb3_meta.envs.task_space import get_task_env
 from sb3_meta.envs.vec_task_env import find_horizon
 from sb3_meta.evaluation import evaluate_adaptation
@@ -421,7 +421,7 @@ def describe_task_envs() -> list[dict[str, str]]:
     for env_id in sorted(name for name in gym.registry if name.startswith("sb3_meta/")):
         spec = gym.registry[env_id]
         if env_id in METAWORLD_TASK_ENVS:
-            extra, install = "metaworld", "pip install --no-deps metaworld==3.1.1"
+            extra, install = "metaworld", METAWORLD_INSTALL
         else:
             extra = "-" if env_id in BUILT_IN_ENVS else "mujoco"
             install = f'pip install "sb3-meta[{extra}]"'

@@ -9,7 +9,10 @@
 Every MuJoCo family: meta-batch 40 tasks, 20 episodes per task, fast-lr 0.1, one inner step, (64, 64) tanh,
 horizon 100 (the registered default), and the reference's action scaling ``action_scale=10`` (actions
 clipped to [-10, 10] and divided by 10 into the env's range). The direction envs sample the reference's
-{-1, +1}. Navigation2D: meta-batch 20, 20 episodes per task.
+{-1, +1}. Navigation2D: meta-batch 20, 20 episodes per task. Meta-World (``metaworld-<name>`` for
+``sb3_meta/MetaWorld-<name>``): garage's MAML-TRPO on ML1 (``maml_trpo_metaworld_ml1_push.py``): meta-batch 20,
+10 episodes per task, fast-lr 0.1, a (256, 256) tanh policy, Meta-World's own actions (no scaling) and its horizon
+500.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ from typing import Any
 
 import torch as th
 
+from sb3_meta.envs.registration import METAWORLD_ENV_NAMES
 from sb3_meta.samplers.alp_gmm import ALPGMM
 from sb3_meta.samplers.base import TaskSampler
 from sb3_meta.samplers.boundary_adr import BoundaryADR
@@ -175,6 +179,15 @@ def _mujoco(name: str, env_id: str, **extra: Any) -> Preset:
 
 _DIRECTIONS = {"sampler": "choice", "sampler_kwargs": {"tasks": [[-1.0], [1.0]]}}
 
+#: garage's MAML-TRPO settings for Meta-World's ML1 (its example ``maml_trpo_metaworld_ml1_push.py``), in MAML's names;
+#: its max-entropy bonus (0.01) has no counterpart in MAML-TRPO here
+METAWORLD_MAML_KWARGS: dict[str, Any] = {
+    **REFERENCE_MAML_KWARGS,
+    "meta_batch_size": 20,
+    "fast_batch_size": 10,
+    "policy_kwargs": {"net_arch": [256, 256], "activation_fn": "tanh"},
+}
+
 #: presets by name
 PRESETS: dict[str, Preset] = {
     preset.name: preset
@@ -195,6 +208,10 @@ PRESETS: dict[str, Preset] = {
         # meant to move at full range within 100 steps).
         Preset(name="point-maze", env_id="sb3_meta/PointMaze-v0", maml=copy.deepcopy(REFERENCE_MAML_KWARGS)),
         Preset(name="ant-maze", env_id="sb3_meta/AntMaze-v0", maml=copy.deepcopy(REFERENCE_MAML_KWARGS)),
+        *(
+            Preset(name=f"metaworld-{name}", env_id=f"sb3_meta/MetaWorld-{name}", maml=copy.deepcopy(METAWORLD_MAML_KWARGS))
+            for name in METAWORLD_ENV_NAMES
+        ),
     )
 }
 

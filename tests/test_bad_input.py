@@ -113,7 +113,7 @@ def test_wrong_task_shapes(model):
 def test_evaluate_needs_a_maml_model():
     from stable_baselines3 import PPO
 
-    with pytest.raises(ValueError, match="MAML model"):
+    with pytest.raises(ValueError, match=r"needs a sb3_meta model \(MAML, Reptile\), got PPO"):
         evaluate_adaptation(PPO("MlpPolicy", "Pendulum-v1"), small_env(), np.zeros((1, 2)))
 
 

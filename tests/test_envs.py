@@ -1,3 +1,5 @@
+import importlib.util
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -5,9 +7,17 @@ from gymnasium.utils.env_checker import check_env
 
 import sb3_meta
 from sb3_meta.envs import BatchedNavigation2D, Navigation2DEnv, get_task, make_task_vec_env, set_task, vec_env_choice
+from sb3_meta.envs.registration import METAWORLD_TASK_ENVS
 from sb3_meta.envs.vec_task_env import SequentialTaskVecEnv
 
-SB3_META_IDS = [env_id for env_id in gym.registry if env_id.startswith("sb3_meta/")]
+#: Meta-World's 50 families are one class: a few of them, where metaworld is installed (tests/test_metaworld.py has the rest)
+METAWORLD_CHECKED = ("reach-v3", "push-v3", "box-close-v3") if importlib.util.find_spec("metaworld") else ()
+SB3_META_IDS = [
+    env_id
+    for env_id in gym.registry
+    if env_id.startswith("sb3_meta/")
+    and (env_id not in METAWORLD_TASK_ENVS or METAWORLD_TASK_ENVS[env_id] in METAWORLD_CHECKED)
+]
 
 
 def test_registered_envs_exist():

@@ -14,6 +14,7 @@ import torch as th
 from sb3_meta import MAML, Uniform
 from sb3_meta.cli import describe_task_envs, main
 from sb3_meta.envs import Navigation2DEnv
+from sb3_meta.envs.registration import METAWORLD_TASK_ENVS
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY_RUN = ["--env-kwargs", '{"max_episode_steps": 5}', "--meta-batch-size", "2", "--fast-batch-size", "2"]
@@ -70,7 +71,9 @@ def test_envs_lists_every_family_with_its_sizes(capsys):
     ant = rows["sb3_meta/AntVelocity-v0"]
     assert (ant["task"], ant["observation"], ant["action"], ant["extra"]) == ("(1,) in [0, 3]", "105", "8", "mujoco")
     assert rows["sb3_meta/HumanoidDirection-v0"]["observation"] == "348"
-    assert len(rows) == 10
+    assert len(rows) == 10 + len(METAWORLD_TASK_ENVS)
+    reach = rows["sb3_meta/MetaWorld-reach-v3"]
+    assert (reach["horizon"], reach["preset"]) == ("500", "metaworld-reach-v3") and reach["extra"].startswith("metaworld")
     assert main(["envs"]) == 0
     out = capsys.readouterr().out
     assert all(env_id in out for env_id in rows) and "half-cheetah-velocity" in out

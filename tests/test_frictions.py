@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import importlib.util
 import inspect
 import math
 from functools import partial
@@ -16,6 +17,7 @@ from gymnasium.envs.registration import load_env_creator
 import sb3_meta
 from sb3_meta.cli import build_parser, main, run_config_from_args
 from sb3_meta.envs.mujoco.base import compile_spec
+from sb3_meta.envs.registration import METAWORLD_TASK_ENVS
 from sb3_meta.envs.task_space import make_env
 from sb3_meta.envs.vec_env_choice import make_task_vec_env
 from sb3_meta.experiments.sweep import run_sweep
@@ -26,8 +28,15 @@ from sb3_meta.samplers import BoundaryADR
 from sb3_meta.utils.checks import check_bool, check_choice, check_count, check_finite_array, check_finite_number
 from tests.vec_env_helpers import PointTaskEnv
 
-#: every registered sb3-meta task family, the MuJoCo ones included
-FAMILIES = sorted(name for name in gym.registry if name.startswith("sb3_meta/"))
+#: every registered sb3-meta task id
+SB3_META_IDS = sorted(name for name in gym.registry if name.startswith("sb3_meta/"))
+#: every sb3-meta task family, the MuJoCo ones included; Meta-World's 50 are one class, checked on one of them where
+#: metaworld is installed
+FAMILIES = [
+    name
+    for name in SB3_META_IDS
+    if name not in METAWORLD_TASK_ENVS or (name == "sb3_meta/MetaWorld-reach-v3" and importlib.util.find_spec("metaworld"))
+]
 #: bad values of each validated constructor argument of the families
 BAD_VALUES: dict[str, list] = {
     "task_low": [np.nan, "0", True, [0.0, 0.0, 0.0]],
@@ -41,6 +50,10 @@ BAD_VALUES: dict[str, list] = {
     "start_cell": [(0.5, 1), "ab", (0, 0)],  # (0, 0) is a wall of every map
     "reward_type": ["sparse", None],
     "render_mode": ["movie"],
+    "env_name": ["reach", "reach-v2", 3],
+    "goal_observable": ["yes", 1],
+    "width": [0, "480", 2.5],
+    "height": [-1, None],
 }
 
 
@@ -211,7 +224,7 @@ def test_an_env_id_typo_suggests_the_full_id_in_one_clean_line():
 
 
 def test_the_import_hint_comes_only_when_sb3_metas_envs_are_not_registered(monkeypatch):
-    for env_id in FAMILIES:
+    for env_id in SB3_META_IDS:
         monkeypatch.delitem(gym.registry, env_id)
     with pytest.raises(ValueError, match="`import sb3_meta` first") as error:
         make_env("sb3_meta/Navigation2D-v0")

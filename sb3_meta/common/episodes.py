@@ -35,6 +35,8 @@ class EpisodeBatch:
     :param rewards: ``[n_tasks, n_episodes, horizon]``
     :param next_observations: ``[n_tasks, n_episodes, horizon, *obs_shape]`` observation after each step
     :param masks: ``[n_tasks, n_episodes, horizon]`` 1.0 on real steps, 0.0 on padding
+    :param successes: ``[n_tasks, n_episodes]`` whether each episode reported a true ``info["success"]`` at some step
+        (Meta-World's success rate counts these), ``None`` where the env reports no success
     """
 
     tasks: np.ndarray
@@ -43,6 +45,7 @@ class EpisodeBatch:
     rewards: th.Tensor
     next_observations: th.Tensor
     masks: th.Tensor
+    successes: np.ndarray | None = None
 
     @property
     def n_tasks(self) -> int:
@@ -68,6 +71,10 @@ class EpisodeBatch:
     def episode_returns(self) -> th.Tensor:
         """:return: ``[n_tasks, n_episodes]`` undiscounted returns."""
         return (self.rewards * self.masks).sum(dim=-1)
+
+    def success_rate(self) -> float | None:
+        """:return: the share of episodes that succeeded (see ``successes``), ``None`` where the env reports no success"""
+        return None if self.successes is None else float(self.successes.mean())
 
     def transitions(self, task_index: int | None = None) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
         """
@@ -181,6 +188,7 @@ def _collect(
     def to_tensor(array: np.ndarray) -> th.Tensor:
         return th.as_tensor(array, device=device).reshape(n_tasks, n_episodes, *array.shape[1:])
 
+    successes = vec_env.episode_successes()
     return EpisodeBatch(
         tasks=np.asarray(tasks, dtype=np.float64),
         observations=to_tensor(observations),
@@ -188,6 +196,7 @@ def _collect(
         rewards=to_tensor(rewards),
         next_observations=to_tensor(next_observations),
         masks=to_tensor(masks),
+        successes=None if successes is None else successes.reshape(n_tasks, n_episodes),
     )
 
 

@@ -1,4 +1,5 @@
-"""Task grids and per-task adaptation results (returns before and after the inner loop), with no algorithm code."""
+"""Task grids and per-task adaptation results (returns, and success rates where the env reports them, before and
+after the inner loop), with no algorithm code."""
 
 from __future__ import annotations
 
@@ -56,7 +57,8 @@ def task_grid(low: float | np.ndarray, high: float | np.ndarray, step: float | n
 @dataclass
 class AdaptationResults:
     """
-    Per-task returns of a meta-policy before and after adaptation (mean and std over episodes).
+    Per-task returns of a meta-policy before and after adaptation (mean and std over episodes), and success rates
+    where the env reports ``info["success"]``.
 
     :param tasks: ``[n, d]``
     :param pre_mean: ``[n]`` mean return of the meta (pre-adaptation) policy
@@ -65,6 +67,9 @@ class AdaptationResults:
     :param post_std: ``[n]``
     :param in_distribution: ``[n]`` whether the task lies in the model's training box
     :param info: how the results were made (episodes, steps, seed...)
+    :param pre_success: ``[n]`` share of the pre-adaptation episodes that succeeded at some step (Meta-World's success
+        rate), ``None`` where the env reports no success
+    :param post_success: ``[n]`` the same for the adapted policy's episodes
     """
 
     tasks: np.ndarray
@@ -74,6 +79,8 @@ class AdaptationResults:
     post_std: np.ndarray
     in_distribution: np.ndarray
     info: dict[str, Any] = field(default_factory=dict)
+    pre_success: np.ndarray | None = None
+    post_success: np.ndarray | None = None
 
     @property
     def adaptation_gain(self) -> np.ndarray:
@@ -89,13 +96,17 @@ class AdaptationResults:
         return len(self.tasks)
 
     def summary(self) -> dict[str, float]:
-        """:return: mean pre/post returns and gain, overall and in/out of the training box."""
+        """:return: mean pre/post returns and gain, and pre/post success rates where there are any, overall and in/out
+        of the training box."""
         out: dict[str, float] = {}
         for name, selection in (("all", slice(None)), ("in", self.in_distribution), ("out", ~self.in_distribution)):
             if np.any(np.ones(len(self), dtype=bool)[selection]):
                 out[f"{name}/pre_mean"] = float(np.mean(self.pre_mean[selection]))
                 out[f"{name}/post_mean"] = float(np.mean(self.post_mean[selection]))
                 out[f"{name}/adaptation_gain"] = float(np.mean(self.adaptation_gain[selection]))
+                for phase, rates in (("pre", self.pre_success), ("post", self.post_success)):
+                    if rates is not None:
+                        out[f"{name}/{phase}_success"] = float(np.mean(rates[selection]))
         return out
 
     def _columns(self) -> dict[str, np.ndarray]:
@@ -108,6 +119,9 @@ class AdaptationResults:
             adaptation_gain=self.adaptation_gain,
             in_distribution=self.in_distribution.astype(int),
         )
+        for name, rates in (("pre_success", self.pre_success), ("post_success", self.post_success)):
+            if rates is not None:
+                columns[name] = rates
         return columns
 
     def save(self, path: str | pathlib.Path) -> pathlib.Path:
@@ -167,6 +181,8 @@ class AdaptationResults:
             post_std=columns["post_std"],
             in_distribution=columns["in_distribution"].astype(bool),
             info=info,
+            pre_success=columns.get("pre_success"),
+            post_success=columns.get("post_success"),
         )
 
 
@@ -180,7 +196,8 @@ def merge_results(results: Sequence[AdaptationResults], converged_threshold: flo
         seeds' mean in-distribution post-adaptation evaluation returns, in ``info["n_converged"]`` (per-seed flags in
         ``info["converged"]``). It is not the package's definition of a converged seed, which reads the training
         returns: :data:`sb3_meta.experiments.report.CONVERGED_DEFINITION` (what sweep reports count).
-    :return: the merged results (``info["n_seeds"]`` seeds)
+    :return: the merged results (``info["n_seeds"]`` seeds); success rates are the mean across seeds, where every
+        seed's results have them
     """
     if len(results) == 0 or not all(isinstance(r, AdaptationResults) for r in results):
         raise ValueError(f"merge_results needs at least one AdaptationResults (and nothing else), got {results!r:.200}.")
@@ -204,6 +221,10 @@ def merge_results(results: Sequence[AdaptationResults], converged_threshold: flo
             inside = r.in_distribution if r.in_distribution.any() else np.ones(len(r), dtype=bool)
             converged.append(bool(np.mean(r.post_mean[inside]) >= converged_threshold))
         info.update(converged_threshold=converged_threshold, converged=converged, n_converged=int(sum(converged)))
+    successes: dict[str, np.ndarray | None] = {}
+    for phase in ("pre", "post"):
+        per_seed = [getattr(r, f"{phase}_success") for r in results]
+        successes[phase] = None if any(rates is None for rates in per_seed) else np.mean(np.stack(per_seed), axis=0)
     return AdaptationResults(
         tasks=tasks.copy(),
         pre_mean=pre.mean(axis=0),
@@ -212,4 +233,6 @@ def merge_results(results: Sequence[AdaptationResults], converged_threshold: flo
         post_std=post.std(axis=0),
         in_distribution=results[0].in_distribution.copy(),
         info=info,
+        pre_success=successes["pre"],
+        post_success=successes["post"],
     )

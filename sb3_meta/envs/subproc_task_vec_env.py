@@ -63,6 +63,8 @@ def _worker(conn: Connection, env_bytes: bytes, horizon: int) -> None:
             elif command == "reset":
                 tasks, seed = data
                 conn.send(("ok", vec_env.reset(tasks, seed=seed)))
+            elif command == "successes":
+                conn.send(("ok", vec_env.episode_successes()))
             else:  # "close"
                 break
     except (EOFError, BrokenPipeError):
@@ -207,6 +209,16 @@ class SubprocTaskVecEnv(TaskVecEnv):
         results = self._gather("step")
         obs, rewards, terminated, truncated = (self._assemble(list(parts)) for parts in zip(*results))
         return obs, rewards, terminated, truncated
+
+    def episode_successes(self) -> np.ndarray | None:
+        """:return: the workers' :meth:`~sb3_meta.envs.vec_task_env.TaskVecEnv.episode_successes` in sub-env order (one
+        message per worker), ``None`` where a worker's sub-envs report no success"""
+        if not self._active:
+            return None
+        for worker in self._active:
+            self._send(worker, "successes", None)
+        parts = self._gather("successes")
+        return None if any(part is None for part in parts) else self._assemble(parts)
 
     def _send(self, worker: _Worker, command: str, data: Any) -> None:
         worker.busy = True  # before sending: a send cut short by Ctrl-C also leaves bytes to drain in close()

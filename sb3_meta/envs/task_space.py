@@ -26,7 +26,11 @@ EnvT = TypeVar("EnvT")
 
 
 def make_task_space(
-    low: float | np.ndarray, high: float | np.ndarray, shape: tuple[int, ...], owner: str | None = None
+    low: float | np.ndarray,
+    high: float | np.ndarray,
+    shape: tuple[int, ...],
+    owner: str | None = None,
+    zero_width: bool = False,
 ) -> spaces.Box:
     """
     Build the task box ``[low, high]`` of the given shape, broadcasting scalars.
@@ -35,14 +39,17 @@ def make_task_space(
     :param high: upper bound, likewise
     :param shape: shape of one task
     :param owner: the env the box is for, named in the messages (``None``: none)
+    :param zero_width: allow ``low == high`` in a dimension (a coordinate every task shares, as in Meta-World's boxes)
     :return: the task space as a float64 ``Box``
     :raises ValueError: naming ``task_low`` or ``task_high``, for a bound that is not finite, of the wrong shape or
         not below the other
     """
     low_arr = check_finite_array("task_low", low, tuple(shape), owner)
     high_arr = check_finite_array("task_high", high, tuple(shape), owner)
-    if np.any(low_arr >= high_arr):
-        prefix = f"{owner}: " if owner else ""
+    prefix = f"{owner}: " if owner else ""
+    if zero_width and np.any(low_arr > high_arr):
+        raise ValueError(f"{prefix}task_low={low!r} must not exceed task_high={high!r} in any dimension.")
+    if not zero_width and np.any(low_arr >= high_arr):
         raise ValueError(f"{prefix}task_low={low!r} must be strictly below task_high={high!r} in every dimension.")
     return spaces.Box(low=low_arr, high=high_arr, dtype=np.float64)
 

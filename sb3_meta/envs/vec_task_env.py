@@ -72,6 +72,13 @@ class TaskVecEnv(ABC):
         :return: observations, rewards, terminated, truncated, each with leading dimension ``n``
         """
 
+    def episode_successes(self) -> np.ndarray | None:
+        """
+        :return: ``[n]`` whether each sub-env's episode since the last ``reset`` has reported a true
+            ``info["success"]`` at some step (Meta-World's success, the mazes'), ``None`` where the env reports none
+        """
+        return None
+
     def close(self) -> None:  # noqa: B027 (optional hook: most batched envs hold nothing to release)
         """Release the sub-envs."""
 
@@ -93,6 +100,8 @@ class SequentialTaskVecEnv(TaskVecEnv):
         self._envs: list[gym.Env] = []
         self._done = np.zeros(0, dtype=bool)
         self._last_obs = np.zeros((0, *self.observation_space.shape), dtype=self.observation_space.dtype)
+        #: ``[n]`` a true ``info["success"]`` so far this episode; ``None`` until a step's info holds ``"success"``
+        self._successes: np.ndarray | None = None
 
     def _make_copy(self) -> gym.Env:
         # A deep copy keeps every wrapper of the template; re-making from the spec would drop those added later.
@@ -123,6 +132,7 @@ class SequentialTaskVecEnv(TaskVecEnv):
         self._n = len(tasks)
         self._done = np.zeros(self._n, dtype=bool)
         self._last_obs = np.array(observations)
+        self._successes = None
         return self._last_obs.copy()
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -130,11 +140,18 @@ class SequentialTaskVecEnv(TaskVecEnv):
         terminated = np.zeros(self._n, dtype=bool)
         truncated = np.zeros(self._n, dtype=bool)
         for index in np.flatnonzero(~self._done):
-            obs, reward, term, trunc, _ = self._envs[index].step(actions[index])
+            obs, reward, term, trunc, info = self._envs[index].step(actions[index])
             self._last_obs[index] = obs
             rewards[index], terminated[index], truncated[index] = reward, term, trunc
+            if "success" in info:
+                if self._successes is None:
+                    self._successes = np.zeros(self._n, dtype=bool)
+                self._successes[index] |= bool(info["success"])
         self._done |= terminated | truncated
         return self._last_obs.copy(), rewards, terminated, truncated
+
+    def episode_successes(self) -> np.ndarray | None:
+        return None if self._successes is None else self._successes.copy()
 
     def close(self) -> None:
         for env in self._envs:

@@ -122,5 +122,7 @@ def _evaluate_chunks(
             returns = batch.episode_returns().cpu().numpy()
             stats[f"{prefix}_mean"].append(returns.mean(axis=1))
             stats[f"{prefix}_std"].append(returns.std(axis=1))
+            if batch.successes is not None:  # envs that report info["success"] (Meta-World)
+                stats.setdefault(f"{prefix}_success", []).append(batch.successes.mean(axis=1))
         bar.update(len(chunk))
     return stats

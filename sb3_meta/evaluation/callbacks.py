@@ -98,6 +98,9 @@ class MetaEvalCallback(BaseCallback):
         self.logger.record("eval/pre_adaptation_return", mean_pre)
         self.logger.record("eval/post_adaptation_return", mean_post)
         self.logger.record("eval/adaptation_gain", mean_post - mean_pre)
+        for phase, rates in (("pre", results.pre_success), ("post", results.post_success)):
+            if rates is not None:
+                self.logger.record(f"eval/{phase}_adaptation_success", float(rates.mean()))
         if self.verbose:
             print(f"Eval num_timesteps={self.num_timesteps}, pre-adaptation {mean_pre:.2f}, post-adaptation {mean_post:.2f}")
         if self.log_path is not None:

@@ -103,6 +103,12 @@ def summarise(cell: Cell, report: dict[str, Any]) -> dict[str, Any]:
         row[f"{part}_post_seeds"] = [None if v is None else float(v) for v in values]
     row["all_pre_mean"], row["all_pre_std"] = mean_std([float(r.pre_mean.mean()) for r in cell.results])
     row["all_gain_mean"] = mean_std([float(r.adaptation_gain.mean()) for r in cell.results])[0]
+    for phase in ("pre", "post"):
+        rates = [r.summary().get(f"all/{phase}_success") for r in cell.results]
+        # Only where every seed's env reported success (Meta-World, the mazes): other families' reports stay as they were.
+        if rates and all(rate is not None for rate in rates):
+            mean, std = mean_std([float(rate) for rate in rates if rate is not None])
+            row[f"all_{phase}_success_mean"], row[f"all_{phase}_success_std"] = mean, std
     # The seed-to-seed spread task by task (the paper's "variance" between seeds), averaged over tasks.
     row["task_seed_std"] = float(merge_seeds(cell.results).post_std.mean()) if cell.results else math.nan
     return row

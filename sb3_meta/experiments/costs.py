@@ -46,6 +46,16 @@ SECONDS_PER_ITERATION: dict[str, tuple[float, str]] = {
         "the first 3 iterations, about 53,000 steps each as an untrained humanoid falls early (mujoco 4.0.1: 40); a "
         "policy that keeps it up collects up to 160,000 steps, which would cost up to about twice as much",
     ),
+    "sb3_meta/MetaWorld-reach-v3": (
+        31.0,
+        "MetaWorld-reach-v3: measured at metaworld-ml1's settings (10 tasks x 5 episodes x 500 steps, the (256, 256) "
+        "preset policy, one torch thread, sub-envs in the run's process) on this 2-core machine while another sweep held "
+        "both cores: 31 s (sampling 19 s, TRPO step 11 s); pretrained runs about 17 s; the ML1 evaluation not counted",
+    ),
+    "sb3_meta/MetaWorld-push-v3": (
+        76.0,
+        "MetaWorld-push-v3: measured as MetaWorld-reach-v3: 76 s (sampling 64 s: push's reward code is slower)",
+    ),
 }
 
 

@@ -1,9 +1,10 @@
 """Train one run into one folder, resumable: started again on its folder, a run continues from its last checkpoint.
 
 Folder layout: ``config.json`` (the resolved config), ``progress.csv`` (logger, one row per meta-iteration),
-``checkpoints/`` (exact resume points), ``model.zip``, ``curriculum.csv``/``.png`` (samplers that record proposals),
-``learning_curves.csv`` (when the config has ``learning_curves``), ``evaluation.csv``/``.json`` and a heatmap or
-curve figure (when the config has an evaluation), and last
+``checkpoints/`` (exact resume points), ``model.zip``, ``curriculum.csv``/``.png`` (samplers that record proposals;
+the figure for 1D and 2D tasks), ``learning_curves.csv`` (when the config has ``learning_curves``),
+``evaluation.csv``/``.json`` and a heatmap or curve figure (when the config has an evaluation; the figure for 2D or
+1D tasks), and last
 ``summary.json``: its presence means the run is finished.
 """
 
@@ -198,8 +199,11 @@ def train_run(
     files.append("model.zip")
     if model.sampler_history:
         save_curriculum_csv(model, run_dir / "curriculum.csv")
-        plot_curriculum(model, path=run_dir / "curriculum.png")
-        files += ["curriculum.csv", "curriculum.png"]
+        files.append("curriculum.csv")
+        # plot_curriculum draws 1D and 2D task spaces (Meta-World's are 3D to 6D: their proposals are in the CSV alone).
+        if model.sampler.task_space is not None and model.sampler.task_space.low.size <= 2:
+            plot_curriculum(model, path=run_dir / "curriculum.png")
+            files.append("curriculum.png")
     summary = {
         "name": config.name or config.env.split("/")[-1],
         "iterations": model.n_iterations,
@@ -208,7 +212,8 @@ def train_run(
     }
     if config.evaluation is not None:
         summary["evaluation"] = _evaluate(model, config, run_dir)
-        files += ["evaluation.csv", "evaluation.json", summary["evaluation"].pop("figure")]
+        figure = summary["evaluation"].pop("figure")
+        files += ["evaluation.csv", "evaluation.json", *([figure] if figure else [])]
     summary["files"] = files + [FINISHED_FILE]
     summary["wall_time_s"] = round(time.perf_counter() - start, 2)
     write_text_atomic(run_dir / FINISHED_FILE, json.dumps(summary, indent=2))
@@ -226,10 +231,12 @@ def _evaluate(model: MetaAlgorithm, config: RunConfig, run_dir: pathlib.Path) ->
     env.close()
     results.save(run_dir / "evaluation.csv")
     results.save(run_dir / "evaluation.json")
+    figure: str | None = None
     if tasks.shape[1] == 2:
         figure = "evaluation_heatmap.png"
         plot_task_heatmap(results, titles=[run_dir.name], path=run_dir / figure)
-    else:
+    elif tasks.shape[1] == 1:
         figure = "evaluation_curve.png"
         plot_task_curve(results, path=run_dir / figure)
+    # Tasks of more dimensions (Meta-World's) have no figure: the evaluation files hold them.
     return {**results.summary(), "figure": figure}

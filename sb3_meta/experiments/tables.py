@@ -61,14 +61,21 @@ def summary_markdown(rows: list[dict[str, Any]]) -> str:
     """:return: the summary rows (:func:`~sb3_meta.experiments.aggregate.summarise`) as a Markdown table."""
     header = ["p(τ)", "sampler", "seeds", "converged", "in-distribution post", "out-of-distribution post", "all tasks post"]
     header += ["all tasks pre", "task seed std"]
+    with_success = any("all_post_success_mean" in row for row in rows)
+    if with_success:
+        header += ["success pre", "success post"]
     body = []
     for row in rows:
         converged = f"{row['converged']}/{row['seeds']}" if "converged" in row else "-"
-        body.append(
-            [row["distribution"], row["sampler"], str(row["seeds"]), converged]
-            + [format_mean_std(row[f"{part}_post_mean"], row[f"{part}_post_std"]) for part in ("in", "out", "all")]
-            + [format_mean_std(row["all_pre_mean"], row["all_pre_std"]), format_mean_std(row["task_seed_std"])]
-        )
+        cells = [row["distribution"], row["sampler"], str(row["seeds"]), converged]
+        cells += [format_mean_std(row[f"{part}_post_mean"], row[f"{part}_post_std"]) for part in ("in", "out", "all")]
+        cells += [format_mean_std(row["all_pre_mean"], row["all_pre_std"]), format_mean_std(row["task_seed_std"])]
+        if with_success:
+            cells += [
+                format_mean_std(row.get(f"all_{phase}_success_mean", math.nan), row.get(f"all_{phase}_success_std"))
+                for phase in ("pre", "post")
+            ]
+        body.append(cells)
     return markdown_table(header, body)
 
 

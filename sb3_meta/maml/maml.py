@@ -467,14 +467,3 @@ class MAML(MetaAlgorithm):
             seed=self.rng.integers(),
             on_step=_with_locals(on_step, phase="post_adaptation", inner_step=None),
         )
-
-    def _record_iteration(self, pre: EpisodeBatch, post: EpisodeBatch, stats: dict[str, float]) -> None:
-        """Record the iteration's returns, training and curriculum statistics and phase times in SB3's logger."""
-        self.logger.record("rollout/pre_adaptation_return", pre.episode_returns().mean().item())
-        self.logger.record("rollout/post_adaptation_return", post.episode_returns().mean().item())
-        for key, value in stats.items():
-            self.logger.record(key, value)
-        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-        self.logger.record("time/torch_threads", th.get_num_threads())
-        for phase, seconds in self.last_timings.items():
-            self.logger.record(f"time/{phase}_s", seconds)

@@ -26,6 +26,7 @@ from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
 from sb3_meta.common.callbacks import MetaProgressBarCallback
+from sb3_meta.common.episodes import EpisodeBatch
 from sb3_meta.common.random import TorchRNG
 from sb3_meta.common.threads import AdaptiveThreads, check_threads, has_adaptive_threads
 from sb3_meta.common.type_aliases import Params
@@ -529,6 +530,22 @@ class MetaAlgorithm(BaseAlgorithm):
         :param sampler_state: the sampler's sampling state at the iteration's start
         :return: ``False`` if a callback stopped the iteration (after restoring both states), ``True`` once done
         """
+
+    def _record_iteration(self, pre: EpisodeBatch, post: EpisodeBatch, stats: dict[str, float]) -> None:
+        """Record the iteration's returns (and success rates, where the env reports ``info["success"]``), training and
+        curriculum statistics and phase times in SB3's logger."""
+        self.logger.record("rollout/pre_adaptation_return", pre.episode_returns().mean().item())
+        self.logger.record("rollout/post_adaptation_return", post.episode_returns().mean().item())
+        for phase, batch in (("pre", pre), ("post", post)):
+            success_rate = batch.success_rate()
+            if success_rate is not None:
+                self.logger.record(f"rollout/{phase}_adaptation_success", success_rate)
+        for key, value in stats.items():
+            self.logger.record(key, value)
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        self.logger.record("time/torch_threads", th.get_num_threads())
+        for phase, seconds in self.last_timings.items():
+            self.logger.record(f"time/{phase}_s", seconds)
 
     def _dump_logs(self, iteration: int) -> None:
         time_elapsed = max((time.time_ns() - self.start_time) / 1e9, sys.float_info.epsilon)

@@ -392,15 +392,7 @@ class Reptile(MetaAlgorithm):
             step_size = self._meta_update(adapted)
         self._n_updates += 1
         self.last_timings = dict(times.seconds)
-        self.logger.record("rollout/pre_adaptation_return", pre.episode_returns().mean().item())
-        self.logger.record("rollout/post_adaptation_return", post.episode_returns().mean().item())
-        self.logger.record("train/meta_step_size", step_size)
-        for key, value in curriculum_stats.items():
-            self.logger.record(key, value)
-        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-        self.logger.record("time/torch_threads", th.get_num_threads())
-        for phase, seconds in self.last_timings.items():
-            self.logger.record(f"time/{phase}_s", seconds)
+        self._record_iteration(pre, post, {"train/meta_step_size": step_size, **curriculum_stats})
         return True
 
     def _inner_steps_per_task(self) -> int:

@@ -26,9 +26,9 @@ if TYPE_CHECKING:
 
 
 def _below_or_unknown(low: Any, high: Any) -> bool | None:
-    """:return: whether ``low < high`` everywhere; ``None`` where the bounds do not compare (``bind`` says why)"""
+    """:return: whether ``low <= high`` everywhere; ``None`` where the bounds do not compare (``bind`` says why)"""
     try:
-        return bool(np.all(np.asarray(low, dtype=np.float64) < np.asarray(high, dtype=np.float64)))
+        return bool(np.all(np.asarray(low, dtype=np.float64) <= np.asarray(high, dtype=np.float64)))
     except (ValueError, TypeError):
         return None
 
@@ -38,7 +38,8 @@ class TaskSampler(ABC):
     Base class of task samplers.
 
     :param low: lower bound of the box tasks are drawn from (scalar or array); ``None`` uses the env's
-        ``task_space``
+        ``task_space``. A dimension where it equals ``high`` (a zero-width dimension, as in Meta-World's task boxes)
+        is the same in every task.
     :param high: upper bound, likewise
     """
 
@@ -46,7 +47,10 @@ class TaskSampler(ABC):
         if (low is None) != (high is None):
             raise ValueError("Pass both `low` and `high` to a task sampler, or neither (to use the env's task_space).")
         if low is not None and _below_or_unknown(low, high) is False:
-            raise ValueError(f"{type(self).__name__}: low={low!r} must be strictly below high={high!r} in every dimension.")
+            raise ValueError(
+                f"{type(self).__name__}: low={low!r} must be strictly below high={high!r} in every dimension (or equal to "
+                "it, to fix that dimension)."
+            )
         self.low = low
         self.high = high
         self.task_space: spaces.Box | None = None
@@ -73,10 +77,8 @@ class TaskSampler(ABC):
                     f"have shape {env_task_space.shape}."
                 )
             return
-        if self.low is None:
-            self.task_space = make_task_space(env_task_space.low, env_task_space.high, env_task_space.shape)
-        else:
-            self.task_space = make_task_space(self.low, self.high, env_task_space.shape)  # type: ignore[arg-type]
+        low, high = (env_task_space.low, env_task_space.high) if self.low is None else (self.low, self.high)
+        self.task_space = make_task_space(low, high, env_task_space.shape, zero_width=True)  # type: ignore[arg-type]
         self._setup()
 
     def check_unused(self, env_task_space: spaces.Box) -> None:
@@ -122,9 +124,12 @@ class TaskSampler(ABC):
         return self.task_space
 
     def to_unit(self, tasks: np.ndarray) -> np.ndarray:
-        """:return: ``tasks`` mapped from the task box to ``[0, 1]^d`` (where teachers keep their state)"""
+        """:return: ``tasks`` mapped from the task box to ``[0, 1]^d`` (where teachers keep their state); 0.5 in a
+        zero-width dimension, whose every unit value maps back to its one task value"""
         assert self.task_space is not None
-        return (np.asarray(tasks, dtype=np.float64) - self.task_space.low) / (self.task_space.high - self.task_space.low)
+        low, width = self.task_space.low.astype(np.float64), (self.task_space.high - self.task_space.low).astype(np.float64)
+        offset = np.asarray(tasks, dtype=np.float64) - low
+        return np.divide(offset, width, out=np.full(np.broadcast(offset, width).shape, 0.5), where=width > 0)
 
     def from_unit(self, unit: np.ndarray) -> np.ndarray:
         """:return: points of ``[0, 1]^d`` mapped to the task box, float64"""

@@ -28,7 +28,8 @@ class BoundaryADR(TaskSampler):
     uniformly, pinned to its low or high boundary; its score goes to that boundary's buffer. When a buffer holds
     ``buffer_size`` scores, their mean decides: at least ``threshold_high`` moves the boundary outwards by ``step``,
     at most ``threshold_low`` moves it inwards by ``step``; then the buffer is emptied. Boundaries stay inside the
-    task space and never cross ``initial_task``.
+    task space and never cross ``initial_task``. A zero-width dimension of the task space (Meta-World's boxes have
+    some) is never pinned: all its tasks are one value, so its boundaries have nothing to learn.
 
     Paper: https://arxiv.org/abs/1910.07113 (OpenAI, "Solving Rubik's Cube with a Robot Hand", 2019).
 
@@ -122,7 +123,11 @@ class BoundaryADR(TaskSampler):
         dim = len(self.box_low)
         unit = self.rng.uniform(self.box_low, self.box_high, size=(n, dim))
         pinned = self.rng.uniform(size=n) < self.boundary_probability
-        dims = self.rng.integers(dim, size=n)
+        live = self._live_dims()
+        if len(live):
+            dims = live[self.rng.integers(len(live), size=n)]
+        else:
+            dims, pinned = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=bool)
         sides = self.rng.integers(2, size=n)
         self._pinned = []
         for i in range(n):
@@ -155,8 +160,13 @@ class BoundaryADR(TaskSampler):
         for dim in range(len(self.box_low)):
             stats[f"curriculum/box_low_{dim}"] = float(box_low[dim])
             stats[f"curriculum/box_high_{dim}"] = float(box_high[dim])
-        stats["curriculum/box_volume"] = float(np.prod(self.box_high - self.box_low))
+        stats["curriculum/box_volume"] = float(np.prod((self.box_high - self.box_low)[self._live_dims()]))
         return stats
+
+    def _live_dims(self) -> np.ndarray:
+        """:return: the dimensions of non-zero width, which boundaries are pinned to and the box volume spans"""
+        assert self.task_space is not None
+        return np.flatnonzero(self.task_space.high > self.task_space.low)
 
     def _move(self, dim: int, side: int, mean_score: float) -> int:
         """:return: 1 if the boundary moved"""

@@ -286,7 +286,7 @@ class MetaADR(TaskSampler):
             svpg_stats = self.svpg.update(proposal_rewards)
             stats["curriculum/particle_spread"] = svpg_stats["parameter_spread"]
             self._assignment = None
-        normalised = (np.asarray(tasks) - self.task_space.low) / (self.task_space.high - self.task_space.low)
+        normalised = self.to_unit(tasks)
         for dim, value in enumerate(np.asarray(tasks).mean(axis=0)):
             stats[f"curriculum/task_mean_{dim}"] = float(value)
         stats["curriculum/task_spread"] = float(normalised.std(axis=0).mean())

@@ -11,8 +11,8 @@
 # `sb3-meta sweep --list` prices every run at MAML's Navigation2D rate, which underestimates the Reptile runs.
 name: reptile-navigation
 description: >-
-  Reptile-PPO vs MAML-TRPO at equal environment steps, and uniform vs Meta-ADR under Reptile, Navigation2D +-0.5,
-  3 seeds, 200 iterations, evaluated on the 9 x 9 goal grid after one adaptation step.
+  Reptile against MAML (no paper figure): Reptile-PPO vs MAML-TRPO at equal environment steps, and uniform vs
+  Meta-ADR under Reptile, Navigation2D +-0.5, 3 seeds, 200 iterations, evaluated on the 9 x 9 goal grid after one adaptation step.
 base:
   env: sb3_meta/Navigation2D-v0
   env_kwargs: {task_low: -0.5, task_high: 0.5}
