@@ -12,7 +12,6 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback
 
-from sb3_meta.common.callback_locals import IterationLocals, RolloutEndLocals
 from sb3_meta.common.episodes import EpisodeBatch, StepCallback, collect_episodes
 from sb3_meta.common.random import TorchRNG
 from sb3_meta.common.type_aliases import Params
@@ -392,17 +391,7 @@ class MAML(MetaAlgorithm):
         )
 
     def _run_meta_iteration(self, callback: BaseCallback, rng_state: dict[str, Any], sampler_state: Any) -> bool:
-        callback.on_rollout_start()
-        tasks = self.sampler.sample_tasks(self.meta_batch_size)
-        iteration = IterationLocals(
-            tasks=tasks, env_tasks=np.repeat(tasks, self.fast_batch_size, axis=0), meta_iteration=self._n_updates
-        )
-
-        def on_step(step_locals: dict[str, Any]) -> bool:
-            self.num_timesteps += step_locals["n_transitions"]
-            callback.update_locals({**step_locals, **iteration})
-            return callback.on_step()
-
+        tasks, iteration, on_step = self._start_iteration(callback, self.fast_batch_size)
         times = PhaseTimes()
         with times("collection"):
             adaptation = self._collect_and_adapt(
@@ -416,27 +405,21 @@ class MAML(MetaAlgorithm):
             )
             post = None if adaptation is None else self._collect_post_adaptation(tasks, adaptation[1], on_step)
         if adaptation is None or post is None:
-            self.rng.load_state_dict(rng_state)
-            self.sampler.restore_sampling_state(sampler_state)
-            return False
+            return self._cancel_iteration(rng_state, sampler_state)
         inner_steps, adapted = adaptation
         with times("post_advantages"):
             post_advantages = self.compute_advantages(post)
         # With no inner step (joint training) the policy before adaptation is the one that collected the post batch.
         pre = inner_steps[0].batch if inner_steps else post
-        callback.update_locals(
-            {
-                **iteration,
-                **RolloutEndLocals(
-                    inner_steps=inner_steps,  # type: ignore[typeddict-item]
-                    adapted_params=adapted,
-                    pre_episodes=pre,
-                    post_episodes=post,
-                    post_advantages=post_advantages,
-                ),
-            }
+        self._end_rollout(
+            callback,
+            iteration,
+            inner_steps=inner_steps,
+            adapted_params=adapted,
+            pre_episodes=pre,
+            post_episodes=post,
+            post_advantages=post_advantages,
         )
-        callback.on_rollout_end()
         with times("curriculum"):
             curriculum_stats = self.sampler.update(tasks, pre, post)
         step = self.outer_step(inner_steps, adapted, post, post_advantages)

@@ -25,6 +25,7 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList, Conve
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
+from sb3_meta.common.callback_locals import IterationLocals, RolloutEndLocals
 from sb3_meta.common.callbacks import MetaProgressBarCallback
 from sb3_meta.common.episodes import EpisodeBatch
 from sb3_meta.common.random import TorchRNG
@@ -530,6 +531,40 @@ class MetaAlgorithm(BaseAlgorithm):
         :param sampler_state: the sampler's sampling state at the iteration's start
         :return: ``False`` if a callback stopped the iteration (after restoring both states), ``True`` once done
         """
+
+    def _start_iteration(
+        self, callback: BaseCallback, n_episodes: int
+    ) -> tuple[np.ndarray, IterationLocals, Callable[[dict[str, Any]], bool]]:
+        """
+        Begin a meta-iteration: the callbacks' rollout start, then the sampler's tasks.
+
+        :param n_episodes: episodes per task of the iteration's batched collections
+        :return: the tasks, the iteration's callback locals, and the collections' step callback (it counts
+            ``num_timesteps`` and calls the callbacks with the documented step locals)
+        """
+        callback.on_rollout_start()
+        tasks = self.sampler.sample_tasks(self.meta_batch_size)  # type: ignore[attr-defined]
+        iteration = IterationLocals(
+            tasks=tasks, env_tasks=np.repeat(tasks, n_episodes, axis=0), meta_iteration=self._n_updates
+        )
+
+        def on_step(step_locals: dict[str, Any]) -> bool:
+            self.num_timesteps += step_locals["n_transitions"]
+            callback.update_locals({**step_locals, **iteration})
+            return callback.on_step()
+
+        return tasks, iteration, on_step
+
+    def _cancel_iteration(self, rng_state: dict[str, Any], sampler_state: Any) -> bool:
+        """Undo a stopped iteration's random numbers and sampler proposals; :return: ``False`` (training stops)"""
+        self.rng.load_state_dict(rng_state)
+        self.sampler.restore_sampling_state(sampler_state)
+        return False
+
+    def _end_rollout(self, callback: BaseCallback, iteration: IterationLocals, **rollout: Any) -> None:
+        """Hand the callbacks the iteration's episodes and adaptation (:class:`RolloutEndLocals`), then its rollout end."""
+        callback.update_locals({**iteration, **RolloutEndLocals(**rollout)})
+        callback.on_rollout_end()
 
     def _record_iteration(self, pre: EpisodeBatch, post: EpisodeBatch, stats: dict[str, float]) -> None:
         """Record the iteration's returns (and success rates, where the env reports ``info["success"]``), training and

@@ -19,7 +19,6 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from sb3_meta.common.callback_locals import IterationLocals, RolloutEndLocals
 from sb3_meta.common.episodes import EpisodeBatch, StepCallback, collect_episodes
 from sb3_meta.common.random import TorchRNG
 from sb3_meta.common.type_aliases import Params
@@ -332,17 +331,7 @@ class Reptile(MetaAlgorithm):
     # ------------------------------------------------------------------------------------------- training
 
     def _run_meta_iteration(self, callback: BaseCallback, rng_state: dict[str, Any], sampler_state: Any) -> bool:
-        callback.on_rollout_start()
-        tasks = self.sampler.sample_tasks(self.meta_batch_size)
-        iteration = IterationLocals(
-            tasks=tasks, env_tasks=np.repeat(tasks, self.n_episodes, axis=0), meta_iteration=self._n_updates
-        )
-
-        def on_step(step_locals: dict[str, Any]) -> bool:
-            self.num_timesteps += step_locals["n_transitions"]
-            callback.update_locals({**step_locals, **iteration})
-            return callback.on_step()
-
+        tasks, iteration, on_step = self._start_iteration(callback, self.n_episodes)
         times = PhaseTimes()
         with times("sampling"):
             pre = collect_episodes(
@@ -356,7 +345,7 @@ class Reptile(MetaAlgorithm):
                 on_step=_with_locals(on_step, phase="pre_adaptation", inner_step=0),
             )
         if pre is None:
-            return self._cancel(rng_state, sampler_state)
+            return self._cancel_iteration(rng_state, sampler_state)
         with times("adaptation"):
             adapted = [self._adapt_one(task, self.n_inner_updates, self.rng.integers()) for task in tasks]
             self.num_timesteps += len(tasks) * self._inner_steps_per_task()
@@ -372,20 +361,16 @@ class Reptile(MetaAlgorithm):
                 on_step=_with_locals(on_step, phase="post_adaptation", inner_step=None),
             )
         if post is None:
-            return self._cancel(rng_state, sampler_state)
-        callback.update_locals(
-            {
-                **iteration,
-                **RolloutEndLocals(
-                    inner_steps=[ReptileStep(pre)],  # type: ignore[typeddict-item]
-                    adapted_params=adapted,  # type: ignore[typeddict-item]
-                    pre_episodes=pre,
-                    post_episodes=post,
-                    post_advantages=None,
-                ),
-            }
+            return self._cancel_iteration(rng_state, sampler_state)
+        self._end_rollout(
+            callback,
+            iteration,
+            inner_steps=[ReptileStep(pre)],
+            adapted_params=adapted,
+            pre_episodes=pre,
+            post_episodes=post,
+            post_advantages=None,
         )
-        callback.on_rollout_end()
         with times("curriculum"):
             curriculum_stats = self.sampler.update(tasks, pre, post)
         with times("meta_update"):
@@ -398,11 +383,6 @@ class Reptile(MetaAlgorithm):
     def _inner_steps_per_task(self) -> int:
         assert self._inner is not None
         return self.n_inner_updates * self._inner.n_steps * self._inner.n_envs
-
-    def _cancel(self, rng_state: dict[str, Any], sampler_state: Any) -> bool:
-        self.rng.load_state_dict(rng_state)
-        self.sampler.restore_sampling_state(sampler_state)
-        return False
 
     def _meta_update(self, adapted: list[Params]) -> float:
         """Move the meta-parameters towards the adapted ones; :return: the step size used"""
