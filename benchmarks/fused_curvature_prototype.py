@@ -42,14 +42,14 @@ def build():
     return load("sb3_meta_fused_curvature_prototype", [str(SOURCE)], extra_cflags=flags, extra_ldflags=["-fopenmp"])
 
 
-def _augmented(tangent: Params, prefix: str) -> th.Tensor:
-    return mlp_curvature._augmented(tangent[f"{prefix}.weight"], tangent[f"{prefix}.bias"]).contiguous()
+def _augmented(tangent: Params, layer: mlp_curvature.LinearNames) -> th.Tensor:
+    return mlp_curvature._augmented(tangent[layer.weight], tangent[layer.bias]).contiguous()
 
 
-def _named(prefixes: list[str], grads: list[th.Tensor]) -> Params:
+def _named(layers: list[mlp_curvature.LinearNames], grads: list[th.Tensor]) -> Params:
     out: Params = {}
-    for prefix, both in zip(prefixes, grads):
-        out[f"{prefix}.weight"], out[f"{prefix}.bias"] = both[..., :-1], both[..., -1]
+    for layer, both in zip(layers, grads):
+        out[layer.weight], out[layer.bias] = both[..., :-1], both[..., -1]
     return out
 
 
@@ -67,7 +67,7 @@ def fused_products(kernels) -> tuple[Callable, Callable]:
             caches = mlp_curvature.mlp_nll_gradient(
                 plan, log_std_name, params, observations, actions, weights, keep_curvature=True
             )[2]
-        assert len(plan.prefixes) == 3, "the prototype handles two hidden layers"
+        assert len(plan.layers) == 3, "the prototype handles two hidden layers"
         folded = observations.shape[-1] + 1 <= mlp_curvature.MAX_FOLDED_INPUTS
         inv_var = th.exp(-2 * params[log_std_name]).unsqueeze(1)
         blocks = mlp_curvature._cached_blocks(caches, actions, weights)
@@ -83,9 +83,9 @@ def fused_products(kernels) -> tuple[Callable, Callable]:
         def product(tangent: Params) -> Params:
             *grads, log_std = kernels.inner_loss_hessian_product(
                 x, h0, h1, d10, d11, qd20, qd21, g1, g2, diffs, w_inv_vars, w1, w2,
-                *(_augmented(tangent, p) for p in plan.prefixes), tangent[log_std_name].contiguous(), folded,
+                *(_augmented(tangent, p) for p in plan.layers), tangent[log_std_name].contiguous(), folded,
             )  # fmt: skip
-            out = _named(plan.prefixes, grads)
+            out = _named(plan.layers, grads)
             out[log_std_name] = log_std
             if folded:
                 mlp_curvature.fold_first_layer(moments, plan, tangent, out)
@@ -107,8 +107,8 @@ def fused_products(kernels) -> tuple[Callable, Callable]:
 
         @th.no_grad()
         def product(tangent: Params) -> Params:
-            grads = kernels.fisher_product(*blocks, mean_weights, w1, w2, *(_augmented(tangent, p) for p in plan.prefixes))
-            out = _named(plan.prefixes, grads)
+            grads = kernels.fisher_product(*blocks, mean_weights, w1, w2, *(_augmented(tangent, p) for p in plan.layers))
+            out = _named(plan.layers, grads)
             out[log_std_name] = log_std_weights * tangent[log_std_name]
             return out
 

@@ -31,14 +31,13 @@ from sb3_meta.maml.mlp_curvature import (
     mlp_mean,
     mlp_nll_gradient,
 )
+from sb3_meta.maml.policies import LOG_STD
 from sb3_meta.maml.trpo import gaussian_fisher_product, hessian_vector_product
 
 if TYPE_CHECKING:
     from sb3_meta.maml.policies import MetaPolicy
 
 ParamsProduct = Callable[[Params], Params]
-#: the policy's log-std parameter, which the MLP caches treat apart from the mean network's
-LOG_STD = "log_std"
 
 
 def flat_samples(tensor: th.Tensor) -> th.Tensor:

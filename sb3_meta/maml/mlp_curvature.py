@@ -23,7 +23,7 @@ import functools
 import operator
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import torch as th
 from torch import nn
@@ -65,14 +65,21 @@ ACTIVATIONS: dict[type[nn.Module], Activation] = {
 ACTIVATION_VALUES: dict[type[nn.Module], Callable[[th.Tensor], th.Tensor]] = {nn.Tanh: tanh, nn.ReLU: th.relu}
 
 
+class LinearNames(NamedTuple):
+    """The parameter names of one Linear layer, as its module names them."""
+
+    weight: str
+    bias: str
+
+
 @dataclass(frozen=True)
 class MLPPlan:
     """
-    The layers of a supported MLP: parameter-name prefixes of its Linear layers and the activations between, with
+    The layers of a supported MLP: the parameter names of its Linear layers and the activations between, with
     their derivatives (:data:`ACTIVATIONS`) and alone (:data:`ACTIVATION_VALUES`).
     """
 
-    prefixes: list[str]
+    layers: list[LinearNames]
     activations: list[Activation]
     values: list[Callable[[th.Tensor], th.Tensor]]
 
@@ -85,18 +92,18 @@ def mlp_plan(network: nn.Module, prefix: str) -> MLPPlan | None:
     """
     if not isinstance(network, nn.Sequential) or len(network) == 0:
         return None
-    prefixes, activations, values = [], [], []
+    layers, activations, values = [], [], []
     expect_linear = True
-    for index, module in enumerate(network):
+    for name, module in network.named_children():
         if expect_linear and isinstance(module, nn.Linear) and module.bias is not None:
-            prefixes.append(f"{prefix}.{index}")
+            layers.append(LinearNames(*dict(module.named_parameters(prefix=f"{prefix}.{name}"))))
         elif not expect_linear and type(module) in ACTIVATIONS:
             activations.append(ACTIVATIONS[type(module)])
             values.append(ACTIVATION_VALUES[type(module)])
         else:
             return None
         expect_linear = not expect_linear
-    return MLPPlan(prefixes, activations, values) if not expect_linear else None
+    return MLPPlan(layers, activations, values) if not expect_linear else None
 
 
 def _with_ones(tensor: th.Tensor) -> th.Tensor:
@@ -124,7 +131,7 @@ class MLPCache:
     def __init__(self, plan: MLPPlan, params: Params, inputs: th.Tensor, second_derivatives: bool = False) -> None:
         """:param second_derivatives: also keep the activations' second derivatives (``backward(..., keep=True)``)"""
         self.plan = plan
-        self.weights = [params[f"{p}.weight"] for p in plan.prefixes]
+        self.weights = [params[layer.weight] for layer in plan.layers]
         self.layer_inputs: list[th.Tensor] = []  # input of each Linear layer, with a ones column
         self.d1: list[th.Tensor] = []  # activation derivatives at each hidden pre-activation
         self.d2: list[th.Tensor | None] = []
@@ -132,9 +139,9 @@ class MLPCache:
         self.g: list[th.Tensor] = []
         self.q_d2: list[th.Tensor] = []
         hidden = inputs
-        for k, prefix in enumerate(plan.prefixes):
+        for k, layer in enumerate(plan.layers):
             self.layer_inputs.append(_with_ones(hidden))
-            hidden = th.bmm(self.layer_inputs[k], _augmented(self.weights[k], params[f"{prefix}.bias"]).transpose(1, 2))
+            hidden = th.bmm(self.layer_inputs[k], _augmented(self.weights[k], params[layer.bias]).transpose(1, 2))
             if k < len(plan.activations):
                 hidden, d1, d2 = plan.activations[k](hidden, second_derivatives)
                 self.d1.append(d1)
@@ -148,8 +155,8 @@ class MLPCache:
         """
         r_z: list[th.Tensor] = []
         r_inputs: list[th.Tensor] = []
-        for k, prefix in enumerate(self.plan.prefixes):
-            direction = _augmented(tangent[f"{prefix}.weight"], tangent[f"{prefix}.bias"])
+        for k, layer in enumerate(self.plan.layers):
+            direction = _augmented(tangent[layer.weight], tangent[layer.bias])
             r = th.bmm(self.layer_inputs[k], direction.transpose(1, 2))
             if k > 0:
                 r.baddbmm_(r_inputs[-1], self.weights[k].transpose(1, 2))
@@ -160,7 +167,7 @@ class MLPCache:
 
     def _parameter_grads(self, grads: Params, k: int, output_grad: th.Tensor) -> th.Tensor:
         """Store layer ``k``'s weight and bias gradients for ``output_grad`` (w.r.t. its output); :return: both."""
-        prefix = self.plan.prefixes[k]
+        layer = self.plan.layers[k]
         inputs = self.layer_inputs[k]
         # MKL's bmm is ~4x slower with a narrow right operand than with a narrow left one (the first layer's
         # in + 1 = 3 columns, the output layer's 2 rows): the narrow side goes left.
@@ -168,8 +175,8 @@ class MLPCache:
             both = th.bmm(output_grad.transpose(1, 2), inputs)
         else:
             both = th.bmm(inputs.transpose(1, 2), output_grad).transpose(1, 2)
-        grads[f"{prefix}.weight"] = both[..., :-1]
-        grads[f"{prefix}.bias"] = both[..., -1]
+        grads[layer.weight] = both[..., :-1]
+        grads[layer.bias] = both[..., -1]
         return both
 
     def backward(self, output_grad: th.Tensor, keep: bool = False) -> Params:
@@ -184,7 +191,7 @@ class MLPCache:
         g = output_grad
         kept_g: list[th.Tensor] = []
         kept_q_d2: list[th.Tensor] = []
-        for k in reversed(range(len(self.plan.prefixes))):
+        for k in reversed(range(len(self.plan.layers))):
             self._parameter_grads(grads, k, g)
             if keep:
                 kept_g.insert(0, g)
@@ -217,14 +224,14 @@ class MLPCache:
         """
         out: Params = {}
         r_g = r_output_grad
-        for k in reversed(range(len(self.plan.prefixes))):
+        for k in reversed(range(len(self.plan.layers))):
             both = self._parameter_grads(out, k, r_g)
             if k > 0:
                 if folded and k == 1:
                     r_q = th.bmm(r_g, self.weights[k])
                 else:
                     both[..., :-1].add_(th.bmm(self.g[k].transpose(1, 2), r_inputs[k - 1]))
-                    r_q = th.bmm(self.g[k], tangent[f"{self.plan.prefixes[k]}.weight"])
+                    r_q = th.bmm(self.g[k], tangent[self.plan.layers[k].weight])
                     r_q.baddbmm_(r_g, self.weights[k])
                 r_g = r_q.mul_(self.d1[k - 1]).addcmul_(self.q_d2[k - 1], r_z[k - 1])
         return out
@@ -314,8 +321,8 @@ def mlp_mean(plan: MLPPlan, params: Params, observations: th.Tensor) -> th.Tenso
     blocks = []
     for block in observations.split(BLOCK_SIZE, dim=1):
         hidden = block
-        for k, prefix in enumerate(plan.prefixes):
-            weight = _augmented(params[f"{prefix}.weight"], params[f"{prefix}.bias"])
+        for k, layer in enumerate(plan.layers):
+            weight = _augmented(params[layer.weight], params[layer.bias])
             hidden = th.bmm(_with_ones(hidden), weight.transpose(1, 2))
             if k < len(plan.activations):
                 hidden = plan.values[k](hidden)
@@ -334,12 +341,12 @@ def fold_first_layer(moments: th.Tensor, plan: MLPPlan, tangent: Params, out: Pa
     Add to ``out`` (a ``backward_tangent(..., folded=True)`` sum) the terms it left out, from the moments of
     :meth:`MLPCache.first_layer_moments` summed over the samples.
     """
-    first, second = plan.prefixes[0], plan.prefixes[1]
-    first_direction = _augmented(tangent[f"{first}.weight"], tangent[f"{first}.bias"])  # [n, H_0, in + 1]
-    out[f"{second}.weight"] = out[f"{second}.weight"] + (moments * first_direction.transpose(1, 2).unsqueeze(2)).sum(1)
-    both = (moments * tangent[f"{second}.weight"].unsqueeze(1)).sum(2).transpose(1, 2)  # [n, H_0, in + 1]
-    out[f"{first}.weight"] = out[f"{first}.weight"] + both[..., :-1]
-    out[f"{first}.bias"] = out[f"{first}.bias"] + both[..., -1]
+    first, second = plan.layers[0], plan.layers[1]
+    first_direction = _augmented(tangent[first.weight], tangent[first.bias])  # [n, H_0, in + 1]
+    out[second.weight] = out[second.weight] + (moments * first_direction.transpose(1, 2).unsqueeze(2)).sum(1)
+    both = (moments * tangent[second.weight].unsqueeze(1)).sum(2).transpose(1, 2)  # [n, H_0, in + 1]
+    out[first.weight] = out[first.weight] + both[..., :-1]
+    out[first.bias] = out[first.bias] + both[..., -1]
 
 
 def mlp_inner_loss_hessian_product(
@@ -367,7 +374,7 @@ def mlp_inner_loss_hessian_product(
     """
     if caches is None:
         caches = mlp_nll_gradient(plan, log_std_name, params, observations, actions, weights, keep_curvature=True)[2]
-    folded = len(plan.prefixes) > 1 and observations.shape[-1] + 1 <= MAX_FOLDED_INPUTS
+    folded = len(plan.layers) > 1 and observations.shape[-1] + 1 <= MAX_FOLDED_INPUTS
     inv_var = th.exp(-2 * params[log_std_name]).unsqueeze(1)  # [n, 1, act_dim]
     blocks = _cached_blocks(caches, actions, weights)
     sum_of_blocks = _summed([_inner_loss_hessian_block(cache, log_std_name, inv_var, a, w, folded) for cache, a, w in blocks])

@@ -18,6 +18,9 @@ from sb3_meta.common.type_aliases import Params
 from sb3_meta.maml.mlp_curvature import ACTIVATION_VALUES, MLPPlan, mlp_plan
 from sb3_meta.utils.checks import check_finite_number, is_integer
 
+#: the name of the state-independent log-std parameter (the MLP caches treat it apart from the mean network's)
+LOG_STD = "log_std"
+
 
 def _layer_function(module: nn.Module) -> Callable[[th.Tensor], th.Tensor]:
     """:return: ``module`` as a function: the faster equivalent of its activation (:data:`ACTIVATION_VALUES`), or itself"""
@@ -120,7 +123,7 @@ class MetaPolicy(BasePolicy):
         if not batched:
             return functional_call(self, params, (obs,), tie_weights=False)
         n_tasks = obs.shape[0]
-        flat = obs.to(params["log_std"].dtype).reshape(n_tasks, -1, *self.observation_space.shape)  # type: ignore[misc]
+        flat = obs.to(params[LOG_STD].dtype).reshape(n_tasks, -1, *self.observation_space.shape)  # type: ignore[misc]
         flat = flat.flatten(start_dim=2)
         if self._is_plain_mlp:
             mean = self._batched_mlp(params, flat)
@@ -130,7 +133,7 @@ class MetaPolicy(BasePolicy):
                 params, flat
             )
         mean = mean.reshape(*obs.shape[: obs.dim() - len(self.observation_space.shape)], mean.shape[-1])  # type: ignore[arg-type]
-        log_std = params["log_std"]
+        log_std = params[LOG_STD]
         # [n_tasks, act_dim] -> [n_tasks, 1, ..., 1, act_dim] so that it broadcasts against the mean
         return mean, log_std.reshape(n_tasks, *([1] * (mean.dim() - 2)), log_std.shape[-1])
 
@@ -153,9 +156,9 @@ class MetaPolicy(BasePolicy):
         :return: ``[n_tasks, n, act_dim]``
         """
         hidden = obs
-        for index, module in enumerate(self.mean_net):
+        for name, module in self.mean_net.named_children():
             if isinstance(module, nn.Linear):
-                weight, bias = params[f"mean_net.{index}.weight"], params[f"mean_net.{index}.bias"]
+                weight, bias = (params[key] for key, _ in module.named_parameters(prefix=f"mean_net.{name}"))
                 hidden = th.baddbmm(bias.unsqueeze(1), hidden, weight.transpose(1, 2))
             else:
                 hidden = _layer_function(module)(hidden)
