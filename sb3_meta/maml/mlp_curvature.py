@@ -83,6 +83,16 @@ class MLPPlan:
     activations: list[Activation]
     values: list[Callable[[th.Tensor], th.Tensor]]
 
+    @property
+    def steps(self) -> list[LinearNames | Callable[[th.Tensor], th.Tensor]]:
+        """:return: the layers and the activations' values in forward order (for :func:`mlp_forward`)"""
+        steps: list[LinearNames | Callable[[th.Tensor], th.Tensor]] = []
+        for k, layer in enumerate(self.layers):
+            steps.append(layer)
+            if k < len(self.values):
+                steps.append(self.values[k])
+        return steps
+
 
 def mlp_plan(network: nn.Module, prefix: str) -> MLPPlan | None:
     """
@@ -311,23 +321,36 @@ def mlp_nll_gradient(
     return th.cat([cache.output for cache in caches], dim=1), {name: total[name] for name in params}, caches
 
 
+#: one step of an MLP's batched forward: a Linear layer (by its parameter names) or an activation
+ForwardStep = LinearNames | Callable[[th.Tensor], th.Tensor]
+
+
+def mlp_forward(steps: list[ForwardStep], params: Params, inputs: th.Tensor) -> th.Tensor:
+    """
+    The MLP's forward with one parameter set per task, as batched matrix products (autograd sees it).
+
+    :param steps: the layers and activations in order (:meth:`MLPPlan.steps`, or a policy's own)
+    :param params: task-batched parameters
+    :param inputs: ``[n, N, in]``
+    :return: ``[n, N, out]``
+    """
+    hidden = inputs
+    for step in steps:
+        if isinstance(step, LinearNames):
+            hidden = th.baddbmm(params[step.bias].unsqueeze(1), hidden, params[step.weight].transpose(1, 2))
+        else:
+            hidden = step(hidden)
+    return hidden
+
+
 @th.no_grad()
 def mlp_mean(plan: MLPPlan, params: Params, observations: th.Tensor) -> th.Tensor:
     """
     :param params: task-batched parameters
     :param observations: ``[n, N, obs_dim]``
-    :return: the mean network's output ``[n, N, act_dim]``, with no autograd graph
+    :return: the mean network's output ``[n, N, act_dim]``, with no autograd graph, in blocks of samples
     """
-    blocks = []
-    for block in observations.split(BLOCK_SIZE, dim=1):
-        hidden = block
-        for k, layer in enumerate(plan.layers):
-            weight = _augmented(params[layer.weight], params[layer.bias])
-            hidden = th.bmm(_with_ones(hidden), weight.transpose(1, 2))
-            if k < len(plan.activations):
-                hidden = plan.values[k](hidden)
-        blocks.append(hidden)
-    return th.cat(blocks, dim=1)
+    return th.cat([mlp_forward(plan.steps, params, block) for block in observations.split(BLOCK_SIZE, dim=1)], dim=1)
 
 
 #: Widest first-layer input (ones column included) whose tangent terms are folded into per-cache moments

@@ -15,7 +15,7 @@ from torch import nn
 from torch.func import functional_call
 
 from sb3_meta.common.type_aliases import Params
-from sb3_meta.maml.mlp_curvature import ACTIVATION_VALUES, MLPPlan, mlp_plan
+from sb3_meta.maml.mlp_curvature import ACTIVATION_VALUES, ForwardStep, LinearNames, MLPPlan, mlp_forward, mlp_plan
 from sb3_meta.utils.checks import check_finite_number, is_integer
 
 #: the name of the state-independent log-std parameter (the MLP caches treat it apart from the mean network's)
@@ -148,21 +148,20 @@ class MetaPolicy(BasePolicy):
 
     def _batched_mlp(self, params: Params, obs: th.Tensor) -> th.Tensor:
         """
-        ``mean_net`` with one weight set per task, as batched matrix products: the same maths as ``vmap`` over
-        ``functional_call``, but its double-backward (the TRPO step's hot path) is about 10% faster.
+        ``mean_net`` with one weight set per task (:func:`~sb3_meta.maml.mlp_curvature.mlp_forward`): the same maths
+        as ``vmap`` over ``functional_call``, but its double-backward (the TRPO step's hot path) is about 10% faster.
 
         :param params: task-batched parameters
         :param obs: ``[n_tasks, n, obs_dim]``
         :return: ``[n_tasks, n, act_dim]``
         """
-        hidden = obs
+        steps: list[ForwardStep] = []
         for name, module in self.mean_net.named_children():
             if isinstance(module, nn.Linear):
-                weight, bias = (params[key] for key, _ in module.named_parameters(prefix=f"mean_net.{name}"))
-                hidden = th.baddbmm(bias.unsqueeze(1), hidden, weight.transpose(1, 2))
+                steps.append(LinearNames(*dict(module.named_parameters(prefix=f"mean_net.{name}"))))
             else:
-                hidden = _layer_function(module)(hidden)
-        return hidden
+                steps.append(_layer_function(module))
+        return mlp_forward(steps, params, obs)
 
     def get_distribution(self, obs: th.Tensor) -> DiagGaussianDistribution:
         """:return: a new SB3 distribution object (not the shared ``self.action_dist``)."""
