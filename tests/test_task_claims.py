@@ -47,7 +47,7 @@ def test_no_difference_needs_the_interval_inside_the_margin():
     wide = _cell("v", "meta-adr", [BASE + 10 * n for n in NOISE])  # centred on zero, wider than the margin
     assert _judge(claim, [uniform, wide])["verdict"].startswith("not significant")
     two_seeds = _judge(claim, [_cell("v", "uniform", [BASE, BASE]), _cell("v", "meta-adr", [BASE, BASE])])
-    assert "fewer than 3 seeds" in two_seeds["measured"] and two_seeds["verdict"].startswith("not significant")
+    assert "too few seeds" in two_seeds["measured"] and two_seeds["verdict"] == "needs 3 seeds or more a side"
 
 
 def test_distributions_differ_on_their_shared_tasks():
@@ -125,6 +125,11 @@ def test_correlation_and_its_bootstrap_interval():
     x = np.arange(10.0)
     interval = correlation_interval(x, -x)
     assert interval.estimate == pytest.approx(-1.0) and interval.high <= -0.99
+
+
+def test_two_seeds_say_they_are_too_few_rather_than_not_reproduced():
+    cell = _cell("v0-3", "uniform", [BASE, BASE + 1])
+    assert _judge({"kind": "best_near", "near": 0.0, "within": 1.0}, [cell])["verdict"] == "needs 3 seeds or more"
 
 
 def test_unfinished_cells_are_not_run_yet():

@@ -83,7 +83,8 @@ def judge_task_claims(claims: list[dict[str, Any]], cells: list[Cell]) -> list[d
             out.append({"claim": claim["claim"], "measured": "-", "verdict": "not run yet"})
             continue
         measured, verdict = judge(claim, by_key)
-        if any(by_key[key].missing for key in keys if key in by_key) or len(finished) < len(keys):
+        partial = any(by_key[key].missing for key in keys if key in by_key) or len(finished) < len(keys)
+        if partial and verdict != "not run yet":
             verdict += " so far"
         out.append({"claim": claim["claim"], "measured": measured, "verdict": verdict})
     return out
@@ -110,9 +111,15 @@ def _seed_means(cell: Cell | None) -> list[float]:
     return [float(np.mean(result.post_mean)) for result in cell.results] if cell is not None else []
 
 
+#: the outcome of a comparison whose sides have too few seeds for an interval
+TOO_FEW = f"too few seeds (an interval needs {MIN_VALUES_FOR_INTERVAL})"
+
+
 def _summary(outcomes: list[str], wanted: str, empty: str = "not run yet") -> str:
     if not outcomes:
         return empty
+    if all(outcome == TOO_FEW for outcome in outcomes):
+        return f"needs {MIN_VALUES_FOR_INTERVAL} seeds or more"
     if all(outcome == wanted for outcome in outcomes):
         return "reproduced"
     return "partly" if wanted in outcomes else "not reproduced"
@@ -127,7 +134,7 @@ def _no_difference(claim: dict[str, Any], by_key: dict[tuple[str, str], Cell]) -
             continue
         interval = difference_interval(ours, theirs)
         if math.isnan(interval.low):
-            outcome = f"not significant (fewer than {MIN_VALUES_FOR_INTERVAL} seeds a side)"
+            outcome = TOO_FEW
         elif -margin <= interval.low and interval.high <= margin:
             outcome = "equivalent"
         elif interval.excludes_zero():
@@ -137,7 +144,11 @@ def _no_difference(claim: dict[str, Any], by_key: dict[tuple[str, str], Cell]) -
         parts.append(f"{distribution}: {claim['sampler']} - {claim['baseline']} = {interval}: {outcome}")
         outcomes.append(outcome)
     measured = f"equivalence margin +-{margin:g}; " + "; ".join(parts)
-    if outcomes and all(o == "equivalent" for o in outcomes):
+    if not outcomes:
+        return "-", "not run yet"
+    if all(o == TOO_FEW for o in outcomes):
+        return measured, f"needs {MIN_VALUES_FOR_INTERVAL} seeds or more a side"
+    if all(o == "equivalent" for o in outcomes):
         return measured, "reproduced (equivalent)"
     if any(o == "different" for o in outcomes):
         return measured, "not reproduced (they differ)"
@@ -154,7 +165,7 @@ def _distributions_differ(claim: dict[str, Any], by_key: dict[tuple[str, str], C
         shared = _shared_tasks(a.results[0].tasks, b.results[0].tasks)
         values = [[float(np.mean(r.post_mean[index])) for r in cell.results] for cell, index in zip((a, b), shared)]
         interval = difference_interval(values[0], values[1])
-        outcome = "differ" if interval.excludes_zero() else "not significant"
+        outcome = TOO_FEW if math.isnan(interval.low) else "differ" if interval.excludes_zero() else "not significant"
         parts.append(f"{sampler}: {first} - {second} on {len(shared[0])} shared tasks = {interval}: {outcome}")
         outcomes.append(outcome)
     return "; ".join(parts), _summary(outcomes, "differ")
@@ -186,7 +197,7 @@ def _best_near(claim: dict[str, Any], by_key: dict[tuple[str, str], Cell]) -> tu
             continue
         differences = [float(r.post_mean[low].mean() - r.post_mean[high].mean()) for r in cell.results]
         interval = mean_interval(differences)
-        outcome = "better" if interval.low > 0 else "not significant"
+        outcome = TOO_FEW if math.isnan(interval.low) else "better" if interval.low > 0 else "not significant"
         best = result.tasks[int(np.argmax(np.mean([r.post_mean for r in cell.results], axis=0)))].tolist()
         parts.append(f"{label}: near - rest = {interval} ({outcome}); best task {best}")
         outcomes.append(outcome)
@@ -229,6 +240,10 @@ def _trend(claim: dict[str, Any], by_key: dict[tuple[str, str], Cell]) -> tuple[
             texts.append(f"{_task_text(task)}: {interval}{' rises' if rises[task] else ''}")
         if not rises:
             parts.append(f"{key[0]}/{key[1]}: no learning curves")
+            continue
+        if len(cell.run_dirs) < MIN_VALUES_FOR_INTERVAL:
+            parts.append(f"{key[0]}/{key[1]} (slope per 100 iterations, over seeds): " + ", ".join(texts))
+            outcomes.append(TOO_FEW)
             continue
         ok = all(rises.get(task, False) for task in rising) and not any(rises.get(task, False) for task in not_rising)
         outcome = "as claimed" if ok else "not as claimed"
