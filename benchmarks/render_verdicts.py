@@ -479,6 +479,7 @@ def anchor(name: str) -> str:
         "navigation-uniform": "the-2d-navigation-reproduction",
         "navigation-meta-adr": "the-2d-navigation-claims-with-intervals",
         "navigation-teachers": "teachers-compared-in-maml",
+        "paper-mujoco": "the-papers-mujoco-experiments-paper-mujoco",
     }.get(name, "the-experiments")
 
 
