@@ -52,15 +52,18 @@ ANT_LEGACY_SIZE = 111
 
 
 class _AntTaskEnv(BatchSteppedTaskEnv, AntEnv):  # type: ignore[misc]  # step: a batch of one
-    """Ant with a task term; subclasses define :meth:`_task_terms` and :attr:`task_info_key`."""
+    """
+    Ant with a task term; subclasses define :meth:`_task_terms`, :attr:`task_info_key` and their default box. The
+    constructor's arguments are :class:`~sb3_meta.envs.mujoco.base.MujocoTaskEnv`'s (``legacy_observation``: the
+    paper's 111-value observation instead of Ant-v5's 105; ``kwargs``: gymnasium's ``AntEnv``'s).
+    """
 
     task_info_key = "reward_forward"
 
     def __init__(
         self,
-        task_low: float | np.ndarray,
-        task_high: float | np.ndarray,
-        task_shape: tuple[int, ...],
+        task_low: float | np.ndarray | None = None,
+        task_high: float | np.ndarray | None = None,
         max_episode_steps: int = 100,
         action_scale: float | None = None,
         legacy_observation: bool = False,
@@ -98,7 +101,7 @@ class _AntTaskEnv(BatchSteppedTaskEnv, AntEnv):  # type: ignore[misc]  # step: a
                 shape=(ANT_LEGACY_SIZE,),
                 dtype=np.float64,  # type: ignore[arg-type]
             )
-        self._init_task(task_low, task_high, task_shape, max_episode_steps, action_scale)
+        self._init_task(*self._task_box(task_low, task_high), self.TASK_SHAPE, max_episode_steps, action_scale)
         self._body_id = self.data.body(self._main_body).id
 
     batch_fields = ("qpos", "qvel", "xpos", "cfrc_ext")
@@ -161,33 +164,12 @@ class _AntTaskEnv(BatchSteppedTaskEnv, AntEnv):  # type: ignore[misc]  # step: a
 
 class AntVelocityEnv(_AntTaskEnv):
     """
-    Ant-Velocity: walk forward at the target speed ``v*`` (the task, shape (1,)).
-    Task term ``-|v - v*| + 1.0`` (``info["reward_forward"]``); shared terms in :mod:`sb3_meta.envs.mujoco.ant`.
-
-    :param task_low: lower bound of the training speeds
-    :param task_high: upper bound of the training speeds
-    :param max_episode_steps: horizon
-    :param action_scale: policy actions are clipped to ``[-s, s]`` and mapped onto the env's range (the reference
-        uses 10; ``None``: actions are only clipped to the env's range), see :class:`~sb3_meta.envs.mujoco.base.ActionScaling`
-    :param legacy_observation: the paper's 111-value observation instead of Ant-v5's 105
-    :param contact_forces_at: ``"in_step"`` (the forces MuJoCo computes within the step) or ``"post_step"``
-        (gymnasium's, recomputed after it), see :class:`~sb3_meta.envs.mujoco.base.BatchSteppedTaskEnv`
-    :param kwargs: arguments of gymnasium's ``AntEnv`` (``render_mode``, ``reset_noise_scale``...)
+    Ant-Velocity: walk forward at the target speed ``v*`` (the task, shape (1,), default box ``[0, 3]``).
+    Task term ``-|v - v*| + 1.0`` (``info["reward_forward"]``); shared terms in :mod:`sb3_meta.envs.mujoco.ant`,
+    constructor arguments :class:`~sb3_meta.envs.mujoco.base.MujocoTaskEnv`'s.
     """
 
-    def __init__(
-        self,
-        task_low: float | np.ndarray = 0.0,
-        task_high: float | np.ndarray = 3.0,
-        max_episode_steps: int = 100,
-        action_scale: float | None = None,
-        legacy_observation: bool = False,
-        contact_forces_at: str = "in_step",
-        **kwargs: Any,
-    ) -> None:
-        super().__init__(
-            task_low, task_high, (1,), max_episode_steps, action_scale, legacy_observation, contact_forces_at, **kwargs
-        )
+    DEFAULT_TASK_LOW, DEFAULT_TASK_HIGH = 0.0, 3.0
 
     @classmethod
     def _task_terms(cls, task_parameters: np.ndarray, xy_position: np.ndarray, xy_velocity: np.ndarray) -> np.ndarray:
@@ -206,15 +188,10 @@ class AntDirectionEnv(_AntTaskEnv):
       task term ``(cos theta, sin theta) . v_xy``, as Humanoid-Direction-2D; ``theta = 0`` is forward and
       ``theta = pi`` backward, the 1D case (``Choice([[0.0], [np.pi]])``).
 
-    :param task_low: lower bound of the task box (``None``: -1, or 0 with ``planar``)
-    :param task_high: upper bound of the task box (``None``: 1, or ``2 pi`` with ``planar``)
-    :param max_episode_steps: horizon
-    :param action_scale: see :class:`AntVelocityEnv`
-    :param legacy_observation: the paper's 111-value observation instead of Ant-v5's 105
-    :param contact_forces_at: ``"in_step"`` (the forces MuJoCo computes within the step) or ``"post_step"``
-        (gymnasium's, recomputed after it), see :class:`~sb3_meta.envs.mujoco.base.BatchSteppedTaskEnv`
+    Constructor arguments: :class:`~sb3_meta.envs.mujoco.base.MujocoTaskEnv`'s (the default box: ``[-1, 1]``, or
+    ``[0, 2 pi]`` with ``planar``), and:
+
     :param planar: the task is a heading in the plane instead of a signed weight along x
-    :param kwargs: arguments of gymnasium's ``AntEnv``
     """
 
     def __init__(
@@ -231,7 +208,7 @@ class AntDirectionEnv(_AntTaskEnv):
         self.planar = check_bool("planar", planar, type(self).__name__)
         low = (0.0 if self.planar else -1.0) if task_low is None else task_low
         high = (2 * np.pi if self.planar else 1.0) if task_high is None else task_high
-        super().__init__(low, high, (1,), max_episode_steps, action_scale, legacy_observation, contact_forces_at, **kwargs)
+        super().__init__(low, high, max_episode_steps, action_scale, legacy_observation, contact_forces_at, **kwargs)
         EzPickle.__init__(
             self,
             task_low=task_low,
@@ -254,35 +231,15 @@ class AntDirectionEnv(_AntTaskEnv):
 
 class AntNavigationEnv(_AntTaskEnv):
     """
-    Ant-Navigation (the reference's AntPos): walk to a goal position (the task, shape (2,)). Task term
-    ``-||xy - goal||_1 + 4.0`` of the torso position after the step (``info["reward_goal"]``, the reference's
-    key); shared terms in :mod:`sb3_meta.envs.mujoco.ant`. The paper evaluates on ``task_grid(-7, 7, 0.5)``.
-
-    :param task_low: lower bound of the training goals (scalar or shape (2,))
-    :param task_high: upper bound of the training goals
-    :param max_episode_steps: horizon
-    :param action_scale: see :class:`AntVelocityEnv`
-    :param legacy_observation: the paper's 111-value observation instead of Ant-v5's 105
-    :param contact_forces_at: ``"in_step"`` (the forces MuJoCo computes within the step) or ``"post_step"``
-        (gymnasium's, recomputed after it), see :class:`~sb3_meta.envs.mujoco.base.BatchSteppedTaskEnv`
-    :param kwargs: arguments of gymnasium's ``AntEnv``
+    Ant-Navigation (the reference's AntPos): walk to a goal position (the task, shape (2,), default box
+    ``[-3, 3]^2``). Task term ``-||xy - goal||_1 + 4.0`` of the torso position after the step
+    (``info["reward_goal"]``, the reference's key); shared terms in :mod:`sb3_meta.envs.mujoco.ant`, constructor
+    arguments :class:`~sb3_meta.envs.mujoco.base.MujocoTaskEnv`'s. The paper evaluates on ``task_grid(-7, 7, 0.5)``.
     """
 
     task_info_key = "reward_goal"
-
-    def __init__(
-        self,
-        task_low: float | np.ndarray = -3.0,
-        task_high: float | np.ndarray = 3.0,
-        max_episode_steps: int = 100,
-        action_scale: float | None = None,
-        legacy_observation: bool = False,
-        contact_forces_at: str = "in_step",
-        **kwargs: Any,
-    ) -> None:
-        super().__init__(
-            task_low, task_high, (2,), max_episode_steps, action_scale, legacy_observation, contact_forces_at, **kwargs
-        )
+    DEFAULT_TASK_LOW, DEFAULT_TASK_HIGH = -3.0, 3.0
+    TASK_SHAPE = (2,)
 
     @classmethod
     def _task_terms(cls, task_parameters: np.ndarray, xy_position: np.ndarray, xy_velocity: np.ndarray) -> np.ndarray:

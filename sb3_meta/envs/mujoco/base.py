@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import mujoco
 import numpy as np
@@ -86,10 +86,37 @@ class MujocoTaskEnv(TaskEnv):
     :meth:`_init_task` after the gymnasium env's ``__init__``, implements :meth:`_start_task` (cache what the
     reward needs from the task) and in ``step`` sends ``self._scale_action(action)`` to MuJoCo and ends with
     :meth:`_count_step`. The episode is truncated after ``max_episode_steps`` steps.
+
+    The constructor arguments every MuJoCo family takes (a family documents only its own beyond these):
+
+    :param task_low: lower bound of the training box (scalar or of the task's shape; ``None``: the family's
+        :attr:`DEFAULT_TASK_LOW`)
+    :param task_high: upper bound of the training box (``None``: :attr:`DEFAULT_TASK_HIGH`)
+    :param max_episode_steps: horizon
+    :param action_scale: policy actions are clipped to ``[-s, s]`` and mapped onto the env's range (the reference
+        uses 10; ``None``: actions are only clipped to the env's range), see :class:`ActionScaling`
+    :param legacy_observation: the paper's observation layout instead of the v5 env's, where the two differ
+    :param contact_forces_at: (Ant, Humanoid) ``"in_step"`` (the forces MuJoCo computes within the step) or
+        ``"post_step"`` (gymnasium's, recomputed after it), see :class:`BatchSteppedTaskEnv`
+    :param kwargs: arguments of the gymnasium env (``render_mode``, ``reset_noise_scale``...)
     """
+
+    #: the training box when none is given, and the shape of one task
+    DEFAULT_TASK_LOW: ClassVar[float] = 0.0
+    DEFAULT_TASK_HIGH: ClassVar[float] = 1.0
+    TASK_SHAPE: ClassVar[tuple[int, ...]] = (1,)
 
     max_episode_steps: int
     _active_task: np.ndarray
+
+    @classmethod
+    def _task_box(
+        cls, task_low: float | np.ndarray | None, task_high: float | np.ndarray | None
+    ) -> tuple[float | np.ndarray, float | np.ndarray]:
+        """:return: the given bounds, the family's defaults where ``None``"""
+        return (cls.DEFAULT_TASK_LOW if task_low is None else task_low), (
+            cls.DEFAULT_TASK_HIGH if task_high is None else task_high
+        )
 
     def _init_task(
         self,

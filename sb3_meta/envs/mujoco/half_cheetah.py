@@ -23,12 +23,16 @@ HALF_CHEETAH_CTRL_COST_WEIGHT = 0.05
 
 
 class _HalfCheetahTaskEnv(BatchSteppedTaskEnv, HalfCheetahEnv):  # type: ignore[misc]  # step: a batch of one
-    """HalfCheetah with a task term; subclasses define :meth:`_task_terms`."""
+    """
+    HalfCheetah with a task term; subclasses define :meth:`_task_terms` and their default box. The constructor's
+    arguments are :class:`~sb3_meta.envs.mujoco.base.MujocoTaskEnv`'s (``legacy_observation`` is accepted for a
+    uniform interface: the layout is the same, 17 values; ``kwargs``: gymnasium's ``HalfCheetahEnv``'s).
+    """
 
     def __init__(
         self,
-        task_low: float | np.ndarray,
-        task_high: float | np.ndarray,
+        task_low: float | np.ndarray | None = None,
+        task_high: float | np.ndarray | None = None,
         max_episode_steps: int = 100,
         action_scale: float | None = None,
         legacy_observation: bool = False,
@@ -45,7 +49,7 @@ class _HalfCheetahTaskEnv(BatchSteppedTaskEnv, HalfCheetahEnv):  # type: ignore[
             legacy_observation=legacy_observation,
             **kwargs,
         )
-        self._init_task(task_low, task_high, (1,), max_episode_steps, action_scale)
+        self._init_task(*self._task_box(task_low, task_high), self.TASK_SHAPE, max_episode_steps, action_scale)
 
     @classmethod
     def _task_terms(cls, task_parameters: np.ndarray, x_velocity: np.ndarray) -> np.ndarray:
@@ -76,25 +80,10 @@ class HalfCheetahVelocityEnv(_HalfCheetahTaskEnv):
     HalfCheetah-Velocity: run at the target forward speed ``v*`` (the task, shape (1,)).
     Reward ``-|v - v*| - 0.05 ||a||^2``.
 
-    :param task_low: lower bound of the training speeds
-    :param task_high: upper bound of the training speeds
-    :param max_episode_steps: horizon
-    :param action_scale: policy actions are clipped to ``[-s, s]`` and mapped onto the env's range (the reference
-        uses 10; ``None``: actions are only clipped to the env's range), see :class:`~sb3_meta.envs.mujoco.base.ActionScaling`
-    :param legacy_observation: accepted for a uniform interface; the layout is the same (17 values)
-    :param kwargs: arguments of gymnasium's ``HalfCheetahEnv`` (``render_mode``, ``reset_noise_scale``...)
+    Constructor arguments: :class:`~sb3_meta.envs.mujoco.base.MujocoTaskEnv`'s (default box ``[0, 2]``).
     """
 
-    def __init__(
-        self,
-        task_low: float | np.ndarray = 0.0,
-        task_high: float | np.ndarray = 2.0,
-        max_episode_steps: int = 100,
-        action_scale: float | None = None,
-        legacy_observation: bool = False,
-        **kwargs: Any,
-    ) -> None:
-        super().__init__(task_low, task_high, max_episode_steps, action_scale, legacy_observation, **kwargs)
+    DEFAULT_TASK_LOW, DEFAULT_TASK_HIGH = 0.0, 2.0
 
     @classmethod
     def _task_terms(cls, task_parameters: np.ndarray, x_velocity: np.ndarray) -> np.ndarray:
@@ -108,24 +97,10 @@ class HalfCheetahDirectionEnv(_HalfCheetahTaskEnv):
     samples ``d`` from {-1, +1} (``sb3_meta.samplers.Choice([[-1.0], [1.0]])``). A box sampler over the default
     ``[-1, 1]`` also gives intermediate tasks: ``|d|`` scales the reward for speed, ``d = 0`` rewards no motion.
 
-    :param task_low: lower bound of the task box
-    :param task_high: upper bound of the task box
-    :param max_episode_steps: horizon
-    :param action_scale: see :class:`HalfCheetahVelocityEnv`
-    :param legacy_observation: accepted for a uniform interface; the layout is the same (17 values)
-    :param kwargs: arguments of gymnasium's ``HalfCheetahEnv``
+    Constructor arguments: :class:`~sb3_meta.envs.mujoco.base.MujocoTaskEnv`'s (default box ``[-1, 1]``).
     """
 
-    def __init__(
-        self,
-        task_low: float | np.ndarray = -1.0,
-        task_high: float | np.ndarray = 1.0,
-        max_episode_steps: int = 100,
-        action_scale: float | None = None,
-        legacy_observation: bool = False,
-        **kwargs: Any,
-    ) -> None:
-        super().__init__(task_low, task_high, max_episode_steps, action_scale, legacy_observation, **kwargs)
+    DEFAULT_TASK_LOW, DEFAULT_TASK_HIGH = -1.0, 1.0
 
     @classmethod
     def _task_terms(cls, task_parameters: np.ndarray, x_velocity: np.ndarray) -> np.ndarray:
