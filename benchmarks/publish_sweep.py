@@ -4,8 +4,9 @@ the report beside them, and its running state (checkpoints included) kept in ``b
 A sweep that outlives a session (``paper-mujoco``) runs with ``--output benchmarks/in-progress/<sweep>``; its
 running state is committed there, so the next session resumes it with the same command. This script copies every
 finished run's results (config, progress, evaluation, learning curves, curriculum, summary: no model, checkpoint,
-lock or figure) into the results folder, writes the report there (``sb3-meta sweep <sweep> --report``), and, once
-every run has finished, empties the in-progress folder.
+lock or figure) into the results folder, writes the report there (``sb3-meta sweep <sweep> --report``), renders
+README's and the docs' verdict tables from the reports again (``render_verdicts.py``, so that they stay in step with
+the report), and, once every run has finished, empties the in-progress folder.
 
     python benchmarks/publish_sweep.py paper-mujoco
 """
@@ -16,6 +17,8 @@ import argparse
 import io
 import pathlib
 import shutil
+
+import render_verdicts
 
 from sb3_meta.experiments.report import write_report
 from sb3_meta.experiments.run_folder import is_finished
@@ -65,6 +68,7 @@ def main() -> None:
     args = parser.parse_args()
     finished, total = publish(args.sweep, ROOT / "in-progress" / args.sweep, ROOT / "results" / args.sweep)
     print(f"{args.sweep}: {finished} of {total} runs finished and published in benchmarks/results/{args.sweep}/")
+    render_verdicts.main([])
 
 
 if __name__ == "__main__":
