@@ -14,7 +14,13 @@ from sb3_meta.common.episodes import EpisodeBatch
 from sb3_meta.common.results import AdaptationResults, merge_results, task_grid
 from sb3_meta.common.threads import AdaptiveThreads
 from sb3_meta.envs.registration import register_envs
-from sb3_meta.evaluation import CurriculumDiagnosticsCallback, MetaEvalCallback, TaskLearningCurves, evaluate_adaptation
+from sb3_meta.evaluation import (
+    CurriculumDiagnosticsCallback,
+    FixedTasksCallback,
+    MetaEvalCallback,
+    TaskLearningCurves,
+    evaluate_adaptation,
+)
 from sb3_meta.maml import MAML, MetaPolicy
 from sb3_meta.reptile import Reptile
 from sb3_meta.samplers import (
@@ -47,6 +53,7 @@ __all__ = [
     "Choice",
     "CurriculumDiagnosticsCallback",
     "EpisodeBatch",
+    "FixedTasksCallback",
     "IterationPrinter",
     "MetaADR",
     "MetaADRTaskWrapper",

@@ -6,16 +6,13 @@ import pathlib
 from typing import Any
 
 import numpy as np
-from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_meta.common.results import AdaptationResults
-from sb3_meta.envs.task_space import check_tasks, get_task_env, make_env
-from sb3_meta.evaluation.adaptation import evaluate_adaptation
-from sb3_meta.utils.checks import check_count
+from sb3_meta.evaluation.fixed_tasks import FixedTasksCallback
 from sb3_meta.utils.deprecation import RenamedAttribute, renamed_kwargs
 
 
-class MetaEvalCallback(BaseCallback):
+class MetaEvalCallback(FixedTasksCallback):
     """
     Evaluate pre- and post-adaptation returns on a fixed task set every ``eval_freq`` timesteps, in the style of
     SB3's ``EvalCallback``. Evaluations run between meta-iterations (at the start of a rollout), with their own
@@ -53,16 +50,8 @@ class MetaEvalCallback(BaseCallback):
         best_model_save_path: str | pathlib.Path | None = None,
         verbose: int = 1,
     ) -> None:
-        super().__init__(verbose)
-        counts = {"eval_freq": (eval_freq, 1), "n_episodes": (n_episodes, 1), "n_steps": (n_steps, 0)}
-        for name, (value, least) in counts.items():
-            check_count(name, value, least, owner="MetaEvalCallback")
-        self.eval_env = make_env(eval_env)
-        self.eval_tasks = check_tasks(eval_tasks, get_task_env(self.eval_env).task_space)
+        super().__init__(eval_env, eval_tasks, n_episodes, n_steps, seed, verbose, eval_freq=(eval_freq, 1))
         self.eval_freq = eval_freq
-        self.n_episodes = n_episodes
-        self.n_steps = n_steps
-        self.eval_seed = seed
         self.log_path = pathlib.Path(log_path) if log_path is not None else None
         self.best_model_save_path = pathlib.Path(best_model_save_path) if best_model_save_path is not None else None
         self.timesteps: list[int] = []
@@ -76,19 +65,9 @@ class MetaEvalCallback(BaseCallback):
         if self._last_eval_timesteps is None or self.num_timesteps - self._last_eval_timesteps >= self.eval_freq:
             self.evaluate()
 
-    def _on_step(self) -> bool:
-        return True
-
     def evaluate(self) -> AdaptationResults:
         """Run one evaluation now; :return: its results."""
-        results = evaluate_adaptation(
-            self.model,  # type: ignore[arg-type]
-            self.eval_env,
-            self.eval_tasks,
-            n_episodes=self.n_episodes,
-            n_steps=self.n_steps,
-            seed=self.eval_seed,
-        )
+        results = self._evaluate_adaptation()
         self._last_eval_timesteps = self.num_timesteps
         self.last_results = results
         self.timesteps.append(self.num_timesteps)

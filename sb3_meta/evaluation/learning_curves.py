@@ -8,11 +8,8 @@ import pathlib
 from typing import Any
 
 import numpy as np
-from stable_baselines3.common.callbacks import BaseCallback
 
-from sb3_meta.envs.task_space import check_tasks, get_task_env, make_env
-from sb3_meta.evaluation.adaptation import evaluate_adaptation
-from sb3_meta.utils.checks import check_count
+from sb3_meta.evaluation.fixed_tasks import FixedTasksCallback
 
 #: the file name of a run's learning curves (:class:`TaskLearningCurves`, in the run folder)
 LEARNING_CURVES_FILE = "learning_curves.csv"
@@ -20,7 +17,7 @@ LEARNING_CURVES_FILE = "learning_curves.csv"
 CURVE_COLUMNS = ("pre_mean", "pre_std", "post_mean", "post_std")
 
 
-class TaskLearningCurves(BaseCallback):
+class TaskLearningCurves(FixedTasksCallback):
     """
     Evaluate pre- and post-adaptation returns on fixed tasks after every ``every`` meta-iterations (iteration 0,
     the untrained policy, included; and the last iteration when it is a multiple of ``every``), appending one row
@@ -51,14 +48,11 @@ class TaskLearningCurves(BaseCallback):
         seed: int = 0,
         resume_from: int = 0,
     ) -> None:
-        super().__init__(verbose=0)
-        counts = {"every": (every, 1), "n_episodes": (n_episodes, 1), "n_steps": (n_steps, 0), "resume_from": (resume_from, 0)}
-        for name, (value, least) in counts.items():
-            check_count(name, value, least, owner="TaskLearningCurves")
-        self.eval_env = make_env(eval_env)
-        self.eval_tasks = check_tasks(eval_tasks, get_task_env(self.eval_env).task_space)
+        super().__init__(
+            eval_env, eval_tasks, n_episodes, n_steps, seed, verbose=0, every=(every, 1), resume_from=(resume_from, 0)
+        )
         self.path = pathlib.Path(path)
-        self.every, self.n_episodes, self.n_steps, self.eval_seed = every, n_episodes, n_steps, seed
+        self.every = every
         self._keep_rows_before(resume_from)
         self._done: set[int] = set()
 
@@ -91,19 +85,9 @@ class TaskLearningCurves(BaseCallback):
     def _on_training_end(self) -> None:
         self._maybe_evaluate()
 
-    def _on_step(self) -> bool:
-        return True
-
     def evaluate(self, iteration: int) -> None:
         """Evaluate the current policy now and append its rows, labelled ``iteration``."""
-        results = evaluate_adaptation(
-            self.model,  # type: ignore[arg-type]
-            self.eval_env,
-            self.eval_tasks,
-            n_episodes=self.n_episodes,
-            n_steps=self.n_steps,
-            seed=self.eval_seed,
-        )
+        results = self._evaluate_adaptation()
         stats = np.stack([results.pre_mean, results.pre_std, results.post_mean, results.post_std], axis=1)
         rows = [
             {
