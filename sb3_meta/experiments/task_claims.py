@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import math
 import pathlib
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import numpy as np
@@ -155,13 +155,19 @@ def _no_difference(claim: dict[str, Any], by_key: dict[tuple[str, str], Cell]) -
     return measured, "not significant (neither a difference nor equivalence shown)"
 
 
+def _distribution_pairs(claim: dict[str, Any], by_key: dict[tuple[str, str], Cell]) -> Iterator[tuple[str, Cell, Cell]]:
+    """:return: per sampler of the claim, its cells on the claim's two distributions, where both have results"""
+    first, second = claim["distributions"]
+    for sampler in _samplers(claim, by_key):
+        a, b = by_key.get((first, sampler)), by_key.get((second, sampler))
+        if a is not None and b is not None and a.results and b.results:
+            yield sampler, a, b
+
+
 def _distributions_differ(claim: dict[str, Any], by_key: dict[tuple[str, str], Cell]) -> tuple[str, str]:
     first, second = claim["distributions"]
     parts, outcomes = [], []
-    for sampler in _samplers(claim, by_key):
-        a, b = by_key.get((first, sampler)), by_key.get((second, sampler))
-        if a is None or b is None or not a.results or not b.results:
-            continue
+    for sampler, a, b in _distribution_pairs(claim, by_key):
         shared = _shared_tasks(a.results[0].tasks, b.results[0].tasks)
         values = [[float(np.mean(r.post_mean[index])) for r in cell.results] for cell, index in zip((a, b), shared)]
         interval = difference_interval(values[0], values[1])
@@ -276,10 +282,7 @@ def _lower_spread(claim: dict[str, Any], by_key: dict[tuple[str, str], Cell]) ->
 def _mirrored_differ(claim: dict[str, Any], by_key: dict[tuple[str, str], Cell]) -> tuple[str, str]:
     first, second = claim["distributions"]
     parts, outcomes = [], []
-    for sampler in _samplers(claim, by_key):
-        a, b = by_key.get((first, sampler)), by_key.get((second, sampler))
-        if a is None or b is None or not a.results or not b.results:
-            continue
+    for sampler, a, b in _distribution_pairs(claim, by_key):
         mirrored = np.mod(2 * np.pi - b.results[0].tasks, 2 * np.pi)
         rows, columns = _shared_tasks(np.mod(a.results[0].tasks, 2 * np.pi), mirrored)
         differences = [
