@@ -12,7 +12,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback
 
-from sb3_meta.common.episodes import EpisodeBatch, StepCallback, collect_episodes
+from sb3_meta.common.episodes import EpisodeBatch, StepCallback
 from sb3_meta.common.random import TorchRNG
 from sb3_meta.common.type_aliases import Params
 from sb3_meta.envs.task_space import check_task
@@ -35,11 +35,6 @@ from sb3_meta.utils.deprecation import RenamedAttribute, renamed_kwargs
 from sb3_meta.utils.timing import PhaseTimes
 
 SelfMAML = TypeVar("SelfMAML", bound="MAML")
-
-
-def _with_locals(on_step: StepCallback, **extra: Any) -> StepCallback:
-    """:return: ``on_step`` with ``extra`` added to every step's locals (the collection phase)."""
-    return lambda step_locals: on_step({**step_locals, **extra})
 
 
 class MAML(MetaAlgorithm):
@@ -294,15 +289,8 @@ class MAML(MetaAlgorithm):
         params = repeat_over_tasks(self.policy.meta_parameters(), len(tasks))
         inner_steps: list[InnerStep] = []
         for step in range(n_steps):
-            batch = collect_episodes(
-                vec_env,
-                self.policy_fn(params if step > 0 else None),
-                tasks,
-                n_episodes,
-                rng.generator,
-                self.device,
-                seed=rng.integers(),
-                on_step=None if on_step is None else _with_locals(on_step, phase="pre_adaptation", inner_step=step),
+            batch = self.collect_phase(
+                tasks, params if step > 0 else None, n_episodes, on_step, "pre_adaptation", step, vec_env, rng
             )
             if batch is None:
                 return None
@@ -403,10 +391,12 @@ class MAML(MetaAlgorithm):
                 keep_curvature=not self.first_order,
                 times=times,
             )
-            post = None if adaptation is None else self._collect_post_adaptation(tasks, adaptation[1], on_step)
-        if adaptation is None or post is None:
+            if adaptation is None:
+                return self._cancel_iteration(rng_state, sampler_state)
+            inner_steps, adapted = adaptation
+            post = self.collect_phase(tasks, adapted, self.fast_batch_size, on_step, "post_adaptation", None)
+        if post is None:
             return self._cancel_iteration(rng_state, sampler_state)
-        inner_steps, adapted = adaptation
         with times("post_advantages"):
             post_advantages = self.compute_advantages(post)
         # With no inner step (joint training) the policy before adaptation is the one that collected the post batch.
@@ -437,16 +427,3 @@ class MAML(MetaAlgorithm):
         }
         self._record_iteration(pre, post, {**step.stats, **curriculum_stats})
         return True
-
-    def _collect_post_adaptation(self, tasks: np.ndarray, adapted: Params, on_step: StepCallback) -> EpisodeBatch | None:
-        """:return: the adapted policies' episodes, ``None`` if a callback stopped the collection"""
-        return collect_episodes(
-            self.collection_env,
-            self.policy_fn(adapted),
-            tasks,
-            self.fast_batch_size,
-            self.rng.generator,
-            self.device,
-            seed=self.rng.integers(),
-            on_step=_with_locals(on_step, phase="post_adaptation", inner_step=None),
-        )

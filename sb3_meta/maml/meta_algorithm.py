@@ -27,7 +27,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
 from sb3_meta.common.callback_locals import IterationLocals, RolloutEndLocals
 from sb3_meta.common.callbacks import MetaProgressBarCallback
-from sb3_meta.common.episodes import EpisodeBatch
+from sb3_meta.common.episodes import EpisodeBatch, StepCallback, collect_episodes
 from sb3_meta.common.random import TorchRNG
 from sb3_meta.common.threads import AdaptiveThreads, check_threads, has_adaptive_threads
 from sb3_meta.common.type_aliases import Params
@@ -270,6 +270,38 @@ class MetaAlgorithm(BaseAlgorithm):
         if params is None:
             return lambda obs: self.policy(obs)
         return lambda obs: self.policy.distribution_params(params, obs, batched=True)
+
+    def collect_phase(
+        self,
+        tasks: np.ndarray,
+        params: Any,
+        n_episodes: int,
+        on_step: StepCallback | None,
+        phase: str,
+        inner_step: int | None,
+        vec_env: TaskVecEnv | None = None,
+        rng: TorchRNG | None = None,
+    ) -> EpisodeBatch | None:
+        """
+        Collect ``n_episodes`` episodes per task with the policies of ``params`` (see :meth:`policy_fn`).
+
+        :param phase: ``"pre_adaptation"`` or ``"post_adaptation"``, added with ``inner_step`` to every step's locals
+            that ``on_step`` gets (see :class:`~sb3_meta.common.callback_locals.StepLocals`)
+        :param vec_env: env to collect with (default: the model's)
+        :param rng: random generator of the actions and the collection's seed (default: the model's)
+        :return: the episodes, ``None`` if ``on_step`` stopped the collection
+        """
+        rng = rng or self.rng
+        return collect_episodes(
+            vec_env or self.collection_env,
+            self.policy_fn(params),
+            tasks,
+            n_episodes,
+            rng.generator,
+            self.device,
+            seed=rng.integers(),
+            on_step=None if on_step is None else _with_phase(on_step, phase, inner_step),
+        )
 
     @property
     def sampler_history(self) -> list[np.ndarray]:
@@ -590,3 +622,8 @@ class MetaAlgorithm(BaseAlgorithm):
         self.logger.record("time/time_elapsed", int(time_elapsed), exclude="tensorboard")
         self.logger.record("time/total_timesteps", self.num_timesteps, exclude="tensorboard")
         self.logger.dump(step=self.num_timesteps)
+
+
+def _with_phase(on_step: StepCallback, phase: str, inner_step: int | None) -> StepCallback:
+    """:return: ``on_step`` with the collection's phase and inner step added to every step's locals"""
+    return lambda step_locals: on_step({**step_locals, "phase": phase, "inner_step": inner_step})
