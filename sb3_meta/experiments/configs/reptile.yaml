@@ -9,7 +9,7 @@
 # measured on 2 threads alone: MAML 0.55 s, this Reptile 2.19 s an iteration; about twice that on one thread):
 # 3 MAML runs x 200 x ~1.1 s + 6 Reptile runs x 200 x ~4.4 s, two at a time: about 0.9 hour, and the evaluations.
 # `sb3-meta sweep --list` prices every run at MAML's Navigation2D rate, which underestimates the Reptile runs.
-name: reptile-navigation
+name: reptile
 description: >-
   Reptile against MAML (no paper figure): Reptile-PPO vs MAML-TRPO at equal environment steps, and uniform vs
   Meta-ADR under Reptile, Navigation2D +-0.5, 3 seeds, 200 iterations, evaluated on the 9 x 9 goal grid after one adaptation step.
