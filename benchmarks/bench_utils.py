@@ -93,12 +93,15 @@ def median_range(values: list[float], fmt: str = "{:.3f}") -> str:
     return f"{fmt.format(statistics.median(values))} ({fmt.format(min(values))}-{fmt.format(max(values))})"
 
 
-def print_table(headers: list[str], rows: list[list[str]]) -> None:
+def table_lines(headers: list[str], rows: list[list[str]]) -> list[str]:
+    """:return: the lines of a plain-text table, columns padded to their widest cell"""
     widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(headers)]
-    print(" | ".join(h.ljust(w) for h, w in zip(headers, widths)))
-    print("-+-".join("-" * w for w in widths))
-    for row in rows:
-        print(" | ".join(c.ljust(w) for c, w in zip(row, widths)))
+    lines = [" | ".join(h.ljust(w) for h, w in zip(headers, widths)), "-+-".join("-" * w for w in widths)]
+    return lines + [" | ".join(c.ljust(w) for c, w in zip(row, widths)) for row in rows]
+
+
+def print_table(headers: list[str], rows: list[list[str]]) -> None:
+    print("\n".join(table_lines(headers, rows)))
 
 
 def cpu_times() -> list[int]:
