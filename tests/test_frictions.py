@@ -65,8 +65,15 @@ def _constructor(env_id: str):
 
 def _own_arguments(env_id: str) -> list[str]:
     creator, _ = _constructor(env_id)
-    parameters = inspect.signature(creator).parameters.values()
-    return [p.name for p in parameters if p.kind not in (p.VAR_KEYWORD, p.VAR_POSITIONAL)]
+    names: list[str] = []
+    # A constructor that passes *args on to its base's (AntDirectionEnv's, adding planar to MujocoTaskEnv's) takes
+    # the base's arguments too.
+    for constructor in [vars(cls)["__init__"] for cls in creator.__mro__ if "__init__" in vars(cls)]:
+        parameters = list(inspect.signature(constructor).parameters.values())[1:]
+        names += [p.name for p in parameters if p.kind not in (p.VAR_KEYWORD, p.VAR_POSITIONAL)]
+        if all(p.kind is not p.VAR_POSITIONAL for p in parameters):
+            return names
+    return names
 
 
 def _one_line_error(capsys) -> str:

@@ -17,12 +17,11 @@ Observation: Ant-v5's 105 values (qpos without x, y; qvel; clipped ``cfrc_ext`` 
 
 from __future__ import annotations
 
+from functools import cached_property
 from typing import Any
 
 import numpy as np
 from gymnasium.envs.mujoco.ant_v5 import AntEnv
-from gymnasium.spaces import Box
-from gymnasium.utils import EzPickle
 
 from sb3_meta.envs.mujoco.base import (
     BatchStep,
@@ -46,8 +45,10 @@ from sb3_meta.utils.checks import check_bool
 ANT_CTRL_COST_WEIGHT = 0.005
 ANT_CONTACT_COST_WEIGHT = 5e-4
 ANT_SURVIVE_REWARD = 0.05
-#: where the world body's cfrc_ext entries sit in the legacy observation (after qpos[2:] and qvel)
+#: where the world body's cfrc_ext entries, always zero, sit in the legacy observation (after qpos[2:] and qvel), and
+#: how many there are
 ANT_LEGACY_INSERT_INDEX = 27
+ANT_WORLD_FORCES = 6
 ANT_LEGACY_SIZE = 111
 
 
@@ -59,60 +60,30 @@ class _AntTaskEnv(BatchSteppedTaskEnv, AntEnv):  # type: ignore[misc]  # step: a
     """
 
     task_info_key = "reward_forward"
-
-    def __init__(
-        self,
-        task_low: float | np.ndarray | None = None,
-        task_high: float | np.ndarray | None = None,
-        max_episode_steps: int = 100,
-        action_scale: float | None = None,
-        legacy_observation: bool = False,
-        contact_forces_at: str = "in_step",
-        **kwargs: Any,
-    ) -> None:
-        self.legacy_observation = check_bool("legacy_observation", legacy_observation, type(self).__name__)
-        if self.legacy_observation and (
-            not kwargs.get("exclude_current_positions_from_observation", True)
-            or not kwargs.get("include_cfrc_ext_in_observation", True)
-        ):
-            raise ValueError("legacy_observation=True needs Ant-v5's default observation options; drop them or the flag.")
-        defaults = {
-            "ctrl_cost_weight": ANT_CTRL_COST_WEIGHT,
-            "contact_cost_weight": ANT_CONTACT_COST_WEIGHT,
-            "healthy_reward": ANT_SURVIVE_REWARD,
-        }
-        AntEnv.__init__(self, **{**defaults, **kwargs})
-        EzPickle.__init__(
-            self,
-            task_low=task_low,
-            task_high=task_high,
-            max_episode_steps=max_episode_steps,
-            action_scale=action_scale,
-            legacy_observation=legacy_observation,
-            contact_forces_at=contact_forces_at,
-            **kwargs,
-        )
-        self._init_contact_forces(contact_forces_at)
-        if self.legacy_observation:
-            self._world_forces = np.zeros(6)
-            self.observation_space = Box(
-                -np.inf,
-                np.inf,
-                shape=(ANT_LEGACY_SIZE,),
-                dtype=np.float64,  # type: ignore[arg-type]
-            )
-        self._init_task(*self._task_box(task_low, task_high), self.TASK_SHAPE, max_episode_steps, action_scale)
-        self._body_id = self.data.body(self._main_body).id
+    GYMNASIUM_ENV, GYMNASIUM_ID = AntEnv, "Ant-v5"
+    GYMNASIUM_DEFAULTS = {
+        "ctrl_cost_weight": ANT_CTRL_COST_WEIGHT,
+        "contact_cost_weight": ANT_CONTACT_COST_WEIGHT,
+        "healthy_reward": ANT_SURVIVE_REWARD,
+    }
+    LEGACY_OBSERVATION_SIZE = ANT_LEGACY_SIZE
+    LEGACY_OPTIONS = ("exclude_current_positions_from_observation", "include_cfrc_ext_in_observation")
 
     batch_fields = ("qpos", "qvel", "xpos", "cfrc_ext")
     uses_contact_forces = True
+
+    @cached_property
+    def _body_id(self) -> int:
+        """the id of gymnasium's ``main_body`` (given by name or id), whose position the task terms read; looked up
+        once, at the first use"""
+        return self.data.body(self._main_body).id
 
     def _get_obs(self) -> np.ndarray:
         observation = super()._get_obs()
         if not self.legacy_observation:
             return observation
         index = ANT_LEGACY_INSERT_INDEX
-        return np.concatenate((observation[:index], self._world_forces, observation[index:]))
+        return np.concatenate((observation[:index], np.zeros(ANT_WORLD_FORCES), observation[index:]))
 
     @classmethod
     def _task_terms(cls, task_parameters: np.ndarray, xy_position: np.ndarray, xy_velocity: np.ndarray) -> np.ndarray:
@@ -155,7 +126,7 @@ class _AntTaskEnv(BatchSteppedTaskEnv, AntEnv):  # type: ignore[misc]  # step: a
         position = qpos[:, 2:] if self._exclude_current_positions_from_observation else qpos
         parts = [position, qvel]
         if self.legacy_observation:  # validated: positions excluded, forces included, so the zeros land at index 27
-            parts.append(np.zeros((n, len(self._world_forces))))
+            parts.append(np.zeros((n, ANT_WORLD_FORCES)))
         if self._include_cfrc_ext_in_observation:
             low, high = self._contact_force_range
             parts.append(np.clip(cfrc_ext[:, 1:], low, high).reshape(n, -1))
@@ -191,35 +162,17 @@ class AntDirectionEnv(_AntTaskEnv):
     Constructor arguments: :class:`~sb3_meta.envs.mujoco.base.MujocoTaskEnv`'s (the default box: ``[-1, 1]``, or
     ``[0, 2 pi]`` with ``planar``), and:
 
-    :param planar: the task is a heading in the plane instead of a signed weight along x
+    :param planar: (keyword only) the task is a heading in the plane instead of a signed weight along x
     """
 
-    def __init__(
-        self,
-        task_low: float | np.ndarray | None = None,
-        task_high: float | np.ndarray | None = None,
-        max_episode_steps: int = 100,
-        action_scale: float | None = None,
-        legacy_observation: bool = False,
-        planar: bool = False,
-        contact_forces_at: str = "in_step",
-        **kwargs: Any,
-    ) -> None:
+    DEFAULT_TASK_LOW, DEFAULT_TASK_HIGH = -1.0, 1.0
+
+    def __init__(self, *args: Any, planar: bool = False, **kwargs: Any) -> None:
         self.planar = check_bool("planar", planar, type(self).__name__)
-        low = (0.0 if self.planar else -1.0) if task_low is None else task_low
-        high = (2 * np.pi if self.planar else 1.0) if task_high is None else task_high
-        super().__init__(low, high, max_episode_steps, action_scale, legacy_observation, contact_forces_at, **kwargs)
-        EzPickle.__init__(
-            self,
-            task_low=task_low,
-            task_high=task_high,
-            max_episode_steps=max_episode_steps,
-            action_scale=action_scale,
-            legacy_observation=legacy_observation,
-            planar=planar,
-            contact_forces_at=contact_forces_at,
-            **kwargs,
-        )
+        super().__init__(*args, **kwargs)
+
+    def _default_task_box(self) -> tuple[float, float]:
+        return (0.0, 2 * np.pi) if self.planar else super()._default_task_box()
 
     def _parameters_of(self, task: np.ndarray) -> np.ndarray:
         return heading(float(task[0])) if self.planar else super()._parameters_of(task)

@@ -12,7 +12,7 @@ import numpy as np
 from gymnasium import spaces
 
 from sb3_meta.envs.task_space import TaskEnv
-from sb3_meta.utils.checks import check_choice, check_count, check_finite_number
+from sb3_meta.utils.checks import check_bool, check_choice, check_count, check_finite_number
 
 
 class ActionScaling:
@@ -80,11 +80,16 @@ def compile_spec(spec: mujoco.MjSpec) -> mujoco.MjModel:
     return model
 
 
+#: How the ``cfrc_ext`` contact forces of the reward and observation are computed (see :class:`BatchSteppedTaskEnv`)
+CONTACT_FORCES_AT = ("in_step", "post_step")
+
+
 class MujocoTaskEnv(TaskEnv):
     """
-    Mixin of the task envs built on gymnasium's MuJoCo v5 envs (put it first in the bases). A subclass calls
-    :meth:`_init_task` after the gymnasium env's ``__init__``, implements :meth:`_start_task` (cache what the
-    reward needs from the task) and in ``step`` sends ``self._scale_action(action)`` to MuJoCo and ends with
+    Mixin of the task envs built on gymnasium's MuJoCo v5 envs (put it first in the bases), whose constructor is
+    every MuJoCo family's: it builds the gymnasium env :attr:`GYMNASIUM_ENV`, then the task box, the horizon and the
+    action scaling. A family sets the class attributes below, implements :meth:`_start_task` (cache what the reward
+    needs from the task) and in ``step`` sends ``self._scale_action(action)`` to MuJoCo and ends with
     :meth:`_count_step`. The episode is truncated after ``max_episode_steps`` steps.
 
     The constructor arguments every MuJoCo family takes (a family documents only its own beyond these):
@@ -96,44 +101,77 @@ class MujocoTaskEnv(TaskEnv):
     :param action_scale: policy actions are clipped to ``[-s, s]`` and mapped onto the env's range (the reference
         uses 10; ``None``: actions are only clipped to the env's range), see :class:`ActionScaling`
     :param legacy_observation: the paper's observation layout instead of the v5 env's, where the two differ
-    :param contact_forces_at: (Ant, Humanoid) ``"in_step"`` (the forces MuJoCo computes within the step) or
-        ``"post_step"`` (gymnasium's, recomputed after it), see :class:`BatchSteppedTaskEnv`
-    :param kwargs: arguments of the gymnasium env (``render_mode``, ``reset_noise_scale``...)
+        (HalfCheetah's do not: there it changes nothing)
+    :param contact_forces_at: ``"in_step"`` (the forces MuJoCo computes within the step) or ``"post_step"``
+        (gymnasium's, recomputed after it), see :class:`BatchSteppedTaskEnv`; HalfCheetah, whose reward and
+        observation hold no contact forces, checks it and ignores it
+    :param kwargs: arguments of the gymnasium env (``render_mode``, ``reset_noise_scale``...), over the family's
+        :attr:`GYMNASIUM_DEFAULTS`
     """
 
     #: the training box when none is given, and the shape of one task
     DEFAULT_TASK_LOW: ClassVar[float] = 0.0
     DEFAULT_TASK_HIGH: ClassVar[float] = 1.0
     TASK_SHAPE: ClassVar[tuple[int, ...]] = (1,)
+    #: the gymnasium env the family is built on (also one of its bases), its id in messages, and the family's
+    #: defaults of its arguments
+    GYMNASIUM_ENV: ClassVar[type]
+    GYMNASIUM_ID: ClassVar[str]
+    GYMNASIUM_DEFAULTS: ClassVar[dict[str, Any]] = {}
+    #: the size of the ``legacy_observation`` layout (``None``: the v5 env's), and the gymnasium observation options
+    #: (all ``True`` by default) that it needs left at their defaults
+    LEGACY_OBSERVATION_SIZE: ClassVar[int | None] = None
+    LEGACY_OPTIONS: ClassVar[tuple[str, ...]] = ()
 
     max_episode_steps: int
+    contact_forces_at: str
     _active_task: np.ndarray
 
-    @classmethod
-    def _task_box(
-        cls, task_low: float | np.ndarray | None, task_high: float | np.ndarray | None
-    ) -> tuple[float | np.ndarray, float | np.ndarray]:
-        """:return: the given bounds, the family's defaults where ``None``"""
-        return (cls.DEFAULT_TASK_LOW if task_low is None else task_low), (
-            cls.DEFAULT_TASK_HIGH if task_high is None else task_high
-        )
+    def __new__(cls, *args: Any, **kwargs: Any) -> MujocoTaskEnv:
+        env = super().__new__(cls)
+        # Pickling re-runs the constructor with these (see __getstate__); the gymnasium env's own EzPickle record
+        # holds its constructor's arguments instead, and a family may add its own (AntDirectionEnv's planar).
+        env._constructor_arguments = (args, kwargs)
+        return env
 
-    def _init_task(
+    def __init__(
         self,
-        task_low: float | np.ndarray,
-        task_high: float | np.ndarray,
-        task_shape: tuple[int, ...],
-        max_episode_steps: int,
-        action_scale: float | None,
+        task_low: float | np.ndarray | None = None,
+        task_high: float | np.ndarray | None = None,
+        max_episode_steps: int = 100,
+        action_scale: float | None = None,
+        legacy_observation: bool = False,
+        contact_forces_at: str = "in_step",
+        **kwargs: Any,
     ) -> None:
-        TaskEnv.__init__(self, task_low, task_high, task_shape)
-        self.max_episode_steps = check_count("max_episode_steps", max_episode_steps, owner=type(self).__name__)
-        self._scale_action = ActionScaling(self.action_space, action_scale, owner=type(self).__name__)  # type: ignore[attr-defined, arg-type]
+        owner = type(self).__name__
+        self.legacy_observation = check_bool("legacy_observation", legacy_observation, owner)
+        if self.legacy_observation and not all(kwargs.get(name, True) for name in self.LEGACY_OPTIONS):
+            raise ValueError(
+                f"legacy_observation=True needs {self.GYMNASIUM_ID}'s default observation options; drop them or the flag."
+            )
+        self.GYMNASIUM_ENV.__init__(self, **{**self.GYMNASIUM_DEFAULTS, **kwargs})
+        self.contact_forces_at = check_choice("contact_forces_at", contact_forces_at, CONTACT_FORCES_AT, owner)
+        if self.legacy_observation and self.LEGACY_OBSERVATION_SIZE is not None:
+            self.observation_space = spaces.Box(-np.inf, np.inf, shape=(self.LEGACY_OBSERVATION_SIZE,), dtype=np.float64)
+        default_low, default_high = self._default_task_box()
+        TaskEnv.__init__(
+            self,
+            default_low if task_low is None else task_low,
+            default_high if task_high is None else task_high,
+            self.TASK_SHAPE,
+        )
+        self.max_episode_steps = check_count("max_episode_steps", max_episode_steps, owner=owner)
+        self._scale_action = ActionScaling(self.action_space, action_scale, owner=owner)  # type: ignore[attr-defined, arg-type]
         self.action_scale = self._scale_action.scale
         self.action_space = self._scale_action.space
         self._steps = 0
         # gymnasium's dt is a property that multiplies on every read; the reward reads it every step.
         self._dt: float = self.dt  # type: ignore[attr-defined]
+
+    def _default_task_box(self) -> tuple[float, float]:
+        """:return: the training box when none is given (a family whose box depends on its arguments overrides it)"""
+        return self.DEFAULT_TASK_LOW, self.DEFAULT_TASK_HIGH
 
     def _initialize_simulation(self) -> tuple[mujoco.MjModel, mujoco.MjData]:
         """:return: gymnasium's model and data of ``self.fullpath``, compiled by :func:`compile_spec` where the file sets
@@ -168,12 +206,11 @@ class MujocoTaskEnv(TaskEnv):
         self._steps += 1
         return not terminated and self._steps >= self.max_episode_steps
 
-    # gymnasium's MuJoCo envs pickle (and deep-copy) by re-running __init__ with their arguments (EzPickle):
-    # carry the task across too.
+    # gymnasium's MuJoCo envs pickle (and deep-copy) by re-running the constructor (EzPickle's __setstate__): with
+    # the family's arguments, and the task carried across too.
     def __getstate__(self) -> dict[str, Any]:
-        state: dict[str, Any] = dict(super().__getstate__())  # type: ignore[misc, call-overload]
-        state["_sb3_meta_task"] = self._task
-        return state
+        args, kwargs = self._constructor_arguments
+        return {"_ezpickle_args": args, "_ezpickle_kwargs": kwargs, "_sb3_meta_task": self._task}
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         state = dict(state)
@@ -184,9 +221,6 @@ class MujocoTaskEnv(TaskEnv):
 
 #: ``fields(name)``: the MjData field ``name`` of every copy, stacked along a leading ``[n]`` axis
 Fields = Callable[[str], np.ndarray]
-
-#: How the ``cfrc_ext`` contact forces of the reward and observation are computed (see :class:`BatchSteppedTaskEnv`)
-CONTACT_FORCES_AT = ("in_step", "post_step")
 
 
 @dataclass(frozen=True)
@@ -275,7 +309,6 @@ class BatchSteppedTaskEnv(MujocoTaskEnv):
     batch_fields: tuple[str, ...] = ("qpos", "qvel")
     #: whether the outcome reads ``cfrc_ext``
     uses_contact_forces = False
-    contact_forces_at = "in_step"
     #: ``[k]`` :meth:`_parameters_of` the active task
     _task_parameters: np.ndarray
 
@@ -299,9 +332,6 @@ class BatchSteppedTaskEnv(MujocoTaskEnv):
         qpos, qvel = self._initial_state(self.np_random)  # type: ignore[attr-defined]
         self.set_state(qpos, qvel)  # type: ignore[attr-defined]
         return self._get_obs()  # type: ignore[attr-defined]
-
-    def _init_contact_forces(self, contact_forces_at: str) -> None:
-        self.contact_forces_at = check_choice("contact_forces_at", contact_forces_at, CONTACT_FORCES_AT, type(self).__name__)
 
     def _step_mujoco_simulation(self, ctrl: np.ndarray, n_frames: int) -> None:
         if not self.uses_contact_forces or self.contact_forces_at == "post_step":

@@ -3,20 +3,17 @@
 Reward (pytorch-maml-rl): the task term minus ``0.05 ||a||^2``, with ``v`` the x displacement of the root over
 one env step divided by ``dt``; the episode never terminates, it is truncated after ``max_episode_steps``.
 The observation is HalfCheetah-v5's 17 values, which is also the paper-era (v2) layout, so
-``legacy_observation`` changes nothing here; it is accepted for a uniform interface.
+``legacy_observation`` changes nothing here, nor does ``contact_forces_at`` (no contact forces in the reward or the
+observation); both are accepted (and checked) so that every MuJoCo family takes the same arguments.
 """
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 from gymnasium.envs.mujoco.half_cheetah_v5 import HalfCheetahEnv
-from gymnasium.utils import EzPickle
 
 from sb3_meta.envs.mujoco.base import BatchStep, BatchSteppedTaskEnv, BatchTransition, Fields
 from sb3_meta.envs.mujoco.rewards import control_cost, direction_reward, velocity_tracking_reward
-from sb3_meta.utils.checks import check_bool
 
 #: pytorch-maml-rl's ``0.5 * 1e-1``
 HALF_CHEETAH_CTRL_COST_WEIGHT = 0.05
@@ -25,31 +22,12 @@ HALF_CHEETAH_CTRL_COST_WEIGHT = 0.05
 class _HalfCheetahTaskEnv(BatchSteppedTaskEnv, HalfCheetahEnv):  # type: ignore[misc]  # step: a batch of one
     """
     HalfCheetah with a task term; subclasses define :meth:`_task_terms` and their default box. The constructor's
-    arguments are :class:`~sb3_meta.envs.mujoco.base.MujocoTaskEnv`'s (``legacy_observation`` is accepted for a
-    uniform interface: the layout is the same, 17 values; ``kwargs``: gymnasium's ``HalfCheetahEnv``'s).
+    arguments are :class:`~sb3_meta.envs.mujoco.base.MujocoTaskEnv`'s (``kwargs``: gymnasium's ``HalfCheetahEnv``'s;
+    ``legacy_observation`` and ``contact_forces_at`` change nothing here).
     """
 
-    def __init__(
-        self,
-        task_low: float | np.ndarray | None = None,
-        task_high: float | np.ndarray | None = None,
-        max_episode_steps: int = 100,
-        action_scale: float | None = None,
-        legacy_observation: bool = False,
-        **kwargs: Any,
-    ) -> None:
-        self.legacy_observation = check_bool("legacy_observation", legacy_observation, type(self).__name__)
-        HalfCheetahEnv.__init__(self, **{"ctrl_cost_weight": HALF_CHEETAH_CTRL_COST_WEIGHT, **kwargs})
-        EzPickle.__init__(
-            self,
-            task_low=task_low,
-            task_high=task_high,
-            max_episode_steps=max_episode_steps,
-            action_scale=action_scale,
-            legacy_observation=legacy_observation,
-            **kwargs,
-        )
-        self._init_task(*self._task_box(task_low, task_high), self.TASK_SHAPE, max_episode_steps, action_scale)
+    GYMNASIUM_ENV, GYMNASIUM_ID = HalfCheetahEnv, "HalfCheetah-v5"
+    GYMNASIUM_DEFAULTS = {"ctrl_cost_weight": HALF_CHEETAH_CTRL_COST_WEIGHT}
 
     @classmethod
     def _task_terms(cls, task_parameters: np.ndarray, x_velocity: np.ndarray) -> np.ndarray:

@@ -17,12 +17,8 @@ free joint's ``qfrc_actuator`` (6).
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 from gymnasium.envs.mujoco.humanoid_v5 import HumanoidEnv
-from gymnasium.spaces import Box
-from gymnasium.utils import EzPickle
 
 from sb3_meta.envs.mujoco.base import (
     BatchStep,
@@ -34,16 +30,8 @@ from sb3_meta.envs.mujoco.base import (
     walker_info,
 )
 from sb3_meta.envs.mujoco.rewards import control_cost, direction_reward, heading, impact_cost, mass_center_xy
-from sb3_meta.utils.checks import check_bool
 
 HUMANOID_LEGACY_SIZE = 376
-_LEGACY_OPTIONS = (
-    "exclude_current_positions_from_observation",
-    "include_cinert_in_observation",
-    "include_cvel_in_observation",
-    "include_qfrc_actuator_in_observation",
-    "include_cfrc_ext_in_observation",
-)
 
 
 class HumanoidDirectionEnv(BatchSteppedTaskEnv, HumanoidEnv):  # type: ignore[misc]  # step: a batch of one
@@ -52,45 +40,21 @@ class HumanoidDirectionEnv(BatchSteppedTaskEnv, HumanoidEnv):  # type: ignore[mi
     Reward terms and termination in :mod:`sb3_meta.envs.mujoco.humanoid`; ``info["reward_forward"]`` is the
     heading term.
 
-    :param task_low: lower bound of the training angles
-    :param task_high: upper bound of the training angles
-    :param max_episode_steps: horizon
-    :param action_scale: policy actions are clipped to ``[-s, s]`` and mapped onto the env's range (the reference
-        uses 10; ``None``: actions are only clipped to the env's range), see :class:`~sb3_meta.envs.mujoco.base.ActionScaling`
-    :param legacy_observation: the paper's 376-value observation instead of Humanoid-v5's 348
-    :param contact_forces_at: ``"in_step"`` (the forces MuJoCo computes within the step) or ``"post_step"``
-        (gymnasium's, recomputed after it), see :class:`~sb3_meta.envs.mujoco.base.BatchSteppedTaskEnv`
-    :param kwargs: arguments of gymnasium's ``HumanoidEnv`` (``render_mode``, ``reset_noise_scale``...)
+    Constructor arguments: :class:`~sb3_meta.envs.mujoco.base.MujocoTaskEnv`'s (default box ``[0, 2 pi]``;
+    ``legacy_observation``: the paper's 376-value observation instead of Humanoid-v5's 348; ``kwargs``: gymnasium's
+    ``HumanoidEnv``'s).
     """
 
-    def __init__(
-        self,
-        task_low: float | np.ndarray = 0.0,
-        task_high: float | np.ndarray = 2 * np.pi,
-        max_episode_steps: int = 100,
-        action_scale: float | None = None,
-        legacy_observation: bool = False,
-        contact_forces_at: str = "in_step",
-        **kwargs: Any,
-    ) -> None:
-        self.legacy_observation = check_bool("legacy_observation", legacy_observation, type(self).__name__)
-        if self.legacy_observation and not all(kwargs.get(name, True) for name in _LEGACY_OPTIONS):
-            raise ValueError("legacy_observation=True needs Humanoid-v5's default observation options; drop them or the flag.")
-        HumanoidEnv.__init__(self, **kwargs)
-        EzPickle.__init__(
-            self,
-            task_low=task_low,
-            task_high=task_high,
-            max_episode_steps=max_episode_steps,
-            action_scale=action_scale,
-            legacy_observation=legacy_observation,
-            contact_forces_at=contact_forces_at,
-            **kwargs,
-        )
-        self._init_contact_forces(contact_forces_at)
-        if self.legacy_observation:
-            self.observation_space = Box(-np.inf, np.inf, shape=(HUMANOID_LEGACY_SIZE,), dtype=np.float64)
-        self._init_task(task_low, task_high, (1,), max_episode_steps, action_scale)
+    DEFAULT_TASK_LOW, DEFAULT_TASK_HIGH = 0.0, 2 * np.pi
+    GYMNASIUM_ENV, GYMNASIUM_ID = HumanoidEnv, "Humanoid-v5"
+    LEGACY_OBSERVATION_SIZE = HUMANOID_LEGACY_SIZE
+    LEGACY_OPTIONS = (
+        "exclude_current_positions_from_observation",
+        "include_cinert_in_observation",
+        "include_cvel_in_observation",
+        "include_qfrc_actuator_in_observation",
+        "include_cfrc_ext_in_observation",
+    )
 
     batch_fields = ("qpos", "qvel", "xipos", "cinert", "cvel", "qfrc_actuator", "cfrc_ext", "ten_length", "ten_velocity")
     uses_contact_forces = True
