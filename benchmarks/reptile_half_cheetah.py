@@ -10,7 +10,7 @@ updates per task (Reptile's ``adapt``, the inner learner's settings), and evalua
 - ``random``: the untrained policy of the seed (Reptile's initialisation).
 
 Prints the table (mean over seeds with its 95% interval, differences with the bootstrap interval of the reports)
-and writes it with the per-seed values to ``--out`` (``half_cheetah_velocity.txt`` / ``.json``).
+and writes it with the per-seed values to ``--out`` (``half_cheetah_velocity_step<meta step size>.txt`` / ``.json``).
 
     python benchmarks/reptile_half_cheetah.py --seeds 0 1 2 --iterations 100
 """
@@ -50,7 +50,7 @@ class NewTaskEachEpisode(gym.Wrapper):
         return self.env.reset(seed=seed, options=options)
 
 
-def reptile(seed: int, updates: int) -> Reptile:
+def reptile(seed: int, updates: int, meta_step_size: float = 0.1) -> Reptile:
     return Reptile(
         "MlpPolicy",
         ENV,
@@ -60,6 +60,7 @@ def reptile(seed: int, updates: int) -> Reptile:
         n_inner_envs=N_INNER_ENVS,
         meta_batch_size=10,
         n_episodes=5,
+        meta_step_size=meta_step_size,
         seed=seed,
         threads=None,
         device="cpu",
@@ -84,6 +85,7 @@ def main() -> None:
     parser.add_argument("--iterations", type=int, default=100, help="Reptile's meta-iterations")
     parser.add_argument("--updates", type=int, default=2, help="PPO updates per task, in training and evaluation")
     parser.add_argument("--episodes", type=int, default=10, help="evaluation episodes per task and phase")
+    parser.add_argument("--meta-step-size", type=float, default=0.1, help="Reptile's epsilon, held fixed")
     parser.add_argument("--out", type=pathlib.Path, default=RESULTS / "reptile")
     args = parse(parser)
     tasks = task_grid(0.0, 2.0, 0.25, dim=1)
@@ -93,7 +95,7 @@ def main() -> None:
         start = time.perf_counter()
         untrained = reptile(seed, args.updates)
         per_seed["random"].append(evaluate(untrained, args.updates, tasks, args.episodes))
-        model = reptile(seed, args.updates)
+        model = reptile(seed, args.updates, args.meta_step_size)
         model.learn(args.iterations * model.max_timesteps_per_iteration, callback=StopTrainingOnMaxIterations(args.iterations))
         per_seed["Reptile-PPO"].append(evaluate(model, args.updates, tasks, args.episodes))
         steps.append(model.num_timesteps)
@@ -104,7 +106,8 @@ def main() -> None:
         print(f"seed {seed}: {model.num_timesteps:,} env steps, {time.perf_counter() - start:.0f} s", flush=True)
 
     lines = [
-        f"# {ENV}: Reptile-PPO ({args.iterations} meta-iterations of 10 tasks, {args.updates} PPO updates of "
+        f"# {ENV}: Reptile-PPO ({args.iterations} meta-iterations of 10 tasks, meta step size {args.meta_step_size:g}, "
+        f"{args.updates} PPO updates of "
         f"{INNER_KWARGS['n_steps']} x {N_INNER_ENVS} steps per task) against PPO trained on every task for the same "
         f"env steps (median {int(np.median(steps)):,}); all adapted with {args.updates} PPO updates per speed on "
         f"0, 0.25, ..., 2, {args.episodes} episodes per speed and phase; mean over {len(args.seeds)} seeds [95% interval].",
@@ -130,8 +133,9 @@ def main() -> None:
     ]
     print("\n".join(lines))
     args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "half_cheetah_velocity.txt").write_text("\n".join(lines) + "\n")
-    with open(args.out / "half_cheetah_velocity.json", "w") as file:
+    stem = f"half_cheetah_velocity_step{args.meta_step_size:g}"
+    (args.out / f"{stem}.txt").write_text("\n".join(lines) + "\n")
+    with open(args.out / f"{stem}.json", "w") as file:
         json.dump({"seeds": args.seeds, "env_steps": steps, "per_seed": per_seed, "command": command_line()}, file, indent=2)
 
 
