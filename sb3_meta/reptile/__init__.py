@@ -2,6 +2,7 @@
 
 from sb3_meta.reptile.inner_algorithms import inner_algorithms
 from sb3_meta.reptile.meta_update import reptile_direction
+from sb3_meta.reptile.parallel import InnerLearnerError
 from sb3_meta.reptile.reptile import Reptile
 
-__all__ = ["Reptile", "inner_algorithms", "reptile_direction"]
+__all__ = ["InnerLearnerError", "Reptile", "inner_algorithms", "reptile_direction"]

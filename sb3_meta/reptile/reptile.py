@@ -13,20 +13,20 @@ import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.policies import ActorCriticPolicy
-from stable_baselines3.common.type_aliases import GymEnv, Schedule
-from stable_baselines3.common.vec_env import DummyVecEnv
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 
 from sb3_meta.common.episodes import EpisodeBatch, StepCallback, collect_episodes
 from sb3_meta.common.random import TorchRNG
 from sb3_meta.common.type_aliases import Params
-from sb3_meta.envs.task_space import check_task, set_task
+from sb3_meta.envs.task_space import check_task
 from sb3_meta.envs.vec_task_env import TaskVecEnv
 from sb3_meta.maml.meta_algorithm import MetaAlgorithm
 from sb3_meta.reptile.inner_algorithms import resolve_inner_algorithm
+from sb3_meta.reptile.inner_learner import InnerLearnerSpec, adapt_inner
 from sb3_meta.reptile.meta_update import reptile_direction
+from sb3_meta.reptile.parallel import InnerLearnerPool
 from sb3_meta.samplers.base import TaskSampler
 from sb3_meta.utils.checks import check_count, check_finite_number
 from sb3_meta.utils.timing import PhaseTimes
@@ -94,6 +94,12 @@ class Reptile(MetaAlgorithm):
     TRPO, trained through their ``learn``. Off-policy algorithms are refused: a per-task replay buffer would be
     refilled from scratch for every task and update.
 
+    With ``n_workers > 1`` the meta-batch's tasks are adapted side by side in that many worker processes, each with
+    its own inner learner on the CPU, built once; they start at the first adaptation of a ``learn`` call (or of an
+    ``adapt_to_tasks`` outside one) and end when it returns. Each task keeps its seed and every inner learner runs
+    on one torch thread, in the workers and in this process alike, so a seeded run gives the same parameters, bit
+    for bit, for any ``n_workers`` (on a CPU model).
+
     :param policy: ``"MlpPolicy"`` (the inner algorithm's actor-critic MLP) or an SB3 ``ActorCriticPolicy`` subclass
     :param env: a task env (id string, instance, or a task-sampler wrapper around one)
     :param inner_algorithm: the inner learner: a class (``PPO``, ``A2C``, ``sb3_contrib.TRPO``) or its name
@@ -113,8 +119,11 @@ class Reptile(MetaAlgorithm):
     :param sampler: the training-task sampler (``None``: uniform over the env's task space)
     :param meta_optimizer_class: a torch optimizer for the meta-gradient (``None``: the plain update)
     :param meta_optimizer_kwargs: its arguments besides the learning rate (which is ``meta_step_size``)
-    :param n_workers: cores that step the batched collection env's sub-envs (``None``: what is fastest for the env)
-    :param threads: torch threads while ``learn`` runs (see :class:`~sb3_meta.MAML`)
+    :param n_workers: worker processes that adapt the tasks of a meta-iteration (or an evaluation) side by side
+        (``None`` or 1: one task after the other in this process; see above); also the cores that step the batched
+        collection env's sub-envs, as for :class:`~sb3_meta.MAML` (``None``: what is fastest for the env)
+    :param threads: torch threads of this process's collections and meta-update while ``learn`` runs (see
+        :class:`~sb3_meta.MAML`); the inner learners run on one thread each
     :param policy_kwargs: the policy's arguments (``net_arch``, ``activation_fn``, ...), as for the inner algorithm
     :param tensorboard_log: tensorboard log folder (None: no tensorboard)
     :param verbose: 0 none, 1 training information
@@ -168,6 +177,10 @@ class Reptile(MetaAlgorithm):
             )
         self.meta_optimizer_class = meta_optimizer_class
         self.meta_optimizer_kwargs = dict(meta_optimizer_kwargs or {})
+        #: the worker processes of n_workers > 1, from the first adaptation until learn returns
+        self._inner_pool: InnerLearnerPool | None = None
+        #: whether learn is running: an adaptation outside it (an evaluation) closes the workers when it ends
+        self._learning = False
         super().__init__(
             policy=policy,
             env=env,
@@ -194,31 +207,22 @@ class Reptile(MetaAlgorithm):
         elif not (isinstance(policy, type) and issubclass(policy, ActorCriticPolicy)):
             raise ValueError(f"Reptile needs 'MlpPolicy' or an SB3 ActorCriticPolicy subclass, got {policy!r}.")
 
-    def _make_task_env(self) -> gym.Env:
-        """:return: a new instance of the model's task env (from its id, or a copy of the instance it was given)"""
-        if self.env_id is not None:
-            return gym.make(self.env_id, **self.env_kwargs)
-        return copy.deepcopy(self.env.envs[0])  # type: ignore[union-attr]
-
-    def _make_inner(self, seed: int | None) -> OnPolicyAlgorithm:
-        """:return: a new inner learner on ``n_inner_envs`` copies of the task env, logging nowhere"""
-        vec_env = DummyVecEnv([self._make_task_env for _ in range(self.n_inner_envs)])
-        inner = self.inner_algorithm(
-            self.policy_class,
-            vec_env,
-            policy_kwargs=self.policy_kwargs,
-            seed=seed,
-            device=self.device,
-            verbose=0,
-            **self.inner_kwargs,
-        )
-        inner.set_logger(Logger(None, []))
-        return inner
-
     def _make_policy(self) -> ActorCriticPolicy:
         # The inner algorithm builds the policy (its architecture, lr schedule and optimizer): the meta-policy is a
         # copy of its first one, and that learner is reused for every task (parameters and optimizer reset each time).
-        self._inner = self._make_inner(self.seed)
+        # The worker processes of n_workers build theirs from the same description, kept for them.
+        self._inner_spec = InnerLearnerSpec(
+            algorithm=self.inner_algorithm,
+            policy_class=self.policy_class,  # type: ignore[arg-type]
+            policy_kwargs=self.policy_kwargs,
+            inner_kwargs=self.inner_kwargs,
+            n_envs=self.n_inner_envs,
+            # The model's task env from its id, or copies of the instance it was given.
+            env_spec=gym.spec(self.env_id) if self.env_id is not None else None,
+            env_kwargs=self.env_kwargs,
+            env=self.env.envs[0] if self.env_id is None else None,  # type: ignore[union-attr]
+        )
+        self._inner = self._inner_spec.build(self.seed, self.device)
         return copy.deepcopy(self._inner.policy)
 
     def _setup_model(self) -> None:
@@ -232,7 +236,7 @@ class Reptile(MetaAlgorithm):
             )
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "_inner"]
+        return [*super()._excluded_save_params(), "_inner", "_inner_spec", "_inner_pool", "_learning"]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         state, variables = super()._get_torch_save_params()
@@ -267,19 +271,28 @@ class Reptile(MetaAlgorithm):
 
         return per_task
 
-    def _adapt_one(self, task: np.ndarray, n_updates: int, seed: int) -> Params:
-        """:return: the parameters after ``n_updates`` of the inner algorithm's updates on ``task``, from theta"""
-        inner = self._inner
-        for env in inner.get_env().envs:  # type: ignore[union-attr]
-            set_task(env, task)
-        inner.policy.load_state_dict(self.policy.state_dict())
-        # A fresh optimizer per task: Adam's moments from the previous task would bias this one's steps.
-        inner.policy.optimizer = inner.policy.optimizer_class(
-            inner.policy.parameters(), lr=inner.lr_schedule(1.0), **inner.policy.optimizer_kwargs
-        )
-        inner.set_random_seed(seed)
-        inner.learn(n_updates * inner.n_steps * inner.n_envs, reset_num_timesteps=True)
-        return {name: value.detach().clone() for name, value in inner.policy.named_parameters()}
+    def _adapt_tasks(self, tasks: np.ndarray, n_updates: int, seeds: list[int]) -> list[Params]:
+        """
+        :return: each task's parameters after ``n_updates`` of the inner algorithm's updates from theta, each task
+            with its seed: in the worker processes with ``n_workers > 1``, else one task after the other in this
+            process (the same bits either way, see :func:`~sb3_meta.reptile.inner_learner.adapt_inner`)
+        """
+        theta = self.policy.state_dict()
+        if self.n_workers is None or self.n_workers == 1:
+            return [adapt_inner(self._inner, theta, task, n_updates, seed) for task, seed in zip(tasks, seeds)]
+        if self._inner_pool is None:
+            self._inner_pool = InnerLearnerPool(self._inner_spec, self.n_workers)
+        try:
+            adapted = self._inner_pool.adapt(theta, tasks, seeds, n_updates)
+        finally:
+            if not self._learning:  # an evaluation outside learn: no process outlives the call
+                self._close_inner_pool()
+        return [{name: value.to(self.device) for name, value in params.items()} for params in adapted]
+
+    def _close_inner_pool(self) -> None:
+        if self._inner_pool is not None:
+            self._inner_pool.close()
+            self._inner_pool = None
 
     def adapt_to_tasks(
         self,
@@ -309,9 +322,10 @@ class Reptile(MetaAlgorithm):
         )
         if pre is None:
             return None
-        meta = {name: value.detach().clone() for name, value in self.policy.named_parameters()}
-        adapted = [self._adapt_one(task, n_steps, rng.integers()) if n_steps > 0 else meta for task in tasks]
-        return [ReptileStep(pre)], adapted
+        if n_steps == 0:
+            meta = {name: value.detach().clone() for name, value in self.policy.named_parameters()}
+            return [ReptileStep(pre)], [meta for _ in tasks]
+        return [ReptileStep(pre)], self._adapt_tasks(tasks, n_steps, [rng.integers() for _ in tasks])
 
     def adapt(self, task: Any, n_steps: int | None = None) -> ActorCriticPolicy:
         """
@@ -324,11 +338,36 @@ class Reptile(MetaAlgorithm):
         task_array = check_task(task, self.collection_env.task_space)
         adapted = copy.deepcopy(self.policy)
         if n_steps > 0:
-            adapted.load_state_dict(self._adapt_one(task_array, n_steps, self.rng.integers()), strict=False)
+            # In this process whatever n_workers says: one task gains nothing from a worker.
+            params = adapt_inner(self._inner, self.policy.state_dict(), task_array, n_steps, self.rng.integers())
+            adapted.load_state_dict(params, strict=False)
         adapted.set_training_mode(False)
         return adapted
 
     # ------------------------------------------------------------------------------------------- training
+
+    def learn(
+        self: SelfReptile,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int = 1,
+        tb_log_name: str = "run",
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfReptile:
+        """
+        Meta-train as :meth:`MetaAlgorithm.learn <sb3_meta.maml.meta_algorithm.MetaAlgorithm.learn>` does (the same
+        arguments); with ``n_workers > 1`` the inner learners' worker processes start at the first adaptation and
+        end when it returns or raises (Ctrl-C included).
+
+        :return: the trained model
+        """
+        self._learning = True
+        try:
+            return super().learn(total_timesteps, callback, log_interval, tb_log_name, reset_num_timesteps, progress_bar)
+        finally:
+            self._learning = False
+            self._close_inner_pool()
 
     def _run_meta_iteration(self, callback: BaseCallback, rng_state: dict[str, Any], sampler_state: Any) -> bool:
         tasks, iteration, on_step = self._start_iteration(callback, self.n_episodes)
@@ -347,7 +386,7 @@ class Reptile(MetaAlgorithm):
         if pre is None:
             return self._cancel_iteration(rng_state, sampler_state)
         with times("adaptation"):
-            adapted = [self._adapt_one(task, self.n_inner_updates, self.rng.integers()) for task in tasks]
+            adapted = self._adapt_tasks(tasks, self.n_inner_updates, [self.rng.integers() for _ in tasks])
             self.num_timesteps += len(tasks) * self._inner_steps_per_task()
         with times("sampling"):
             post = collect_episodes(
