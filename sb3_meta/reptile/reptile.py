@@ -17,7 +17,7 @@ from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 
-from sb3_meta.common.episodes import EpisodeBatch, StepCallback, collect_episodes
+from sb3_meta.common.episodes import EpisodeBatch, StepCallback
 from sb3_meta.common.random import TorchRNG
 from sb3_meta.common.type_aliases import Params
 from sb3_meta.envs.task_space import check_task
@@ -34,10 +34,6 @@ from sb3_meta.utils.timing import PhaseTimes
 SelfReptile = TypeVar("SelfReptile", bound="Reptile")
 #: inner-algorithm arguments Reptile sets itself
 _SET_BY_REPTILE = ("policy", "env", "seed", "device", "verbose", "tensorboard_log", "policy_kwargs", "_init_setup_model")
-
-
-def _with_locals(on_step: StepCallback, **extra: Any) -> StepCallback:
-    return lambda step_locals: on_step({**step_locals, **extra})
 
 
 def actor_gaussian(policy: ActorCriticPolicy, obs: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
@@ -310,16 +306,7 @@ class Reptile(MetaAlgorithm):
         :return: the step holding the meta-policy's episodes, and each task's adapted parameters
         """
         rng = rng or self.rng
-        pre = collect_episodes(
-            vec_env or self.collection_env,
-            self.policy_fn(None),
-            tasks,
-            n_episodes,
-            rng.generator,
-            self.device,
-            seed=rng.integers(),
-            on_step=None if on_step is None else _with_locals(on_step, phase="pre_adaptation", inner_step=0),
-        )
+        pre = self.collect_phase(tasks, None, n_episodes, on_step, "pre_adaptation", 0, vec_env, rng)
         if pre is None:
             return None
         if n_steps == 0:
@@ -373,32 +360,14 @@ class Reptile(MetaAlgorithm):
         tasks, iteration, on_step = self._start_iteration(callback, self.n_episodes)
         times = PhaseTimes()
         with times("sampling"):
-            pre = collect_episodes(
-                self.collection_env,
-                self.policy_fn(None),
-                tasks,
-                self.n_episodes,
-                self.rng.generator,
-                self.device,
-                seed=self.rng.integers(),
-                on_step=_with_locals(on_step, phase="pre_adaptation", inner_step=0),
-            )
+            pre = self.collect_phase(tasks, None, self.n_episodes, on_step, "pre_adaptation", 0)
         if pre is None:
             return self._cancel_iteration(rng_state, sampler_state)
         with times("adaptation"):
             adapted = self._adapt_tasks(tasks, self.n_inner_updates, [self.rng.integers() for _ in tasks])
             self.num_timesteps += len(tasks) * self._inner_steps_per_task()
         with times("sampling"):
-            post = collect_episodes(
-                self.collection_env,
-                self.policy_fn(adapted),
-                tasks,
-                self.n_episodes,
-                self.rng.generator,
-                self.device,
-                seed=self.rng.integers(),
-                on_step=_with_locals(on_step, phase="post_adaptation", inner_step=None),
-            )
+            post = self.collect_phase(tasks, adapted, self.n_episodes, on_step, "post_adaptation", None)
         if post is None:
             return self._cancel_iteration(rng_state, sampler_state)
         self._end_rollout(
