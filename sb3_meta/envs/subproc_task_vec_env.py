@@ -17,15 +17,9 @@ seeded run gives the same episodes for any number of workers.
 from __future__ import annotations
 
 import multiprocessing as mp
-import os
-import signal
-import time
-import traceback
 from collections.abc import Sequence
-from dataclasses import dataclass, field
-from multiprocessing.connection import Connection, wait
-from multiprocessing.process import BaseProcess
-from typing import Any, NoReturn
+from multiprocessing.connection import Connection
+from typing import Any
 
 import cloudpickle
 import gymnasium as gym
@@ -35,14 +29,14 @@ from sb3_meta.envs.task_space import check_tasks, get_task_env
 from sb3_meta.envs.vec_task_env import TaskVecEnv, make_in_process_vec_env, sub_env_seeds
 from sb3_meta.utils.checks import check_count, check_finite_number
 from sb3_meta.utils.system import available_cores
-
-# How often a waiting main process re-checks that its workers are alive (a dead worker's sentinel usually
-# wakes it at once; this bounds the delay when it does not).
-_POLL_S = 0.5
-# How long close() lets a worker finish its current step and exit before terminating it.
-_CLOSE_TIMEOUT_S = 5.0
-# How long close() waits for more of a busy worker's answer before it counts the answer as complete.
-_DRAIN_QUIET_S = 0.05
+from sb3_meta.utils.worker_processes import (
+    EXIT_HINT,
+    Worker,
+    WorkerEnd,
+    WorkerFailure,
+    WorkerProcesses,
+    default_start_method,
+)
 
 
 class WorkerError(RuntimeError):
@@ -50,54 +44,20 @@ class WorkerError(RuntimeError):
 
 
 def _worker(conn: Connection, env_bytes: bytes, horizon: int) -> None:
-    """Serve ``reset``/``step``/``close`` requests for one slice of sub-envs until told to close."""
-    # Ctrl-C goes to the whole foreground process group; only the main process should react (and close us).
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    vec_env: TaskVecEnv | None = None
-    try:
+    """Serve ``reset``/``step``/``successes`` requests for one slice of sub-envs until told to close."""
+    with WorkerEnd(conn) as requests:
         vec_env = make_in_process_vec_env(cloudpickle.loads(env_bytes), horizon)
-        while True:
-            command, data = conn.recv()
-            if command == "step":
-                conn.send(("ok", vec_env.step(data)))
-            elif command == "reset":
-                tasks, seed = data
-                conn.send(("ok", vec_env.reset(tasks, seed=seed)))
-            elif command == "successes":
-                conn.send(("ok", vec_env.episode_successes()))
-            else:  # "close"
-                break
-    except (EOFError, BrokenPipeError):
-        pass  # the main process is gone or closed the pipe: nothing to report to
-    except Exception:
         try:
-            conn.send(("error", traceback.format_exc()))
-        except (BrokenPipeError, OSError):
-            pass
-    finally:
-        if vec_env is not None:
+            for command, data in requests:
+                if command == "step":
+                    requests.answer(vec_env.step(data))
+                elif command == "reset":
+                    tasks, seed = data
+                    requests.answer(vec_env.reset(tasks, seed=seed))
+                else:  # "successes"
+                    requests.answer(vec_env.episode_successes())
+        finally:
             vec_env.close()
-        conn.close()
-
-
-def _drain(conn: Connection, deadline: float) -> None:
-    """
-    Read and drop what a worker sends until it has been quiet for ``_DRAIN_QUIET_S`` (or ``deadline`` passes).
-
-    Raw reads, not ``recv()``: after Ctrl-C interrupted a ``recv()`` halfway, the pipe holds the rest of a message
-    and ``recv()`` would read it as a length header and wait forever for bytes that never come.
-    """
-    while conn.poll(min(_DRAIN_QUIET_S, max(0.0, deadline - time.monotonic()))):
-        if not os.read(conn.fileno(), 1 << 16):
-            return  # the worker closed its end
-
-
-@dataclass(eq=False)
-class _Worker:
-    process: BaseProcess
-    conn: Connection
-    busy: bool = False  # a request was sent and its answer not read yet
-    sub_envs: slice = field(default_factory=lambda: slice(0, 0))
 
 
 class SubprocTaskVecEnv(TaskVecEnv):
@@ -131,7 +91,7 @@ class SubprocTaskVecEnv(TaskVecEnv):
             n_workers = check_count("n_workers", n_workers, owner=type(self).__name__, why="or None for one per core")
         methods = mp.get_all_start_methods()
         if start_method is None:
-            start_method = "forkserver" if "forkserver" in methods else "spawn"
+            start_method = default_start_method()
         if start_method not in methods:
             raise ValueError(f"start_method={start_method!r} is not available here; use one of {methods}.")
         if timeout is not None:
@@ -150,52 +110,45 @@ class SubprocTaskVecEnv(TaskVecEnv):
         self.n_workers = n_workers
         self.start_method = start_method
         self.timeout = timeout
-        self._context = mp.get_context(start_method)
-        if start_method == "forkserver":
-            # Python <= 3.12 never preloads "__main__" into the fork server, so without this every worker would
-            # import torch, SB3 and the env anew (seconds each); with it, a worker forks in milliseconds. The
-            # list only counts when this process starts its fork server, i.e. on first use.
-            self._context.set_forkserver_preload(["__main__", __name__, type(env.unwrapped).__module__])  # type: ignore[attr-defined]
-        self._workers: list[_Worker] = []
-        self._active: list[_Worker] = []
+        self._processes = WorkerProcesses(
+            _worker,
+            name="SubprocTaskVecEnv-worker",
+            start_method=start_method,
+            preload=[type(env.unwrapped).__module__],
+            error=self._error,
+            finish_busy=True,  # a step takes milliseconds: let the worker finish it and close its env
+        )
         self._n = 0
 
     @property
     def worker_pids(self) -> list[int]:
         """Process ids of the running workers (empty before the first ``reset()`` and after ``close()``)."""
-        return [worker.process.pid for worker in self._workers if worker.process.pid is not None]
+        return self._processes.pids
 
-    def _start_workers(self, count: int) -> None:
-        while len(self._workers) < count:
-            conn, child_conn = self._context.Pipe()
-            process = self._context.Process(  # type: ignore[attr-defined]
-                target=_worker,
-                args=(child_conn, self._env_bytes, self.horizon),
-                daemon=True,  # multiprocessing ends daemons at interpreter exit, should close() never run
-                name=f"SubprocTaskVecEnv-worker-{len(self._workers)}",
-            )
-            process.start()
-            child_conn.close()
-            self._workers.append(_Worker(process, conn))
+    @property
+    def _active(self) -> list[Worker]:
+        """The workers holding the sub-envs of the last ``reset()``: none once the workers are closed."""
+        return self._processes.workers[: min(self.n_workers, self._n)]
+
+    def _sub_envs(self, index: int) -> slice:
+        """:return: the sub-envs of active worker ``index``"""
+        return slice(index, None, len(self._active))
 
     def reset(self, tasks: np.ndarray, seed: int | Sequence[int] | None = None) -> np.ndarray:
         tasks = check_tasks(tasks, self.task_space)
         self._n = len(tasks)
-        n_used = min(self.n_workers, self._n)
-        self._start_workers(n_used)
-        self._active = self._workers[:n_used]
+        self._processes.start(min(self.n_workers, self._n), (self._env_bytes, self.horizon))
         seeds = sub_env_seeds(seed, self._n)
         for index, worker in enumerate(self._active):
-            worker.sub_envs = slice(index, None, n_used)
-            worker_seeds = None if seed is None else seeds[worker.sub_envs]
-            self._send(worker, "reset", (tasks[worker.sub_envs], worker_seeds))
-        return self._assemble(self._gather("reset"))
+            sub_envs = self._sub_envs(index)
+            self._send(worker, "reset", (tasks[sub_envs], None if seed is None else seeds[sub_envs]))
+        return self._assemble(self._processes.receive_all(self._active, self.timeout))
 
     def _assemble(self, parts: list[np.ndarray]) -> np.ndarray:
         """:return: the workers' arrays, one per worker, put back in sub-env order"""
         out = np.empty((self._n, *parts[0].shape[1:]), dtype=parts[0].dtype)
-        for worker, part in zip(self._active, parts):
-            out[worker.sub_envs] = part
+        for index, part in enumerate(parts):
+            out[self._sub_envs(index)] = part
         return out
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -204,9 +157,9 @@ class SubprocTaskVecEnv(TaskVecEnv):
             raise ValueError("step() was called before reset(tasks); reset the env first.")
         if len(actions) != self._n:
             raise ValueError(f"Got actions for {len(actions)} sub-envs; this env was reset with {self._n} tasks.")
-        for worker in self._active:
-            self._send(worker, "step", actions[worker.sub_envs])
-        results = self._gather("step")
+        for index, worker in enumerate(self._active):
+            self._send(worker, "step", actions[self._sub_envs(index)])
+        results = self._processes.receive_all(self._active, self.timeout)
         obs, rewards, terminated, truncated = (self._assemble(list(parts)) for parts in zip(*results))
         return obs, rewards, terminated, truncated
 
@@ -217,87 +170,31 @@ class SubprocTaskVecEnv(TaskVecEnv):
             return None
         for worker in self._active:
             self._send(worker, "successes", None)
-        parts = self._gather("successes")
+        parts = self._processes.receive_all(self._active, self.timeout)
         return None if any(part is None for part in parts) else self._assemble(parts)
 
-    def _send(self, worker: _Worker, command: str, data: Any) -> None:
-        worker.busy = True  # before sending: a send cut short by Ctrl-C also leaves bytes to drain in close()
-        try:
-            worker.conn.send((command, data))
-        except (BrokenPipeError, OSError):
-            self._fail(worker, command, None)
+    def _send(self, worker: Worker, command: str, data: Any) -> None:
+        self._processes.send(worker, (command, data))
 
-    def _gather(self, command: str) -> list[Any]:
-        """:return: the active workers' answers, in sub-env order; raises :class:`WorkerError` if one fails"""
-        pending = {worker.conn: worker for worker in self._active}
-        answers: dict[int, Any] = {}
-        started = time.monotonic()
-        while pending:
-            waiting_for: list[Any] = [*pending, *(worker.process.sentinel for worker in pending.values())]
-            ready = set(wait(waiting_for, timeout=_POLL_S))
-            for conn, worker in list(pending.items()):
-                # A worker that died has a ready sentinel; read its pipe first in case it answered before.
-                if conn not in ready and (worker.process.sentinel not in ready and worker.process.is_alive()):
-                    continue
-                if not conn.poll():
-                    self._fail(worker, command, None)
-                try:
-                    status, payload = conn.recv()
-                except (EOFError, OSError):
-                    self._fail(worker, command, None)
-                worker.busy = False
-                if status == "error":
-                    self._fail(worker, command, payload)
-                answers[id(worker)] = payload
-                del pending[conn]
-            if pending and self.timeout is not None and time.monotonic() - started > self.timeout:
-                self._fail(next(iter(pending.values())), command, None, timed_out=True)
-        return [answers[id(worker)] for worker in self._active]
-
-    def _fail(self, worker: _Worker, command: str, worker_traceback: str | None, timed_out: bool = False) -> NoReturn:
-        index = self._workers.index(worker)
+    def _error(self, failure: WorkerFailure) -> WorkerError:
+        command, _ = failure.request
+        sub_envs = self._sub_envs(failure.index)
         where = (
-            f"Worker {index} of {len(self._workers)} (pid {worker.process.pid}, sub-envs "
-            f"{worker.sub_envs.start}, {worker.sub_envs.start + (worker.sub_envs.step or 1)}, ...)"
+            f"Worker {failure.index} of {failure.count} (pid {failure.pid}, sub-envs "
+            f"{sub_envs.start}, {sub_envs.start + sub_envs.step}, ...)"
         )
-        if worker_traceback is not None:
-            message = f"{where} raised during {command}:\n{worker_traceback}"
-        elif timed_out:
+        if failure.report is not None:
+            message = f"{where} raised during {command}:\n{failure.report}"
+        elif failure.timed_out:
             message = f"{where} did not answer {command} within timeout={self.timeout} s."
+        elif failure.killed_by is not None:
+            message = (
+                f"{where} was killed by {failure.killed_by} during {command}. Something outside the env stopped it "
+                "(e.g. the out-of-memory killer or a kill command)."
+            )
         else:
-            worker.process.join(timeout=1.0)
-            code = worker.process.exitcode
-            if code is not None and code < 0:
-                message = (
-                    f"{where} was killed by {signal.Signals(-code).name} during {command}. Something outside the env "
-                    "stopped it (e.g. the out-of-memory killer or a kill command)."
-                )
-            else:
-                message = (
-                    f"{where} exited with code {code} during {command}, without an answer; its traceback, if any, is "
-                    "on stderr. A script that starts workers must guard its top level with "
-                    '`if __name__ == "__main__":` (workers import the main module).'
-                )
-        self.close()
-        raise WorkerError(message + " All workers are closed; the next reset() starts new ones.")
+            message = f"{where} exited with code {failure.exitcode} during {command}, without an answer; {EXIT_HINT}"
+        return WorkerError(message + " All workers are closed; the next reset() starts new ones.")
 
     def close(self) -> None:
-        workers, self._workers, self._active = self._workers, [], []
-        deadline = time.monotonic() + _CLOSE_TIMEOUT_S
-        for worker in workers:
-            try:
-                # An unread answer can block the worker in send(); drop it so the worker can see "close".
-                if worker.busy and worker.process.is_alive():
-                    _drain(worker.conn, deadline)
-                worker.conn.send(("close", None))
-            except (EOFError, BrokenPipeError, OSError):
-                pass
-        for worker in workers:
-            worker.process.join(timeout=max(0.0, deadline - time.monotonic()))
-            if worker.process.is_alive():
-                worker.process.terminate()
-                worker.process.join(timeout=1.0)
-            if worker.process.is_alive():
-                worker.process.kill()
-                worker.process.join()
-            worker.conn.close()
+        self._processes.close()
