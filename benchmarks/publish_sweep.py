@@ -4,9 +4,10 @@ the report beside them, and its running state (checkpoints included) kept in ``b
 A sweep that outlives a session (``paper-mujoco``) runs with ``--output benchmarks/in-progress/<sweep>``; its
 running state is committed there, so the next session resumes it with the same command. This script copies every
 finished run's results (config, progress, evaluation, learning curves, curriculum, summary: no model, checkpoint,
-lock or figure) into the results folder, writes the report there (``sb3-meta sweep <sweep> --report``), renders
-README's and the docs' verdict tables from the reports again (``render_verdicts.py``, so that they stay in step with
-the report), and, once every run has finished, empties the in-progress folder.
+lock or figure) into the results folder, writes the report there (``sb3-meta sweep <sweep> --report``, its figures
+stored as 256-colour PNGs by ``compress_figures.py``), renders README's and the docs' verdict tables from the
+reports again (``render_verdicts.py``, so that they stay in step with the report), and, once every run has finished,
+empties the in-progress folder.
 
     python benchmarks/publish_sweep.py paper-mujoco
 """
@@ -19,6 +20,7 @@ import pathlib
 import shutil
 
 import render_verdicts
+from compress_figures import compress_figures
 
 from sb3_meta.experiments.report import write_report
 from sb3_meta.experiments.run_folder import is_finished
@@ -57,6 +59,7 @@ def publish(name: str, in_progress: pathlib.Path, results: pathlib.Path) -> tupl
         if (results / "report").exists():
             shutil.rmtree(results / "report")
         shutil.move(str(report), str(results / "report"))
+        compress_figures(results / "report")
     if finished == len(sweep.runs) and in_progress.exists():
         shutil.rmtree(in_progress)
     return finished, len(sweep.runs)

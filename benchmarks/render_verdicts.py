@@ -460,7 +460,9 @@ def readme_block(root: pathlib.Path) -> list[str]:
             rows.append([f"`{name}`", paper_of(config), "not run at full scale", f"no report committed{note}"])
         else:
             items = experiment_verdicts(root, name, report)
-            rows.append([f"[`{name}`]({link}#{anchor(name)})", paper_of(config), grid_of(report), "; ".join(items)])
+            if name == "reptile":
+                items += [f"HalfCheetah-Velocity, {item}" for item in reptile_half_cheetah_verdicts(root)]
+            rows.append([f"[`{name}`]({anchor(name)})", paper_of(config), grid_of(report), "; ".join(items)])
         if name == POOLED_EXPERIMENTS[0]:
             rows.append(
                 [
@@ -475,12 +477,14 @@ def readme_block(root: pathlib.Path) -> list[str]:
 
 
 def anchor(name: str) -> str:
+    """:return: the docs page and section of an experiment, relative to the repository"""
     return {
-        "navigation-uniform": "the-2d-navigation-reproduction",
-        "navigation-meta-adr": "the-2d-navigation-claims-with-intervals",
-        "navigation-teachers": "teachers-compared-in-maml",
-        "paper-mujoco": "the-papers-mujoco-experiments-paper-mujoco",
-    }.get(name, "the-experiments")
+        "navigation-uniform": "docs/experiments.md#the-2d-navigation-reproduction",
+        "navigation-meta-adr": "docs/experiments.md#the-2d-navigation-claims-with-intervals",
+        "navigation-teachers": "docs/experiments.md#teachers-compared-in-maml",
+        "paper-mujoco": "docs/experiments.md#the-papers-mujoco-experiments-paper-mujoco",
+        "reptile": "docs/reptile.md#results",
+    }.get(name, "docs/experiments.md#the-experiments")
 
 
 def grid_of(report: dict[str, Any]) -> str:
@@ -506,6 +510,58 @@ def navigation_reports_block(root: pathlib.Path) -> list[str]:
                 measured += f" (in-box post {cell.mean:.2f} +- {cell.std:.2f})" if cell else ""
             rows.append([f"`{name}`", claim["claim"], measured, claim["verdict"]])
     return table(["report", "claim (paper)", "measured", "verdict"], rows)
+
+
+def text_tables(path: pathlib.Path) -> list[list[list[str]]]:
+    """:return: the plain-text tables of a benchmark's output (``a | b`` rows under a ``--+--`` rule), header first"""
+    lines = path.read_text().splitlines()
+    tables: list[list[list[str]]] = []
+    for index, line in enumerate(lines[1:], start=1):
+        if re.fullmatch(r"-+(\+-+)+", line.strip()):
+            rows = [lines[index - 1], *_rows_after(lines, index + 1)]
+            tables.append([[cell.strip() for cell in row.split(" | ")] for row in rows])
+    return tables
+
+
+def _rows_after(lines: list[str], start: int) -> list[str]:
+    rows = []
+    for line in lines[start:]:
+        if " | " not in line:
+            break
+        rows.append(line)
+    return rows
+
+
+def reptile_half_cheetah_results(root: pathlib.Path) -> list[tuple[str, list[list[list[str]]]]]:
+    """:return: per meta step size of ``reptile_half_cheetah.py``'s committed tables: the step, its two tables"""
+    paths = sorted((results(root) / "reptile").glob("half_cheetah_velocity_step*.txt"))
+    return [(path.stem.removeprefix("half_cheetah_velocity_step"), text_tables(path)) for path in paths]
+
+
+def reptile_half_cheetah_verdicts(root: pathlib.Path) -> list[str]:
+    """:return: "meta step e: method - baseline: verdict (difference)" of each committed comparison"""
+    items = []
+    for step, tables in reptile_half_cheetah_results(root):
+        differences = "; ".join(f"{name}: **{verdict}** ({value})" for name, value, verdict in tables[-1][1:])
+        items.append(f"meta step {step}: {differences}")
+    return items
+
+
+def reptile_half_cheetah_block(root: pathlib.Path) -> list[str]:
+    lines: list[str] = []
+    for step, tables in reptile_half_cheetah_results(root):
+        lines += [*([""] if lines else []), f"Meta step size {step}:", ""]
+        for index, rows in enumerate(tables):
+            lines += [*([""] if index else []), *table(rows[0], rows[1:])]
+    return lines
+
+
+def reptile_navigation_block(root: pathlib.Path) -> list[str]:
+    report = report_json(root, "reptile")
+    if report is None:
+        return ["Not run yet."]
+    rows = [[claim["claim"], claim["measured"], f"**{claim['verdict']}**"] for claim in report["claims"]]
+    return table(["claim", "measured (post-adaptation return, 95% interval of the difference)", "verdict"], rows)
 
 
 def copied_tables_block(root: pathlib.Path, path: pathlib.Path) -> list[str]:
@@ -598,6 +654,10 @@ def blocks(root: pathlib.Path) -> dict[pathlib.Path, dict[str, list[str]]]:
             "meta-adr-pooled": render_pooled(root, pooled_claims(root)),
             "navigation-teachers": teachers_block(root),
             "mujoco-standard": mujoco_block(root),
+        },
+        root / "docs" / "reptile.md": {
+            "reptile-navigation": reptile_navigation_block(root),
+            "reptile-half-cheetah": reptile_half_cheetah_block(root),
         },
     }
 

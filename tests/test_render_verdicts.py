@@ -1,4 +1,4 @@
-"""README's and docs/experiments.md's verdicts are the committed reports' (``benchmarks/render_verdicts.py``): ``--check``
+"""README's and the docs' verdicts are the committed reports' (``benchmarks/render_verdicts.py``): ``--check``
 finds no difference on the committed files, and fails with a diff when a report's verdict changes under them."""
 
 import importlib.util
@@ -28,6 +28,7 @@ READ = [
     "*/claims_intervals.md",
     "mujoco-standard/table.md",
     "*/sweep/*/*/seed*/config.json",
+    "reptile/half_cheetah_velocity_step*.txt",
 ]
 
 
@@ -48,7 +49,7 @@ def check(root: pathlib.Path) -> subprocess.CompletedProcess:
 @pytest.fixture
 def copy(tmp_path):
     """The files the script reads and writes, copied into a repository of their own."""
-    for name in ("README.md", "docs/experiments.md"):
+    for name in ("README.md", "docs/experiments.md", "docs/reptile.md"):
         (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
         shutil.copy(ROOT / name, tmp_path / name)
     shutil.copytree(ROOT / "sb3_meta" / "experiments" / "configs", tmp_path / "sb3_meta" / "experiments" / "configs")
