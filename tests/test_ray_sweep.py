@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import json
+import signal
 
 import pytest
 
@@ -35,8 +36,10 @@ def test_tiny_sweep_with_ray_tune(local_ray, tmp_path):
     partial.runs = [finished]
     run_sweep(partial, output, workers=1, report=False, stream=io.StringIO())
     stream = io.StringIO()
+    handler = signal.getsignal(signal.SIGINT)
     outcome = run_sweep(sweep, output, ray_address="auto", stream=stream)
     assert outcome.failed == [], stream.getvalue()
+    assert signal.getsignal(signal.SIGINT) is handler  # Tune's own handler is gone: Ctrl-C raises KeyboardInterrupt again
     assert sorted(outcome.trained) == sorted(run.label for run in sweep.runs[1:])
     assert outcome.results[finished.label]["status"] == "skipped"
     for run in sweep.runs:

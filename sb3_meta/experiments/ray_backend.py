@@ -9,6 +9,8 @@ Tune's own bookkeeping goes to ``OUTPUT/.ray/``.
 from __future__ import annotations
 
 import pathlib
+import signal
+import threading
 from typing import Any
 
 from sb3_meta.experiments.progress import Progress
@@ -112,7 +114,14 @@ def run_with_ray(
                 failure_config=tune.FailureConfig(max_failures=0),
             ),
         )
-        grid = tuner.fit()
+        # Tune installs its own SIGINT handler (a flag it polls) and leaves it installed after fit: without this the
+        # caller's Ctrl-C would no longer raise KeyboardInterrupt once the sweep has returned.
+        sigint_handler = signal.getsignal(signal.SIGINT)
+        try:
+            grid = tuner.fit()
+        finally:
+            if threading.current_thread() is threading.main_thread():
+                signal.signal(signal.SIGINT, sigint_handler)
         results: dict[str, dict[str, Any]] = {}
         for result in (grid[index] for index in range(len(grid))):
             label = labels[(result.config or {})["index"]]
