@@ -4,19 +4,23 @@ MAML refits the baseline (:func:`sb3_meta.common.baselines.linear_baseline_value
 twice per meta-iteration (pre- and post-adaptation). Its features are ``2 * obs_dim + 4`` wide, so its normal
 equations grow with the square and their solve with the cube of the observation's size. This times, on one batch
 of each family's preset shape (tasks x episodes x horizon, every step real) with random observations of the
-family's width, in float64 as the fit runs: the features, ``X^T X`` and ``X^T y``, the Cholesky solve the fit uses
-(:func:`sb3_meta.common.baselines.solve_normal_equations`), LAPACK's ``gelsd`` solve that the fit used before
-(:func:`sb3_meta.common.baselines.least_squares`, the minimum-norm answer), and the whole
-``linear_baseline_values``. Median (min-max) of ``--runs``.
+family's width, in float64 as the fit runs: the features; ``X^T X`` and ``X^T y`` as torch's full product (the
+fit of b5f95a7) and as numpy's ``rows.T @ rows`` (BLAS's syrk, as :func:`sb3_meta.common.baselines.ridge_fit`
+builds it), both on ``--threads`` BLAS threads resp. one; the Cholesky solve
+(:func:`sb3_meta.common.baselines.solve_normal_equations`, one BLAS thread); LAPACK's ``gelsd`` solve that the fit
+used first (:func:`sb3_meta.common.baselines.least_squares`, the minimum-norm answer); and the whole
+``linear_baseline_values`` (its tasks on ``--threads`` threads). Median (min-max) of ``--runs``.
 
 ``--real`` also collects one batch per family as MAML's first meta-iteration does (the preset, seed 0) and prints
-its share of real steps and the computed eigenvalues of its regularised systems (median over tasks of the smallest
-and the largest): a negative smallest one means the system is not positive definite in float64.
+its share of real steps, its constant feature columns (which ``ridge_fit`` folds into one) and the computed
+eigenvalues of its regularised systems (median over tasks of the smallest and the largest): a negative smallest one
+means the system is not positive definite in float64.
 
 ``--iterations N`` trains HumanoidDirection at its preset (seed 0) for N meta-iterations and prints, per
 iteration, its wall time and the share of it the baseline's fits take (both fits: the inner step's and the
-post-adaptation one), with the Cholesky fit the package uses ("after") and with the ``gelsd`` fit it used before
-("before", timed on the same batches right after each fit and left out of the iteration's time).
+post-adaptation one): the package's fit ("now"), and on the same batches, timed right after each fit and left out
+of the iteration's time, the full-width Cholesky fit of b5f95a7 and the ``gelsd`` fit before it, with the largest
+difference between the baseline values of "now" and of b5f95a7 relative to the largest value.
 
     python benchmarks/baseline_fit.py --threads 1 [--real] [--iterations 3]
 """
@@ -32,11 +36,13 @@ import numpy as np
 import torch as th
 from bench_utils import command_line, machine_line, median_range, print_table
 from stable_baselines3.common.callbacks import BaseCallback
+from threadpoolctl import threadpool_limits
 
 import sb3_meta
 import sb3_meta.maml.inner_loop
 from sb3_meta.common.baselines import (
     baseline_features,
+    feature_rows,
     least_squares,
     linear_baseline_values,
     solve_normal_equations,
@@ -74,11 +80,24 @@ def time_family(name: str, runs: int, generator: th.Generator) -> tuple[list[str
     y = rewards.flatten(1, 2).double().unsqueeze(-1)
     xtx, xty = x.transpose(1, 2) @ x, x.transpose(1, 2) @ y
     system = xtx + 1e-5 * th.eye(xtx.shape[-1], dtype=xtx.dtype)
+    columns = [(rows.numpy(), target) for rows, target in zip(x, y.numpy())]
+
+    def syrk() -> None:
+        with threadpool_limits(1, user_api="blas"):
+            for rows, target in columns:
+                rows.T @ rows, rows.T @ target
+
+    def cholesky() -> None:
+        with threadpool_limits(1, user_api="blas"):
+            for a, b in zip(xtx, xty):
+                solve_normal_equations(a, b)
+
     timings = {
         "features": _seconds(lambda: baseline_features(observations, masks), runs),
-        "X^T X, X^T y": _seconds(lambda: (x.transpose(1, 2) @ x, x.transpose(1, 2) @ y), runs),
-        "Cholesky (the fit's)": _seconds(lambda: [solve_normal_equations(a, b) for a, b in zip(xtx, xty)], runs),
-        "gelsd (before)": _seconds(lambda: least_squares(system, xty), runs),
+        "X^T X, X^T y: product": _seconds(lambda: (x.transpose(1, 2) @ x, x.transpose(1, 2) @ y), runs),
+        "X^T X, X^T y: syrk": _seconds(syrk, runs),
+        "Cholesky": _seconds(cholesky, runs),
+        "gelsd (first fit)": _seconds(lambda: least_squares(system, xty), runs),
         "whole fit and values": _seconds(lambda: linear_baseline_values(observations, rewards, masks, 0.99), runs),
     }
     return [name, f"{n_tasks} x {n_episodes} x {horizon}", str(x.shape[-1])], timings
@@ -92,18 +111,46 @@ def real_batch_row(name: str) -> list[str]:
     batch = collect_episodes(model.collection_env, model.policy_fn(), tasks, model.fast_batch_size, model.rng.generator)
     assert batch is not None
     x = baseline_features(batch.observations, batch.masks).flatten(1, 2).double()
+    real = batch.masks.flatten(1) != 0
+    constant = [int((rows[keep].amin(0) == rows[keep].amax(0)).sum()) for rows, keep in zip(x, real)]
     system = x.transpose(1, 2) @ x + 1e-5 * th.eye(x.shape[-1], dtype=th.float64)
     eigenvalues = th.linalg.eigvalsh(system)
     return [
         name,
         f"{float(batch.masks.mean()):.0%}",
+        f"{x.shape[-1]} ({min(constant)}-{max(constant)})",
         f"{float(eigenvalues[:, 0].median()):.3g}",
         f"{float(eigenvalues[:, -1].median()):.3g}",
     ]
 
 
+def full_width_cholesky_values(observations: th.Tensor, rewards: th.Tensor, masks: th.Tensor, gamma: float) -> th.Tensor:
+    """The fit of b5f95a7: the full product ``X^T X`` of all features per task, torch's Cholesky, the same rising
+    regulariser (gelsd where every try fails)."""
+    returns = discounted_returns(rewards, masks, gamma)
+    obs = observations.flatten(start_dim=masks.dim())
+    times = (th.arange(masks.shape[-1], dtype=th.float64) / 100.0).expand(masks.shape)
+    real = masks != 0
+    values = th.zeros_like(returns)
+    for task in range(len(obs)):
+        x = feature_rows(obs[task][real[task]].double(), times[task][real[task]])
+        xtx, xty = x.T @ x, x.T @ returns[task][real[task]].double().unsqueeze(-1)
+        eye, reg, coeffs = th.eye(xtx.shape[-1], dtype=xtx.dtype), 1e-5, None
+        for _ in range(5):
+            factor, info = th.linalg.cholesky_ex(xtx + reg * eye)
+            if int(info) == 0:
+                coeffs = th.cholesky_solve(xty, factor)
+                if bool(th.isfinite(coeffs).all()):
+                    break
+            coeffs, reg = None, reg * 10
+        if coeffs is None:
+            coeffs = least_squares((xtx + reg / 10 * eye).unsqueeze(0), xty.unsqueeze(0))[0]
+        values[task][real[task]] = (x @ coeffs).squeeze(-1).to(values.dtype)
+    return values
+
+
 def gelsd_baseline_values(observations: th.Tensor, rewards: th.Tensor, masks: th.Tensor, gamma: float) -> th.Tensor:
-    """The fit before this change: the same normal equations per task, solved by ``gelsd`` (minimum norm)."""
+    """The first fit: the same normal equations per task, solved by ``gelsd`` (minimum norm)."""
     features = baseline_features(observations, masks)
     returns = discounted_returns(rewards, masks, gamma)
     real = masks.flatten(1) != 0
@@ -129,15 +176,20 @@ class IterationClock(StopTrainingOnMaxIterations):
 
 
 def iteration_rows(n_iterations: int) -> list[list[str]]:
-    """:return: per HumanoidDirection meta-iteration: steps, seconds, and the fits' share after and before"""
-    fits: list[tuple[float, float, float]] = []  # (end time, Cholesky seconds, gelsd seconds) per fit
+    """:return: per HumanoidDirection meta-iteration: steps, seconds, the fits' share now and before, and the values'
+    largest difference from b5f95a7's"""
+    fits: list[tuple[float, float, float, float, float]] = []  # (end time, now, b5f95a7, gelsd seconds, difference)
 
     def timed(observations: th.Tensor, rewards: th.Tensor, masks: th.Tensor, gamma: float) -> th.Tensor:
         start = time.perf_counter()
         values = linear_baseline_values(observations, rewards, masks, gamma)
+        now = time.perf_counter()
+        before = full_width_cholesky_values(observations, rewards, masks, gamma)
         middle = time.perf_counter()
         gelsd_baseline_values(observations, rewards, masks, gamma)
-        fits.append((time.perf_counter(), middle - start, time.perf_counter() - middle))
+        end = time.perf_counter()
+        difference = float((values - before).abs().max() / before.abs().max().clamp_min(1e-12))
+        fits.append((end, now - start, middle - now, end - middle, difference))
         return values
 
     sb3_meta.maml.inner_loop.linear_baseline_values = timed  # type: ignore[assignment]
@@ -151,15 +203,17 @@ def iteration_rows(n_iterations: int) -> list[list[str]]:
     rows = []
     for index, (start, end) in enumerate(zip(clock.starts, clock.starts[1 : n_iterations + 1])):
         inside = [fit for fit in fits if start < fit[0] <= end]
-        after, before = sum(f[1] for f in inside), sum(f[2] for f in inside)
-        seconds = end - start - before  # the gelsd fits ran only to be timed
+        now, cholesky, gelsd = (sum(fit[part] for fit in inside) for part in (1, 2, 3))
+        seconds = end - start - cholesky - gelsd  # the earlier fits ran only to be timed
         rows.append(
             [
                 str(index + 1),
                 str(steps[index]),
                 f"{seconds:.2f}",
-                f"{after:.2f} ({after / seconds:.1%})",
-                f"{before:.2f} ({before / (seconds - after + before):.1%})",
+                f"{now:.2f} ({now / seconds:.1%})",
+                f"{cholesky:.2f} ({cholesky / (seconds - now + cholesky):.1%})",
+                f"{gelsd:.2f} ({gelsd / (seconds - now + gelsd):.1%})",
+                f"{max(fit[4] for fit in inside):.1e}",
             ]
         )
     return rows
@@ -203,11 +257,20 @@ def main() -> None:
         print()
         print("one batch of each family's first meta-iteration (preset, seed 0): X^T X + 1e-5 I per task")
         real_rows = [real_batch_row(name) for name in args.families]
-        print_table(["family", "real steps", "smallest eigenvalue (median)", "largest eigenvalue (median)"], real_rows)
+        headers = ["family", "real steps", "features (constant)", "smallest eigenvalue (median)", "largest (median)"]
+        print_table(headers, real_rows)
     if args.iterations:
         print()
         print(f"HumanoidDirection at its preset, seed 0, {args.threads} torch threads: both baseline fits of each iteration")
-        headers = ["iteration", "env steps", "seconds", "fits after: s (share)", "fits before (gelsd): s (share)"]
+        headers = [
+            "iteration",
+            "env steps",
+            "seconds",
+            "fits now: s (share)",
+            "b5f95a7: s (share)",
+            "gelsd: s (share)",
+            "values: max difference",
+        ]
         print_table(headers, iteration_rows(args.iterations))
 
 

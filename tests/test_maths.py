@@ -13,6 +13,7 @@ from sb3_meta.common.baselines import (
     fit_linear_baseline,
     least_squares,
     linear_baseline_values,
+    ridge_fit,
     solve_normal_equations,
 )
 from sb3_meta.common.episodes import collect_episodes
@@ -150,6 +151,48 @@ def test_normal_equations_do_not_depend_on_where_their_inputs_lie_in_memory():
     expected = solve_normal_equations(xtx, xty)
     for offset in range(1, 16):
         assert th.equal(solve_normal_equations(at_offset(xtx, offset), at_offset(xty, offset)), expected), offset
+
+
+def test_ridge_fit_folds_constant_columns_by_hand():
+    # Columns c = (1, 2) on both rows and a zero column: X^T X = 2 c c^T (eigenvalue 10 along c), X^T y = 6 c, so
+    # w = 6 c / (10 + 1e-5) and the zero column's coefficient is 0.
+    x = th.tensor([[1.0, 0.0, 2.0], [1.0, 0.0, 2.0]], dtype=th.float64)
+    w = ridge_fit(x, th.tensor([[3.0], [3.0]], dtype=th.float64))
+    expected = th.tensor([[6.0], [0.0], [12.0]], dtype=th.float64) / (10 + 1e-5)
+    th.testing.assert_close(w, expected, rtol=1e-14, atol=0)
+
+
+def test_ridge_fit_equals_the_unfolded_normal_equations():
+    # Zero columns, constant ones (as a Humanoid's body masses) and the bias: folding them changes no coefficient.
+    generator = th.Generator().manual_seed(5)
+    varying = th.randn(300, 6, generator=generator, dtype=th.float64)
+    ones = th.ones(300, 1, dtype=th.float64)
+    x = th.cat([varying[:, :3], 0 * ones, 2.5 * ones, varying[:, 3:], -0.5 * ones, ones], dim=1)
+    y = x @ th.randn(10, 2, generator=generator, dtype=th.float64) + th.randn(300, 2, generator=generator)
+    system = x.T @ x + 1e-5 * th.eye(10, dtype=th.float64)
+    expected = least_squares(system.unsqueeze(0), (x.T @ y).unsqueeze(0))[0]
+    fitted = ridge_fit(x, y)
+    # The unfolded system has four collinear columns, which only 1e-5 separates: it is exact to about 1e-8.
+    th.testing.assert_close(fitted, expected, rtol=1e-7, atol=1e-7)
+    assert fitted[3].abs().max() == 0
+
+
+def test_linear_baseline_values_have_the_same_bits_on_one_and_two_threads():
+    generator = th.Generator().manual_seed(6)
+    observations = th.randn(5, 4, 30, 7, generator=generator)
+    observations[..., 2] = 0.0
+    observations[..., 5] = 3.0
+    rewards = th.randn(5, 4, 30, generator=generator)
+    masks = (th.arange(30) < th.randint(5, 31, (5, 4, 1), generator=generator)).float()
+    before = th.get_num_threads()
+    try:
+        th.set_num_threads(1)
+        one = linear_baseline_values(observations, rewards, masks, 0.99)
+        th.set_num_threads(2)
+        two = linear_baseline_values(observations, rewards, masks, 0.99)
+    finally:
+        th.set_num_threads(before)
+    assert th.equal(one, two)
 
 
 def test_linear_baseline_uses_lstsq_in_the_right_order():

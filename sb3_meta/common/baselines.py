@@ -2,9 +2,18 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from typing import TypeVar
+
+import numpy as np
 import torch as th
+from threadpoolctl import threadpool_limits
 
 from sb3_meta.common.returns import discounted_returns
+from sb3_meta.common.threads import torch_threads
+
+_T = TypeVar("_T")
 
 
 def feature_rows(observations: th.Tensor, times: th.Tensor) -> th.Tensor:
@@ -60,9 +69,9 @@ def solve_normal_equations(xtx: th.Tensor, xty: th.Tensor, reg_coeff: float = 1e
     regulariser until the solution is finite). Where all tries fail, the minimum-norm answer of the last system
     (:func:`least_squares`), and zeros if even that is not finite (a baseline of zero, as for no fit).
 
-    A Cholesky solve costs a sixth of ``gelsd``'s SVD (``benchmarks/baseline_fit.py``). On well-posed systems the
-    two agree to rounding; on numerically singular ones (a falling Humanoid's first batches have fewer real steps
-    than features) they are different answers to an ill-posed problem, and this one is the reference's.
+    On well-posed systems this agrees with ``gelsd``'s SVD solve to rounding at a sixth of its cost
+    (``benchmarks/baseline_fit.py``); on numerically singular ones (a falling Humanoid's first batches have fewer
+    real steps than features) they are different answers to an ill-posed problem, and this one is the reference's.
 
     :param xtx: ``[n, n]`` ``X^T X``, float64
     :param xty: ``[n, k]`` ``X^T y``
@@ -81,12 +90,67 @@ def solve_normal_equations(xtx: th.Tensor, xty: th.Tensor, reg_coeff: float = 1e
     return solution if bool(th.isfinite(solution).all()) else th.zeros_like(solution)
 
 
+def _ridge_fit(rows: np.ndarray, targets: np.ndarray, reg_coeff: float, n_tries: int) -> tuple[np.ndarray, np.ndarray]:
+    """:return: :func:`ridge_fit`'s coefficients ``[p, k]`` and the fitted values ``rows @ coefficients``"""
+    coefficients = np.zeros((rows.shape[1], targets.shape[1]))
+    if len(rows) == 0:
+        return coefficients, np.zeros_like(targets)
+    constant = rows.min(axis=0) == rows.max(axis=0)
+    values = rows[0, constant]
+    norm = float(np.sqrt(values @ values))
+    varying = np.flatnonzero(~constant)
+    reduced = np.empty((len(rows), len(varying) + (norm > 0)))
+    reduced[:, : len(varying)] = rows[:, varying]
+    if norm > 0:
+        reduced[:, -1] = norm
+    # numpy computes a matrix times its own transpose with BLAS's syrk (half a product's work), out of the GIL.
+    xtx, xty = th.from_numpy(reduced.T @ reduced), th.from_numpy(reduced.T @ targets)
+    w = solve_normal_equations(xtx, xty, reg_coeff, n_tries).numpy()
+    coefficients[varying] = w[: len(varying)]
+    if norm > 0:
+        coefficients[constant] = np.outer(values / norm, w[-1])
+    return coefficients, reduced @ w
+
+
+def _over_tasks(function: Callable[..., _T], arguments: list[tuple]) -> list[_T]:
+    """``function`` on each task's arguments, on as many threads as torch has, each with one torch and one BLAS
+    thread: the systems are small, so one per core goes faster than threads inside each (numpy's products and
+    torch's factorisations release the GIL), and every result has the same bits whatever the thread count."""
+    workers = min(th.get_num_threads(), len(arguments))
+    with torch_threads(1), threadpool_limits(1, user_api="blas"):
+        if workers <= 1:
+            return [function(*task) for task in arguments]
+        with ThreadPoolExecutor(workers) as pool:
+            return list(pool.map(lambda task: function(*task), arguments))
+
+
+def ridge_fit(x: th.Tensor, y: th.Tensor, reg_coeff: float = 1e-5, n_tries: int = 5) -> th.Tensor:
+    """
+    The coefficients of :func:`solve_normal_equations` for the rows ``x`` and targets ``y`` of one system, with its
+    constant columns folded into one first, which gives the same coefficients in exact arithmetic at less cost.
+
+    Constant columns ``X_C = 1 c^T`` (zeros, the bias, and observations that never change, as a Humanoid's body
+    masses or the contact forces of bodies that touch nothing) only act through ``s = c^T w_C``; for a given ``s``
+    the ridge penalty ``||w_C||^2`` is least at ``w_C = c s / ||c||^2``, so the problem is the same ridge problem
+    with the one column ``||c|| 1`` and coefficient ``v = s / ||c||``, and ``w_C = c v / ||c||`` (zero columns get
+    zero). A falling Humanoid's first batches have 75-159 constant columns of 700.
+
+    :param x: ``[n, p]`` rows, float64
+    :param y: ``[n, k]`` targets
+    :return: ``[p, k]`` coefficients, float64
+    """
+    rows = np.asarray(x.detach().cpu().numpy(), dtype=np.float64)
+    targets = np.asarray(y.detach().cpu().numpy(), dtype=np.float64)
+    coefficients, _ = _over_tasks(_ridge_fit, [(rows, targets, reg_coeff, n_tries)])[0]
+    return th.from_numpy(coefficients).to(y.device)
+
+
 def fit_linear_baseline(
     features: th.Tensor, targets: th.Tensor, masks: th.Tensor, reg_coeff: float = 1e-5, n_tries: int = 5
 ) -> th.Tensor:
     """
-    Ridge regression of ``targets`` on ``features`` per batch, on real steps only, in float64
-    (:func:`solve_normal_equations`, one system per batch entry).
+    Ridge regression of ``targets`` on ``features`` per batch, on real steps only, in float64 (:func:`ridge_fit`,
+    one system per batch entry, the entries on as many threads as torch has).
 
     :param features: ``[batch, n_episodes, horizon, n_features]``
     :param targets: ``[batch, n_episodes, horizon]``
@@ -95,14 +159,12 @@ def fit_linear_baseline(
     """
     # Padding rows are zero in the normal equations: each batch's are built from its real steps only, which saves
     # most of the work where episodes end early (a falling Humanoid's first batches are about 30% real steps).
-    # One system at a time, each in its own allocation, so that a system's bits do not depend on its neighbours.
-    real = masks.flatten(1) != 0
-    x, y = features.flatten(1, 2), targets.flatten(1, 2)
-    coeffs = []
-    for i in range(len(x)):
-        xi, yi = x[i][real[i]].double(), y[i][real[i]].double().unsqueeze(-1)
-        coeffs.append(solve_normal_equations(xi.T @ xi, xi.T @ yi, reg_coeff, n_tries))
-    return th.stack(coeffs).squeeze(-1).to(features.dtype)
+    real = (masks.flatten(1) != 0).cpu().numpy()
+    x = features.detach().flatten(1, 2).cpu().double().numpy()
+    y = targets.detach().flatten(1, 2).cpu().double().numpy()
+    tasks = [(x[i][real[i]], y[i][real[i], None], reg_coeff, n_tries) for i in range(len(x))]
+    coefficients = [fitted[0] for fitted in _over_tasks(_ridge_fit, tasks)]
+    return th.from_numpy(np.stack(coefficients)).squeeze(-1).to(features.dtype).to(features.device)
 
 
 def linear_baseline_values(observations: th.Tensor, rewards: th.Tensor, masks: th.Tensor, gamma: float) -> th.Tensor:
@@ -117,13 +179,16 @@ def linear_baseline_values(observations: th.Tensor, rewards: th.Tensor, masks: t
     :param gamma: discount factor of the returns
     :return: ``[n_tasks, n_episodes, horizon]`` baseline values, zero on padding
     """
-    returns = discounted_returns(rewards, masks, gamma)
-    obs = observations.flatten(start_dim=masks.dim())
-    times = _step_times(masks, th.float64, 100.0)
-    real = masks != 0
+    returns = discounted_returns(rewards, masks, gamma).detach().cpu()
+    obs = observations.detach().cpu().flatten(start_dim=masks.dim())
+    times = _step_times(masks, th.float64, 100.0).cpu()
+    real = (masks != 0).cpu()
+
+    def fit_task(task: int) -> np.ndarray:
+        rows = feature_rows(obs[task][real[task]].double(), times[task][real[task]])
+        return _ridge_fit(rows.numpy(), returns[task][real[task]].double()[:, None].numpy(), 1e-5, 5)[1][:, 0]
+
     values = th.zeros_like(returns)
-    for task in range(len(obs)):
-        x = feature_rows(obs[task][real[task]].double(), times[task][real[task]])
-        coeffs = solve_normal_equations(x.T @ x, x.T @ returns[task][real[task]].double().unsqueeze(-1))
-        values[task][real[task]] = (x @ coeffs).squeeze(-1).to(values.dtype)
-    return values
+    for task, fitted in enumerate(_over_tasks(fit_task, [(task,) for task in range(len(obs))])):
+        values[task][real[task]] = th.from_numpy(fitted).to(values.dtype)
+    return values.to(masks.device)
