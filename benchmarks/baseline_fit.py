@@ -42,7 +42,6 @@ import sb3_meta
 import sb3_meta.maml.inner_loop
 from sb3_meta.common.baselines import (
     baseline_features,
-    feature_rows,
     least_squares,
     linear_baseline_values,
     solve_normal_equations,
@@ -125,26 +124,15 @@ def real_batch_row(name: str) -> list[str]:
 
 
 def full_width_cholesky_values(observations: th.Tensor, rewards: th.Tensor, masks: th.Tensor, gamma: float) -> th.Tensor:
-    """The fit of b5f95a7: the full product ``X^T X`` of all features per task, torch's Cholesky, the same rising
-    regulariser (gelsd where every try fails)."""
+    """The fit of b5f95a7: the full product ``X^T X`` of all features per task and torch's Cholesky with the rising
+    regulariser (:func:`sb3_meta.common.baselines.solve_normal_equations`, which has not changed)."""
+    features = baseline_features(observations.double(), masks.double())
     returns = discounted_returns(rewards, masks, gamma)
-    obs = observations.flatten(start_dim=masks.dim())
-    times = (th.arange(masks.shape[-1], dtype=th.float64) / 100.0).expand(masks.shape)
     real = masks != 0
     values = th.zeros_like(returns)
-    for task in range(len(obs)):
-        x = feature_rows(obs[task][real[task]].double(), times[task][real[task]])
-        xtx, xty = x.T @ x, x.T @ returns[task][real[task]].double().unsqueeze(-1)
-        eye, reg, coeffs = th.eye(xtx.shape[-1], dtype=xtx.dtype), 1e-5, None
-        for _ in range(5):
-            factor, info = th.linalg.cholesky_ex(xtx + reg * eye)
-            if int(info) == 0:
-                coeffs = th.cholesky_solve(xty, factor)
-                if bool(th.isfinite(coeffs).all()):
-                    break
-            coeffs, reg = None, reg * 10
-        if coeffs is None:
-            coeffs = least_squares((xtx + reg / 10 * eye).unsqueeze(0), xty.unsqueeze(0))[0]
+    for task in range(len(features)):
+        x = features[task][real[task]]
+        coeffs = solve_normal_equations(x.T @ x, x.T @ returns[task][real[task]].double().unsqueeze(-1))
         values[task][real[task]] = (x @ coeffs).squeeze(-1).to(values.dtype)
     return values
 

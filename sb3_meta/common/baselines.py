@@ -159,10 +159,9 @@ def fit_linear_baseline(
     """
     # Padding rows are zero in the normal equations: each batch's are built from its real steps only, which saves
     # most of the work where episodes end early (a falling Humanoid's first batches are about 30% real steps).
-    real = (masks.flatten(1) != 0).cpu().numpy()
-    x = features.detach().flatten(1, 2).cpu().double().numpy()
-    y = targets.detach().flatten(1, 2).cpu().double().numpy()
-    tasks = [(x[i][real[i]], y[i][real[i], None], reg_coeff, n_tries) for i in range(len(x))]
+    real = (masks.flatten(1) != 0).cpu()
+    x, y = features.detach().flatten(1, 2).cpu(), targets.detach().flatten(1, 2).cpu()
+    tasks = [(x[i][real[i]].double().numpy(), y[i][real[i], None].double().numpy(), reg_coeff, n_tries) for i in range(len(x))]
     coefficients = [fitted[0] for fitted in _over_tasks(_ridge_fit, tasks)]
     return th.from_numpy(np.stack(coefficients)).squeeze(-1).to(features.dtype).to(features.device)
 
