@@ -6,15 +6,15 @@ equations grow with the square and their solve with the cube of the observation'
 of each family's preset shape (tasks x episodes x horizon, every step real) with random observations of the
 family's width, in float64 as the fit runs: the features; ``X^T X`` and ``X^T y`` as torch's full product (the
 fit of b5f95a7) and as numpy's ``rows.T @ rows`` (BLAS's syrk, as :func:`sb3_meta.common.baselines.ridge_fit`
-builds it), both on ``--threads`` BLAS threads resp. one; the Cholesky solve
+builds it), both on ``--threads`` BLAS threads resp. one; the Cholesky solve by LAPACK's ``dposv``
 (:func:`sb3_meta.common.baselines.solve_normal_equations`, one BLAS thread); LAPACK's ``gelsd`` solve that the fit
 used first (:func:`sb3_meta.common.baselines.least_squares`, the minimum-norm answer); and the whole
 ``linear_baseline_values`` (its tasks on ``--threads`` threads). Median (min-max) of ``--runs``.
 
 ``--real`` also collects one batch per family as MAML's first meta-iteration does (the preset, seed 0) and prints
-its share of real steps, its constant feature columns (which ``ridge_fit`` folds into one) and the computed
-eigenvalues of its regularised systems (median over tasks of the smallest and the largest): a negative smallest one
-means the system is not positive definite in float64.
+its share of real steps, its constant feature columns (which ``ridge_fit`` folds into one), its columns equal to
+another (folded into one per class) and the computed eigenvalues of its regularised systems (median over tasks of
+the smallest and the largest): a negative smallest one means the system is not positive definite in float64.
 
 ``--iterations N`` trains HumanoidDirection at its preset (seed 0) for N meta-iterations and prints, per
 iteration, its wall time and the share of it the baseline's fits take (both fits: the inner step's and the
@@ -102,6 +102,12 @@ def time_family(name: str, runs: int, generator: th.Generator) -> tuple[list[str
     return [name, f"{n_tasks} x {n_episodes} x {horizon}", str(x.shape[-1])], timings
 
 
+def _equal_columns(rows: np.ndarray) -> int:
+    """:return: how many of ``rows``' varying columns equal an earlier one to the bit (which the fit folds)"""
+    varying = rows[:, rows.min(axis=0) != rows.max(axis=0)]
+    return varying.shape[1] - len(np.unique(varying, axis=1).T)
+
+
 def real_batch_row(name: str) -> list[str]:
     """:return: the family's first batch: share of real steps, and the regularised systems' extreme eigenvalues"""
     preset = PRESETS[name]
@@ -112,27 +118,44 @@ def real_batch_row(name: str) -> list[str]:
     x = baseline_features(batch.observations, batch.masks).flatten(1, 2).double()
     real = batch.masks.flatten(1) != 0
     constant = [int((rows[keep].amin(0) == rows[keep].amax(0)).sum()) for rows, keep in zip(x, real)]
+    equal = [_equal_columns(rows[keep].numpy()) for rows, keep in zip(x, real)]
     system = x.transpose(1, 2) @ x + 1e-5 * th.eye(x.shape[-1], dtype=th.float64)
     eigenvalues = th.linalg.eigvalsh(system)
     return [
         name,
         f"{float(batch.masks.mean()):.0%}",
         f"{x.shape[-1]} ({min(constant)}-{max(constant)})",
+        f"{min(equal)}-{max(equal)}",
         f"{float(eigenvalues[:, 0].median()):.3g}",
         f"{float(eigenvalues[:, -1].median()):.3g}",
     ]
 
 
+def _torch_cholesky_solve(xtx: th.Tensor, xty: th.Tensor) -> th.Tensor:
+    """b5f95a7's solve (kept here to time it, and as the unfolded reference of the values): torch's Cholesky of
+    ``X^T X + reg I`` with ``reg`` from 1e-5 raised tenfold while it fails (five tries), then ``gelsd``."""
+    reg_coeff, eye = 1e-5, th.eye(xtx.shape[-1], dtype=xtx.dtype)
+    for _ in range(5):
+        system = xtx + reg_coeff * eye
+        factor, info = th.linalg.cholesky_ex(system)
+        if int(info) == 0:
+            solution = th.cholesky_solve(xty, factor)
+            if bool(th.isfinite(solution).all()):
+                return solution
+        reg_coeff *= 10
+    return least_squares(system.unsqueeze(0), xty.unsqueeze(0))[0]
+
+
 def full_width_cholesky_values(observations: th.Tensor, rewards: th.Tensor, masks: th.Tensor, gamma: float) -> th.Tensor:
-    """The fit of b5f95a7: the full product ``X^T X`` of all features per task and torch's Cholesky with the rising
-    regulariser (:func:`sb3_meta.common.baselines.solve_normal_equations`, which has not changed)."""
+    """The fit of b5f95a7: the full product ``X^T X`` of all features per task, nothing folded, and torch's
+    Cholesky with the rising regulariser."""
     features = baseline_features(observations.double(), masks.double())
     returns = discounted_returns(rewards, masks, gamma)
     real = masks != 0
     values = th.zeros_like(returns)
     for task in range(len(features)):
         x = features[task][real[task]]
-        coeffs = solve_normal_equations(x.T @ x, x.T @ returns[task][real[task]].double().unsqueeze(-1))
+        coeffs = _torch_cholesky_solve(x.T @ x, x.T @ returns[task][real[task]].double().unsqueeze(-1))
         values[task][real[task]] = (x @ coeffs).squeeze(-1).to(values.dtype)
     return values
 
@@ -245,7 +268,14 @@ def main() -> None:
         print()
         print("one batch of each family's first meta-iteration (preset, seed 0): X^T X + 1e-5 I per task")
         real_rows = [real_batch_row(name) for name in args.families]
-        headers = ["family", "real steps", "features (constant)", "smallest eigenvalue (median)", "largest (median)"]
+        headers = [
+            "family",
+            "real steps",
+            "features (constant)",
+            "equal to another",
+            "smallest eigenvalue (median)",
+            "largest (median)",
+        ]
         print_table(headers, real_rows)
     if args.iterations:
         print()

@@ -13,6 +13,7 @@ from typing import Any
 
 import gymnasium as gym
 import torch as th
+from threadpoolctl import threadpool_info
 from torch.utils.flop_counter import FlopCounterMode
 
 import sb3_meta
@@ -77,10 +78,14 @@ def run_iterations(model: sb3_meta.MAML, iterations: int) -> None:
 
 
 def machine_line() -> str:
-    """:return: cores, torch threads, python and torch versions."""
+    """:return: cores, torch threads, python and torch versions, and numpy's BLAS with the kernels it picked (an
+    ``OPENBLAS_CORETYPE`` in the environment can choose older ones: this machine sets ``Haswell``, whose syrk is
+    about 1.6x slower here than the ``SkylakeX`` kernels OpenBLAS picks on its own)."""
+    blas = next((info for info in threadpool_info() if info["user_api"] == "blas" and "numpy" in info["filepath"]), None)
+    kernels = f", numpy BLAS {blas['internal_api']} {blas['version']} ({blas.get('architecture')})" if blas else ""
     return (
         f"machine: {os.cpu_count()} cores, torch threads {th.get_num_threads()}, python {platform.python_version()}, "
-        f"torch {th.__version__}, {platform.processor() or platform.machine()}"
+        f"torch {th.__version__}, {platform.processor() or platform.machine()}{kernels}"
     )
 
 

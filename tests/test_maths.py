@@ -177,6 +177,52 @@ def test_ridge_fit_equals_the_unfolded_normal_equations():
     assert fitted[3].abs().max() == 0
 
 
+def test_ridge_fit_folds_equal_columns_by_hand():
+    # Two equal columns a = (1, 2) and y = (3, 6): X^T X = 5 [[1, 1], [1, 1]] (eigenvalue 10 along (1, 1)) and
+    # X^T y = 15 (1, 1), so each coefficient is 15 / (10 + 1e-5); the penalty shares the sum out equally.
+    x = th.tensor([[1.0, 1.0], [2.0, 2.0]], dtype=th.float64)
+    w = ridge_fit(x, th.tensor([[3.0], [6.0]], dtype=th.float64))
+    th.testing.assert_close(w, th.full((2, 1), 15 / (10 + 1e-5), dtype=th.float64), rtol=1e-14, atol=0)
+
+
+def test_ridge_fit_with_equal_columns_equals_the_unfolded_normal_equations():
+    # Three equal columns, a pair, and two columns with the same sum that differ (a coincidence must not merge them).
+    generator = th.Generator().manual_seed(7)
+    base = th.randn(200, 4, generator=generator, dtype=th.float64)
+    swapped = base[:, 3].flip(0)  # the same sum as column 3, other entries
+    x = th.stack([base[:, 0], base[:, 1], base[:, 0], base[:, 3], base[:, 2], base[:, 0], swapped, base[:, 1]], dim=1)
+    y = base @ th.randn(4, 1, generator=generator, dtype=th.float64) + th.randn(200, 1, generator=generator)
+    system = x.T @ x + 1e-5 * th.eye(8, dtype=th.float64)
+    expected = least_squares(system.unsqueeze(0), (x.T @ y).unsqueeze(0))[0]
+    fitted = ridge_fit(x, y)
+    th.testing.assert_close(fitted, expected, rtol=1e-7, atol=1e-7)
+    assert th.equal(fitted[0], fitted[2]) and th.equal(fitted[0], fitted[5]) and th.equal(fitted[1], fitted[7])
+    assert not th.allclose(fitted[3], fitted[6])
+
+
+def test_baseline_values_fold_constant_and_equal_observations_as_the_full_features():
+    # Constant and equal observation columns, and a task whose episodes are one step long (every feature of time
+    # constant): the values equal the fit on all the features.
+    generator = th.Generator().manual_seed(8)
+    observations = th.randn(3, 4, 10, 6, generator=generator)
+    observations[..., 1] = observations[..., 4]
+    observations[..., 3] = -2.0
+    observations[..., 5] = observations[..., 4]
+    rewards = th.randn(3, 4, 10, generator=generator)
+    lengths = th.randint(3, 11, (3, 4), generator=generator)
+    lengths[1] = 1
+    masks = (th.arange(10) < lengths.unsqueeze(-1)).float()
+    features = baseline_features(observations.double(), masks.double())
+    returns = discounted_returns(rewards, masks, 0.9).double()
+    expected = th.zeros_like(returns)
+    for task in range(3):
+        x, y = features[task][masks[task] != 0], returns[task][masks[task] != 0].unsqueeze(-1)
+        system = x.T @ x + 1e-5 * th.eye(x.shape[-1], dtype=th.float64)
+        coefficients = least_squares(system.unsqueeze(0), (x.T @ y).unsqueeze(0))[0]
+        expected[task][masks[task] != 0] = (x @ coefficients).squeeze(-1)
+    th.testing.assert_close(linear_baseline_values(observations, rewards, masks, 0.9), expected.float(), rtol=1e-4, atol=1e-4)
+
+
 def test_linear_baseline_values_have_the_same_bits_on_one_and_two_threads():
     generator = th.Generator().manual_seed(6)
     observations = th.randn(5, 4, 30, 7, generator=generator)

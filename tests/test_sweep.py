@@ -480,8 +480,8 @@ def test_paper_mujoco_distributions_name_their_own_env_iterations_seeds_and_curv
     ant_velocity, navigation, humanoid = (
         by_distribution[label][0].config for label in ("antvel-v0-5", "antnav-pm3", "humanoid-deg0-180")
     )
-    assert (ant_velocity.iterations, navigation.iterations, humanoid.iterations) == (200, 100, 100)
+    assert (ant_velocity.iterations, navigation.iterations, humanoid.iterations) == (200, 100, 60)
     assert ant_velocity.learning_curves is not None and ant_velocity.learning_curves.every == 10
     assert navigation.learning_curves is None and navigation.env == "sb3_meta/AntNavigation-v0"
     assert humanoid.env_kwargs["task_high"] == 3.141593 and len(humanoid.evaluation.tasks) == 12
-    assert describe_sweeps(["paper-mujoco"])[0]["iterations"] == 20 * 200 + 16 * 100
+    assert describe_sweeps(["paper-mujoco"])[0]["iterations"] == 20 * 200 + 4 * 100 + 12 * 60

@@ -30,9 +30,11 @@ SECONDS_PER_ITERATION: dict[str, tuple[float, str]] = {
         "joint-training (pretrained) runs collect one phase and cost less",
     ),
     "sb3_meta/AntVelocity-v0": (
-        23.0,
-        "AntVelocity: measured by benchmarks/mujoco_costs.py as HalfCheetahVelocity: median 23.0 s (21-24) over the "
-        "first 3 iterations, 160,000 steps each (mujoco 4.0.1: 40.5); evaluation not counted",
+        30.0,
+        "AntVelocity: measured by the paper-mujoco sweep itself (benchmarks/sweep_pace.py, 2026-12-25): median 30 s "
+        "(quartiles 23-42) over 1,458 iterations of 8 runs, two side by side with one torch thread each, 160,000 steps "
+        "an iteration, the machine shared with other work at times; on a quiet machine benchmarks/mujoco_costs.py "
+        "measured 23.0 s (21-24) over the first 3 iterations (mujoco 4.0.1: 40.5); evaluation not counted",
     ),
     "sb3_meta/AntDirection-v0": (23.0, "AntDirection: as AntVelocity measured (the same Ant physics and batch sizes)"),
     "sb3_meta/AntNavigation-v0": (

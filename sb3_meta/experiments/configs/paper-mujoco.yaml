@@ -1,5 +1,5 @@
 # The paper's MuJoCo experiments on one 2-core machine (issue 31): Ant-Velocity at the paper's scale, then
-# Ant-Navigation and Humanoid-Direction cut to 2 seeds and 100 iterations. MAML and env settings: each family's
+# Ant-Navigation cut to 2 seeds and 100 iterations and Humanoid-Direction to 2 seeds and 60 iterations. MAML and env settings: each family's
 # preset (meta-batch 40, 20 episodes, horizon 100, action scale 10); uniform vs Meta-ADR (the preset's particles).
 #
 # Plan and cost, measured on this 2-core machine with mujoco 4.2 (benchmarks/mujoco_costs.py, two runs side by side,
@@ -10,13 +10,17 @@
 #   Humanoid-Direction 3 ranges x 2 samplers x 2 seeds x 100 iterations = 1200 x 16.0 s / 2 = 2.7 h while the
 #                      humanoids fall early (53,000 steps an iteration), up to about twice that if they stay up
 #   evaluations: Ant-Velocity's 21 speeds and its learning curves (21 x 6 speeds): about 4 iterations a run (2%)
-# The issue's cuts (Humanoid's iterations, then Ant-Velocity's seeds) were not needed.
+# Re-measured on 2026-12-25 from the first 8 Ant-Velocity runs' progress.csv (the sweep sharing the machine with
+# other work, as it does over the sessions it spans): a median of 23-35 s an iteration, about 1.3x the plan's 23.0 s,
+# so the plan above comes to about 23 h. The issue's first cut applies: Humanoid-Direction 100 -> 60 iterations
+# (its floor; 720 x 16.0 s x 1.3 / 2 = 2.1 h), which brings the whole to about 20 h at that pace. Ant-Velocity
+# keeps its 5 seeds (the second cut), to be re-costed when the Humanoid runs have measured their own pace.
 # Runs go in this order (distributions slowest), so Ant-Velocity finishes first.
 name: paper-mujoco
 description: >-
   The paper's MuJoCo section on one machine: Ant-Velocity (v in [0, 3] and [0, 5], 5 seeds, 200 iterations, per-speed
   learning curves), Ant-Navigation ([-3, 3]^2, 2 seeds, 100 iterations, the [-7, 7]^2 grid) and Humanoid-Direction
-  (0-360, 0-180 and 180-360 degrees, 2 seeds, 100 iterations), uniform vs Meta-ADR.
+  (0-360, 0-180 and 180-360 degrees, 2 seeds, 60 iterations), uniform vs Meta-ADR.
 base:
   env: sb3_meta/AntVelocity-v0
   iterations: 200
@@ -37,7 +41,7 @@ distributions:
     label: humanoid-deg0-360
     env: sb3_meta/HumanoidDirection-v0
     env_kwargs: {task_low: 0.0, task_high: 6.283185}
-    iterations: 100
+    iterations: 60
     seeds: [0, 1]
     learning_curves: null
     evaluation:
