@@ -34,7 +34,7 @@ from sb3_meta.experiments.verdicts import judge_claims
 
 REPORT_FILES = ["summary.csv", "summary.md", "tasks.csv", "claims.md", "report.md", "report.json", "heatmaps.png"]
 REPORT_FILES += ["seeds_uniform.png", "seeds_meta-adr.png", "negative_adaptation_uniform.png", "curriculum_meta-adr.png"]
-REPORT_FILES += ["comparison.csv", "comparison.md"]
+REPORT_FILES += ["comparison.csv", "comparison.md", "curriculum_health.csv", "curriculum_health.md"]
 
 
 def _tiny() -> dict:
@@ -80,6 +80,12 @@ def test_tiny_sweep_runs_the_grid_and_reports(tiny_sweep):
     assert summary.count("\n") == 2 + 4  # header, rule, 2 distributions x 2 samplers
     report = (output / "report" / "report.md").read_text()
     assert "Converged:** a seed converged when" in report and "pm0.5: -2.0" in report
+    # Each Meta-ADR run's curriculum checked (the tiny sweep's uniform runs record no proposals).
+    health = list(csv.DictReader(open(output / "report" / "curriculum_health.csv")))
+    assert sorted((row["distribution"], row["sampler"], row["seed"]) for row in health) == [
+        (label, "meta-adr", seed) for label in sorted({run.distribution for run in sweep.runs}) for seed in ("0", "1")
+    ]
+    assert all(row["verdict"] for row in health) and "### Curricula, run by run" in report
     # report.json keeps each seed's value (for intervals), summary.csv one value per cell.
     for row in json.loads((output / "report" / "report.json").read_text())["summary"]:
         assert len(row["all_post_seeds"]) == row["seeds"] == 2

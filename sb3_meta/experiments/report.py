@@ -9,6 +9,8 @@ What the report reads: each finished run's ``evaluation.json`` (the final policy
 - ``table_<name>.csv`` / ``.md``: the paper's Tables 1-2 layout (rows: distributions x samplers; columns: chosen
   tasks; cells: post-adaptation mean +- std over seeds);
 - ``claims.md``: each claim of the config, what was measured, and a verdict;
+- ``curriculum_health.csv`` / ``.md``: per run that recorded its proposals, the checks for a sampler that
+  misbehaves (:mod:`sb3_meta.experiments.curriculum_health`);
 - figures: ``heatmaps.png`` (Fig. 2/3: rows distributions, columns samplers, mean over seeds) or ``curves.png``
   (Fig. 5/7) for 1D tasks, ``seeds_<sampler>.png`` (per-seed panels), ``negative_adaptation_<sampler>.png``
   (Fig. 8), ``curriculum_<sampler>.png``;
@@ -37,6 +39,7 @@ from sb3_meta.experiments.convergence import (
     final_training_return,
     seed_converged,
 )
+from sb3_meta.experiments.curriculum_health import CURRICULUM_HEALTH_NOTE, cells_health, health_markdown
 from sb3_meta.experiments.figures import write_figures
 from sb3_meta.experiments.paper_figures import write_configured_figures
 from sb3_meta.experiments.sweep_config import SweepConfig, default_output
@@ -143,6 +146,13 @@ def write_report(
     if claims:
         files["claims.md"] = folder / "claims.md"
         files["claims.md"].write_text(claims_md)
+    health = cells_health(cells)
+    health_md = health_markdown(health) if health else ""
+    if health:
+        files["curriculum_health.csv"] = folder / "curriculum_health.csv"
+        write_csv(files["curriculum_health.csv"], health)
+        files["curriculum_health.md"] = folder / "curriculum_health.md"
+        files["curriculum_health.md"].write_text(health_md)
     for path in _write_figures(sweep, cells, folder):
         files[str(path.relative_to(folder))] = path
     for spec in sweep.report.get("figures") or []:
@@ -163,6 +173,8 @@ def write_report(
     text += table_md
     if claims:
         text.append(f"### Claims\n\n{claims_md}")
+    if health:
+        text.append(f"### Curricula, run by run (second half of training)\n\n{CURRICULUM_HEALTH_NOTE}\n\n{health_md}")
     figures = [name for name in files if name.endswith(".png")]
     text.append("### Figures\n\n" + "\n".join(f"![{name}]({name})" for name in figures) + "\n" if figures else "")
     text.append(f"Runs not finished ({len(missing)}): {', '.join(missing)}\n" if missing else "All runs finished.\n")
