@@ -91,6 +91,15 @@ def _write_figures(sweep: SweepConfig, cells: list[Cell], folder: pathlib.Path) 
     return paths + write_configured_figures(sweep.report.get("figures") or [], cells, folder)
 
 
+def _write_table(
+    files: dict[str, pathlib.Path], folder: pathlib.Path, name: str, rows: list[dict[str, Any]], markdown: str
+) -> None:
+    """Write ``name.csv`` (``rows``) and ``name.md`` (``markdown``) into ``folder`` and record both in ``files``."""
+    files[f"{name}.csv"], files[f"{name}.md"] = folder / f"{name}.csv", folder / f"{name}.md"
+    write_csv(files[f"{name}.csv"], rows)
+    files[f"{name}.md"].write_text(markdown)
+
+
 def write_report(
     sweep: SweepConfig, output: str | pathlib.Path | None = None, stream: TextIO | None = None
 ) -> dict[str, pathlib.Path]:
@@ -118,10 +127,7 @@ def write_report(
     comparison = comparison_rows(rows)
     comparison_md = comparison_markdown(comparison) if comparison else ""
     if comparison:
-        files["comparison.csv"] = folder / "comparison.csv"
-        write_csv(files["comparison.csv"], comparison)
-        files["comparison.md"] = folder / "comparison.md"
-        files["comparison.md"].write_text(comparison_md)
+        _write_table(files, folder, "comparison", comparison, comparison_md)
     every_task = task_rows(cells)
     if every_task:
         files["tasks.csv"] = folder / "tasks.csv"
@@ -136,10 +142,7 @@ def write_report(
         tasks = np.asarray(table["tasks"], dtype=np.float64).reshape(len(table["tasks"]), -1)
         labels = table.get("labels") or [", ".join(f"{v:g}" for v in task) for task in tasks]
         csv_rows, markdown = task_table(cells, tasks, labels)
-        files[f"table_{table['name']}.csv"] = folder / f"table_{table['name']}.csv"
-        write_csv(files[f"table_{table['name']}.csv"], csv_rows)
-        files[f"table_{table['name']}.md"] = folder / f"table_{table['name']}.md"
-        files[f"table_{table['name']}.md"].write_text(markdown)
+        _write_table(files, folder, f"table_{table['name']}", csv_rows, markdown)
         table_md.append(f"### {table['name']}: post-adaptation return, mean ± std over seeds\n\n{markdown}")
     claims = _judge(sweep.report.get("claims") or [], rows, cells)
     claims_md = markdown_table(["claim", "measured", "verdict"], [[c["claim"], c["measured"], c["verdict"]] for c in claims])
@@ -149,10 +152,7 @@ def write_report(
     health = cells_health(cells)
     health_md = health_markdown(health) if health else ""
     if health:
-        files["curriculum_health.csv"] = folder / "curriculum_health.csv"
-        write_csv(files["curriculum_health.csv"], health)
-        files["curriculum_health.md"] = folder / "curriculum_health.md"
-        files["curriculum_health.md"].write_text(health_md)
+        _write_table(files, folder, "curriculum_health", health, health_md)
     for path in _write_figures(sweep, cells, folder):
         files[str(path.relative_to(folder))] = path
     for spec in sweep.report.get("figures") or []:
