@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import pathlib
-import sys
 
 import yaml
 
@@ -50,7 +49,8 @@ def write_subset(config: str, labels: list[str], output: pathlib.Path) -> int:
     subset = load_sweep_config(output).runs
     different = [run.label for run in subset if run.config != full[run.label]]
     if different:
-        raise SystemExit(f"the subset's runs {', '.join(different)} differ from {path.name}'s: do not use {output}")
+        output.unlink()
+        raise SystemExit(f"the subset's runs {', '.join(different)} differ from {path.name}'s (nothing written)")
     return len(subset)
 
 
@@ -61,7 +61,7 @@ def main() -> None:
     parser.add_argument("--output", type=pathlib.Path, required=True, help="the YAML file to write")
     args = parser.parse_args()
     n_runs = write_subset(args.config, args.labels, args.output)
-    print(f"{args.output}: {n_runs} runs, each equal to its run in {args.config}", file=sys.stdout)
+    print(f"{args.output}: {n_runs} runs, each equal to its run in {args.config}")
 
 
 if __name__ == "__main__":
