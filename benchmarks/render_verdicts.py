@@ -491,6 +491,9 @@ def grid_of(report: dict[str, Any]) -> str:
     cells = report["summary"]
     boxes = ", ".join(box_text(b) for b in dict.fromkeys(c["distribution"] for c in cells))
     samplers = ", ".join(dict.fromkeys(c["sampler"] for c in cells))
+    if report.get("missing"):
+        finished = sum(c["seeds"] for c in cells)
+        return f"{boxes} x {samplers}: {finished} of {finished + len(report['missing'])} runs finished"
     seeds = "/".join(str(n) for n in sorted({c["seeds"] for c in cells}))
     return f"{boxes} x {samplers} x {seeds} seeds"
 

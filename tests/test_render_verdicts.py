@@ -141,3 +141,15 @@ def test_the_pooled_plus_minus_half_verdict_is_the_welch_interval_of_the_ten_see
     (cell,) = [r for r in teachers["summary"] if (r["distribution"], r["sampler"]) == ("pm0.5", "meta-adr")]
     assert math.isclose(np.mean(cell["in_post_seeds"]), cell["in_post_mean"], rel_tol=1e-9)
     assert interval.low > 0 and module.verdict(interval) == "better"
+
+
+def test_the_grid_of_an_unfinished_sweep_counts_its_finished_runs():
+    module = load_script()
+    cells = [
+        {"distribution": "pm0.5", "sampler": "uniform", "seeds": 2},
+        {"distribution": "pm0.5", "sampler": "meta-adr", "seeds": 0},
+    ]
+    unfinished = module.grid_of({"summary": cells, "missing": ["pm0.5/uniform/seed2", "pm0.5/meta-adr/seed0"]})
+    assert unfinished.endswith("x uniform, meta-adr: 2 of 4 runs finished")
+    cells[1]["seeds"] = 2
+    assert module.grid_of({"summary": cells, "missing": []}).endswith("x uniform, meta-adr x 2 seeds")
